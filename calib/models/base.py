@@ -1,0 +1,45 @@
+"""The interface every steering geometry implements.
+
+A model turns joint positions at the start and end of a step into the body-frame
+increment (dx, dy, dtheta) of the robot frame over that step, vectorised over steps.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+Increments = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """One kinematic parameter: its name, whether it is an angle, its default if optional."""
+
+    name: str
+    angle: bool = False
+    positive: bool = False
+    default: float | None = None  # None: required in [initial]
+
+
+class KinematicModel(ABC):
+    """Maps joint increments and parameters to body-frame increments."""
+
+    name: str
+    joint_roles: tuple[str, ...]
+    parameters: tuple[ParameterInfo, ...]
+
+    @abstractmethod
+    def increments(
+        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+    ) -> Increments:
+        """Body-frame (dx, dy, dth) for steps from ``q_start`` to ``q_end`` (both (N, J))."""
+
+    @staticmethod
+    def arc(distance: np.ndarray, dth: np.ndarray) -> Increments:
+        """Body-frame increment of a travel ``distance`` along the mean heading of the step."""
+        half = 0.5 * dth
+        return distance * np.cos(half), distance * np.sin(half), dth

@@ -1,0 +1,28 @@
+"""Differential drive: two driven wheels on one axle, robot origin mid axle."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from calib.models.base import Increments, KinematicModel, ParameterInfo
+
+
+class Differential(KinematicModel):
+    """Wheel radii r_l, r_r and separation b. Joints: ``left``, ``right`` (cumulative, rad)."""
+
+    name = "differential"
+    joint_roles = ("left", "right")
+    parameters = (
+        ParameterInfo("wheel_radius_left", positive=True),
+        ParameterInfo("wheel_radius_right", positive=True),
+        ParameterInfo("wheel_separation", positive=True),
+    )
+
+    def increments(
+        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+    ) -> Increments:
+        left = p["wheel_radius_left"] * (q_end[:, 0] - q_start[:, 0])
+        right = p["wheel_radius_right"] * (q_end[:, 1] - q_start[:, 1])
+        return self.arc(0.5 * (right + left), (right - left) / p["wheel_separation"])
