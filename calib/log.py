@@ -62,6 +62,11 @@ SCHEMAS: dict[str, tuple[str, tuple[str, ...]]] = {
             "geometry_msgs/Quaternion",
         ),
     ),
+    "can_msgs/msg/Frame": (
+        "std_msgs/Header header\nuint32 id\nbool is_rtr\nbool is_extended\nbool is_error\n"
+        "uint8 dlc\nuint8[8] data\n",
+        ("std_msgs/Header", "builtin_interfaces/Time"),
+    ),
     "tf2_msgs/msg/TFMessage": (
         "geometry_msgs/TransformStamped[] transforms\n",
         (
@@ -331,6 +336,17 @@ def quaternion_z(yaw: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)}
 
 
+def joint_state_message(stamp: int, names: list[str], positions: list[float]) -> dict:
+    """A ``sensor_msgs/msg/JointState`` dict (positions only) stamped ``stamp`` ns."""
+    return {
+        "header": {"stamp": ros_time(stamp), "frame_id": ""},
+        "name": list(names),
+        "position": [float(p) for p in positions],
+        "velocity": [],
+        "effort": [],
+    }
+
+
 class LogWriter:
     """Write contract messages to an MCAP file (zstd chunks); use as a context manager."""
 
@@ -355,16 +371,7 @@ class LogWriter:
         self, topic: str, stamp: int, names: list[str], positions: list[float]
     ) -> None:
         self.write(
-            topic,
-            "sensor_msgs/msg/JointState",
-            {
-                "header": {"stamp": ros_time(stamp), "frame_id": ""},
-                "name": list(names),
-                "position": [float(p) for p in positions],
-                "velocity": [],
-                "effort": [],
-            },
-            stamp,
+            topic, "sensor_msgs/msg/JointState", joint_state_message(stamp, names, positions), stamp
         )
 
     def laser_scan(
