@@ -1,0 +1,228 @@
+"""The calibration pipeline: log arrays -> key instants -> laser motions -> solve -> Result."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calib.cost import PairCost
+from calib.log import LogData
+from calib.matching import MatchSettings
+from calib.motions import LaserMotions, pose_stream_motions, scan_motions
+from calib.odometry import Odometry
+from calib.pairs import key_instants, make_pairs
+from calib.robotfile import RobotSpec
+from calib.solve import Box, Optimiser, Solution, SolveSettings
+from calib.uncertainty import MANOEUVRE_HINTS, Uncertainty, assess
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Engine settings; the defaults are the ones measured best (see bench/)."""
+
+    segment_length: float = 0.5  # m of travel between key instants
+    segment_angle: float = 0.5  # rad of rotation between key instants
+    pairing: str = "consecutive"
+    use_heading: bool = True
+    deskew: bool = True
+    min_pairs: int = 10
+    match: MatchSettings = field(default_factory=MatchSettings)
+    solve: SolveSettings = field(default_factory=SolveSettings)
+
+
+class InsufficientData(Exception):
+    """The log cannot calibrate: too short, no motion, or parameters unobservable."""
+
+    def __init__(self, message: str, result: Result | None = None) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+@dataclass
+class Result:
+    robot: str
+    model: str
+    parameters: dict[str, float]
+    uncertainty: dict[str, float | None]
+    initial: dict[str, float]
+    cost_initial: float
+    cost_final: float
+    pairs: int
+    rejected_pairs: int
+    evaluations: int
+    elapsed_s: float
+    observable: bool
+    warnings: list[str]
+    unobservable: tuple[str, ...] = ()
+    details: dict = field(default_factory=dict)  # arrays for plots, not serialised
+
+    def to_json(self) -> dict:
+        return {
+            "robot": self.robot,
+            "model": self.model,
+            "parameters": self.parameters,
+            "uncertainty": self.uncertainty,
+            "initial": self.initial,
+            "cost": {"initial": self.cost_initial, "final": self.cost_final},
+            "pairs": self.pairs,
+            "rejected_pairs": self.rejected_pairs,
+            "evaluations": self.evaluations,
+            "elapsed_s": self.elapsed_s,
+            "observable": self.observable,
+            "unobservable": list(self.unobservable),
+            "warnings": self.warnings,
+        }
+
+
+def _seconds(stamps_ns: np.ndarray, t0: int) -> np.ndarray:
+    return (stamps_ns - t0).astype(np.float64) * 1e-9
+
+
+def laser_motions(
+    log: LogData,
+    odometry: Odometry,
+    t0: int,
+    initial: dict[str, float],
+    settings: Settings,
+    progress: Progress | None = None,
+) -> LaserMotions:
+    """Key instants on the laser's clock and the laser's motion for each pair."""
+    offset = initial["time_offset"]
+    if log.scans is not None:
+        scans = log.scans
+        n_beams = scans.ranges.shape[1]
+        candidates = _seconds(scans.stamps_ns, t0) + 0.5 * (n_beams - 1) * scans.time_increment
+    elif log.poses is not None:
+        candidates = _seconds(log.poses.stamps_ns, t0)
+    else:
+        raise InsufficientData("the log has neither scans nor laser poses")
+    inside = (candidates - offset >= odometry.times[0]) & (candidates - offset <= odometry.times[-1])
+    idx = np.flatnonzero(inside)
+    if len(idx) < 2:
+        raise InsufficientData("scans/poses and joint states do not overlap in time")
+    dist, rot = odometry.travel(initial)
+    t_joint = candidates[idx] - offset
+    travel = np.interp(t_joint, odometry.times, dist)
+    rotation = np.interp(t_joint, odometry.times, rot)
+    keys = idx[key_instants(travel, rotation, settings.segment_length, settings.segment_angle)]
+    pairs = make_pairs(len(keys), settings.pairing)
+    if log.scans is not None:
+        return scan_motions(
+            log.scans, keys, candidates[keys], pairs, odometry, t0, initial, settings.match,
+            settings.deskew, progress,
+        )
+    return pose_stream_motions(log.poses, keys, candidates[keys], pairs)
+
+
+def calibrate(
+    log: LogData,
+    spec: RobotSpec,
+    settings: Settings | None = None,
+    progress: Progress | None = None,
+) -> Result:
+    """Estimate the odometry parameters and laser extrinsics of ``spec`` from ``log``."""
+    settings = settings or Settings()
+    started = time.perf_counter()
+    warnings = list(log.warnings)
+    model = spec.kinematics
+    joints = log.joints
+    if len(joints.stamps_ns) < 3:
+        raise InsufficientData("too few joint samples to integrate odometry")
+    t0 = int(joints.stamps_ns[0])
+    odometry = Odometry(model, _seconds(joints.stamps_ns, t0), joints.positions)
+    dist, rot = odometry.travel(spec.initial)
+    if dist[-1] < 2 * settings.segment_length and rot[-1] < 2 * settings.segment_angle:
+        raise InsufficientData(
+            f"the robot barely moved ({dist[-1]:.2f} m, {np.degrees(rot[-1]):.0f} deg): "
+            "drive the calibration manoeuvre (a spiral inwards, then outwards the other way)"
+        )
+
+    motions = laser_motions(log, odometry, t0, spec.initial, settings, progress)
+    good = motions.ok
+    if int(good.sum()) < settings.min_pairs:
+        raise InsufficientData(
+            f"only {int(good.sum())} usable pairs (need {settings.min_pairs}); "
+            f"{len(good) - int(good.sum())} scan matches were rejected: drive longer"
+        )
+    cost = PairCost(
+        odometry,
+        motions.key_times,
+        motions.pairs[good],
+        motions.motion[good],
+        use_heading=settings.use_heading,
+    )
+    box = Box.from_spec(spec.initial, spec.bounds)
+    if not box.names:
+        raise InsufficientData("no parameter has a non-zero bound: nothing to estimate")
+    optimiser = Optimiser(cost, box, settings.solve)
+    solve_progress = (lambda done, total: progress("optimise", done, total)) if progress else None
+    solution = optimiser.run(solve_progress)
+    unc = assess(solution, box)
+    final = box.params(solution.x)
+    inlier_cost = PairCost(
+        odometry, motions.key_times, cost.pairs[solution.inliers], cost.laser_motion[solution.inliers]
+    )
+    warnings += _warnings(unc, solution, len(good))
+    result = Result(
+        robot=spec.robot_id,
+        model=spec.model,
+        parameters=final,
+        uncertainty={n: unc.std.get(n) for n in final},
+        initial=dict(spec.initial),
+        cost_initial=inlier_cost.position_cost(spec.initial),
+        cost_final=inlier_cost.position_cost(final),
+        pairs=int(solution.inliers.sum()),
+        rejected_pairs=int(len(motions.ok) - solution.inliers.sum()),
+        evaluations=solution.evaluations,
+        elapsed_s=time.perf_counter() - started,
+        observable=unc.observable,
+        warnings=warnings,
+        unobservable=unc.unobservable,
+        details=_details(cost, solution, unc, spec.initial, final, motions),
+    )
+    if not unc.observable:
+        hints = "; ".join(f"{n}: {MANOEUVRE_HINTS.get(n, 'more varied motion')}" for n in unc.unobservable)
+        raise InsufficientData(f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result)
+    return result
+
+
+def _warnings(unc: Uncertainty, solution: Solution, n_pairs: int) -> list[str]:
+    out = [f"{n} ended at the edge of its search box: widen [bounds]" for n in unc.at_edge]
+    trimmed = n_pairs - int(solution.inliers.sum())
+    if trimmed > 0.2 * n_pairs:
+        out.append(f"{trimmed} of {n_pairs} pairs were outliers: check slip, clock, or the scans")
+    if solution.sigma2 > 4.0:
+        out.append(f"residuals are {np.sqrt(solution.sigma2):.1f}x their noise estimate")
+    return out
+
+
+def _details(
+    cost: PairCost,
+    solution: Solution,
+    unc: Uncertainty,
+    initial: dict[str, float],
+    final: dict[str, float],
+    motions: LaserMotions,
+) -> dict:
+    """Arrays a report plots: trajectories, per-pair errors, the cost history."""
+    err_before = cost.pair_errors(initial)
+    err_after = cost.pair_errors(final)
+    return {
+        "key_times": motions.key_times,
+        "pairs": cost.pairs,
+        "laser_motion": cost.laser_motion,
+        "odometry": cost.odometry,
+        "errors_before": err_before,
+        "errors_after": err_after,
+        "inliers": solution.inliers,
+        "history": np.asarray(solution.history),
+        "singular_values": unc.singular_values,
+        "sigma_position": cost.sigma_position,
+        "sigma_heading": cost.sigma_heading,
+        "match_reasons": motions.reasons,
+    }

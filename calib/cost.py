@@ -1,0 +1,60 @@
+"""Residuals between odometry and laser displacements for one parameter vector.
+
+Per pair (i, j): the robot displacement from wheel odometry, and the laser's displacement
+T_L(i, j) conjugated by the extrinsics X: T_R = X * T_L * X^-1. Residual: the position
+difference (m) and, weighted, the heading difference (rad), each divided by its noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.odometry import Odometry
+from calib.se2 import conjugate, relative, wrap
+
+
+@dataclass
+class PairCost:
+    """The calibration cost over fixed pairs; laser motions are matched once, beforehand.
+
+    ``key_times``: laser-clock times (s) of the key instants; ``pairs`` (P, 2) indices into
+    them; ``laser_motion`` (P, 3) the laser's relative pose per pair.
+    """
+
+    odometry: Odometry
+    key_times: np.ndarray
+    pairs: np.ndarray
+    laser_motion: np.ndarray
+    sigma_position: float = 0.002
+    sigma_heading: float = 0.001
+    use_heading: bool = True
+
+    def displacements(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Odometry and laser robot-frame displacements (P, 3) under parameters p."""
+        poses = self.odometry.poses_at(self.key_times - p["time_offset"], p)
+        odo = relative(poses[self.pairs[:, 0]], poses[self.pairs[:, 1]])
+        x = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+        return odo, conjugate(x, self.laser_motion)
+
+    def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:
+        """Raw errors (P, 3): dx, dy in m, dtheta in rad (odometry minus laser)."""
+        odo, las = self.displacements(p)
+        err = odo - las
+        err[:, 2] = wrap(err[:, 2])
+        return err
+
+    def residuals(self, p: Mapping[str, float]) -> np.ndarray:
+        """Whitened residuals (P, 2 or 3)."""
+        err = self.pair_errors(p)
+        pos = err[:, :2] / self.sigma_position
+        if not self.use_heading:
+            return pos
+        return np.column_stack((pos, err[:, 2] / self.sigma_heading))
+
+    def position_cost(self, p: Mapping[str, float]) -> float:
+        """The reference's cost: sum of squared position errors (m^2)."""
+        err = self.pair_errors(p)
+        return float(np.sum(err[:, :2] ** 2))

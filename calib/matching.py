@@ -1,0 +1,104 @@
+"""Scan matching: scan -> deskewed 2D points, KISS-ICP pair registration, match quality."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from kiss_icp.mapping import VoxelHashMap
+from kiss_icp.registration import Registration
+from scipy.spatial import cKDTree
+
+from calib.se2 import from_matrix, to_matrix, transform_points
+
+
+@dataclass(frozen=True)
+class MatchSettings:
+    """KISS-ICP settings suited to 2D indoor scans with centimetre noise."""
+
+    # Coarse to fine: (voxel size, max correspondence distance, robust kernel) per stage.
+    # The fine stage keeps every point (small voxels, many per voxel): dropping points of
+    # full voxels biases the match by a millimetre; the coarse stages widen the basin.
+    stages: tuple[tuple[float, float, float], ...] = (
+        (0.3, 1.0, 0.3),
+        (0.1, 0.3, 0.1),
+        (0.02, 0.06, 0.02),
+    )
+    max_points_per_voxel: int = 50
+    max_iterations: int = 200
+    convergence: float = 1e-6
+    inlier_distance: float = 0.05
+    min_overlap: float = 0.5
+    max_rmse: float = 0.03
+    max_range: float = 30.0
+
+
+@dataclass(frozen=True)
+class Match:
+    """The laser's relative pose (x, y, theta) from the target scan to the source scan."""
+
+    pose: np.ndarray
+    overlap: float
+    rmse: float
+    ok: bool
+    reason: str = ""
+
+
+def scan_points(
+    ranges: np.ndarray, angles: np.ndarray, beam_poses: np.ndarray | None = None
+) -> np.ndarray:
+    """Points (N, 2) of the finite beams, deskewed by per-beam laser poses if given.
+
+    ``beam_poses`` (B, 3): the laser's pose at each beam's time relative to its pose at
+    the scan's reference time, so the points land in the reference-time laser frame.
+    """
+    valid = np.isfinite(ranges)
+    r = ranges[valid].astype(float)
+    a = angles[valid]
+    pts = np.stack((r * np.cos(a), r * np.sin(a)), axis=-1)
+    if beam_poses is not None:
+        pts = transform_points(beam_poses[valid], pts)
+    return pts
+
+
+def _as3d(points: np.ndarray) -> np.ndarray:
+    return np.column_stack((points, np.zeros(len(points))))
+
+
+class PairMatcher:
+    """Register a source scan to a target scan with KISS-ICP (point-to-point, robust)."""
+
+    def __init__(self, settings: MatchSettings | None = None) -> None:
+        self.settings = settings or MatchSettings()
+        s = self.settings
+        self._registration = Registration(s.max_iterations, s.convergence, max_num_threads=1)
+
+    def match(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
+        s = self.settings
+        if len(target) < 20 or len(source) < 20:
+            return Match(np.asarray(guess, float), 0.0, np.inf, False, "too few points")
+        target3, source3 = _as3d(target), _as3d(source)
+        m = to_matrix(guess)
+        for voxel, max_correspondence, kernel in s.stages:
+            voxel_map = VoxelHashMap(voxel, s.max_range, s.max_points_per_voxel)
+            voxel_map.add_points(target3)
+            m = self._registration.align_points_to_map(
+                source3, voxel_map, m, max_correspondence, kernel
+            )
+        pose = from_matrix(m)
+        overlap, rmse = self.quality(target, source, pose)
+        if overlap < s.min_overlap:
+            return Match(pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}")
+        if rmse > s.max_rmse:
+            return Match(pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}")
+        return Match(pose, overlap, rmse, True)
+
+    def quality(
+        self, target: np.ndarray, source: np.ndarray, pose: np.ndarray
+    ) -> tuple[float, float]:
+        """Fraction of source points within the inlier distance, and their RMS distance."""
+        d, _ = cKDTree(target).query(transform_points(pose, source))
+        inliers = d < self.settings.inlier_distance
+        overlap = float(inliers.mean())
+        rmse = float(np.sqrt(np.mean(d[inliers] ** 2))) if inliers.any() else np.inf
+        return overlap, rmse

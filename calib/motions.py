@@ -1,0 +1,102 @@
+"""The laser's own motion between paired key instants, from scans or from a pose stream.
+
+Computed once, before the optimisation: T_L(i, j) depends on no calibrated parameter
+(the deskew uses the initial guess, a second-order effect).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from calib.log import PoseStream, Scans
+from calib.matching import MatchSettings, PairMatcher, scan_points
+from calib.odometry import Odometry
+from calib.se2 import conjugate, inverse, relative
+
+
+@dataclass(frozen=True)
+class LaserMotions:
+    """Key instants (laser-clock s), pairs (P, 2) into them, laser motion (P, 3) per pair."""
+
+    key_times: np.ndarray
+    pairs: np.ndarray
+    motion: np.ndarray
+    ok: np.ndarray
+    reasons: list[str]
+
+
+def pose_stream_motions(
+    poses: PoseStream, keys: np.ndarray, key_times: np.ndarray, pairs: np.ndarray
+) -> LaserMotions:
+    """Relative laser poses straight from the stream (bad ones are trimmed by the solver)."""
+    p = poses.poses[keys]
+    motion = relative(p[pairs[:, 0]], p[pairs[:, 1]])
+    return LaserMotions(key_times, pairs, motion, np.ones(len(pairs), dtype=bool), [])
+
+
+def laser_of_robot(extrinsic: np.ndarray, robot_motion: np.ndarray) -> np.ndarray:
+    """T_L = X^-1 * T_R * X: a robot motion seen by a laser mounted at X."""
+    return conjugate(inverse(extrinsic), robot_motion)
+
+
+def deskewed_points(
+    scans: Scans,
+    k: int,
+    t_ref: float,
+    odometry: Odometry,
+    t0: int,
+    p: dict[str, float],
+    extrinsic: np.ndarray,
+    robot_ref: np.ndarray,
+    deskew: bool,
+) -> np.ndarray:
+    """Points of scan k in the laser frame at its reference time, corrected for motion."""
+    ranges = scans.ranges[k]
+    if not deskew or scans.time_increment <= 0.0:
+        return scan_points(ranges, scans.angles)
+    n = len(ranges)
+    start = (int(scans.stamps_ns[k]) - t0) * 1e-9 - p["time_offset"]
+    beam_times = start + scans.time_increment * np.arange(n)
+    robot = odometry.poses_at(beam_times, p)
+    beam_poses = laser_of_robot(extrinsic, relative(robot_ref, robot))
+    return scan_points(ranges, scans.angles, beam_poses)
+
+
+def scan_motions(
+    scans: Scans,
+    keys: np.ndarray,
+    key_times: np.ndarray,
+    pairs: np.ndarray,
+    odometry: Odometry,
+    t0: int,
+    p: dict[str, float],
+    settings: MatchSettings,
+    deskew: bool,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> LaserMotions:
+    """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p)."""
+    extrinsic = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+    robot = odometry.poses_at(key_times - p["time_offset"], p)
+    points = [
+        deskewed_points(scans, int(k), float(t), odometry, t0, p, extrinsic, robot[n], deskew)
+        for n, (k, t) in enumerate(zip(keys, key_times, strict=True))
+    ]
+    matcher = PairMatcher(settings)
+    motion = np.zeros((len(pairs), 3))
+    ok = np.zeros(len(pairs), dtype=bool)
+    reasons: list[str] = []
+    for n, (i, j) in enumerate(pairs):
+        guess = laser_of_robot(extrinsic, relative(robot[i], robot[j]))
+        m = matcher.match(points[i], points[j], guess)
+        motion[n], ok[n] = m.pose, m.ok
+        if not m.ok:
+            reasons.append(f"pair {i}-{j}: {m.reason}")
+        if progress:
+            progress("match", n + 1, len(pairs))
+    return LaserMotions(key_times, pairs, motion, ok, reasons)
+
+
+__all__ = ["LaserMotions", "laser_of_robot", "pose_stream_motions", "scan_motions"]

@@ -1,0 +1,172 @@
+"""The optimiser: box scaling, NLopt DIRECT, least-squares polish, noise estimate, trimming."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import nlopt
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import chi2
+
+from calib.cost import PairCost
+
+
+@dataclass(frozen=True)
+class Box:
+    """The search box: estimated parameters scaled to x in [-1, 1], the rest fixed."""
+
+    names: tuple[str, ...]
+    center: np.ndarray
+    half: np.ndarray
+    fixed: dict[str, float]
+
+    @classmethod
+    def from_spec(cls, initial: dict[str, float], bounds: dict[str, float]) -> Box:
+        names = tuple(n for n in initial if bounds.get(n, 0.0) > 0.0)
+        return cls(
+            names,
+            np.array([initial[n] for n in names]),
+            np.array([bounds[n] for n in names]),
+            dict(initial),
+        )
+
+    def params(self, x: np.ndarray) -> dict[str, float]:
+        p = dict(self.fixed)
+        p.update(zip(self.names, (self.center + self.half * np.asarray(x)).tolist(), strict=True))
+        return p
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    direct_evaluations: int = 3000
+    robust_scale: float = 3.0  # soft-L1 scale, in noise sigmas
+    trim_probability: float = 0.999  # pairs beyond this chi-square quantile are outliers
+    noise_rounds: int = 3
+
+
+@dataclass
+class Solution:
+    x: np.ndarray
+    inliers: np.ndarray
+    jacobian: np.ndarray
+    residuals: np.ndarray
+    evaluations: int
+    history: list[float] = field(default_factory=list)
+
+    @property
+    def dof(self) -> int:
+        return max(self.residuals.size - self.x.size, 1)
+
+    @property
+    def sigma2(self) -> float:
+        """Residual variance factor (1 where the noise model is right)."""
+        return float(np.sum(self.residuals**2) / self.dof)
+
+
+def _soft_l1(r: np.ndarray, scale: float) -> float:
+    z = (r / scale) ** 2
+    return float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)) * scale * scale)
+
+
+def _robust_sigma(values: np.ndarray, floor: float) -> float:
+    mad = np.median(np.abs(values - np.median(values)))
+    return max(1.4826 * float(mad), floor)
+
+
+class Optimiser:
+    """Minimise a PairCost over a Box: DIRECT inside the box, then a local polish."""
+
+    def __init__(self, cost: PairCost, box: Box, settings: SolveSettings | None = None) -> None:
+        self.cost = cost
+        self.box = box
+        self.settings = settings or SolveSettings()
+        self.evaluations = 0
+        self.history: list[float] = []
+        self._best = np.inf
+
+    def _residuals(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        self.evaluations += 1
+        r = self.cost.residuals(self.box.params(x))
+        return r if mask is None else r[mask]
+
+    def _record(self, value: float) -> None:
+        self._best = min(self._best, value)
+        self.history.append(self._best)
+
+    def direct(self, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+        """Global search in the scaled box with NLopt's locally biased DIRECT."""
+        n = len(self.box.names)
+        budget = self.settings.direct_evaluations
+        scale = self.settings.robust_scale
+
+        def objective(x: np.ndarray, grad: np.ndarray) -> float:
+            value = _soft_l1(self._residuals(x), scale)
+            self._record(value)
+            if progress and self.evaluations % 200 == 0:
+                progress(self.evaluations, budget)
+            return value
+
+        opt = nlopt.opt(nlopt.GN_DIRECT_L, n)
+        opt.set_lower_bounds(-np.ones(n))
+        opt.set_upper_bounds(np.ones(n))
+        opt.set_min_objective(objective)
+        opt.set_maxeval(budget)
+        x = opt.optimize(np.zeros(n))
+        return np.asarray(x)
+
+    def polish(self, x0: np.ndarray, mask: np.ndarray | None, loss: str) -> np.ndarray:
+        def fun(x: np.ndarray) -> np.ndarray:
+            r = self._residuals(x, mask).ravel()
+            self._record(float(np.sum(r**2)))
+            return r
+
+        res = least_squares(
+            fun,
+            np.clip(x0, -1.0, 1.0),
+            bounds=(-np.ones_like(x0), np.ones_like(x0)),
+            loss=loss,
+            f_scale=self.settings.robust_scale,
+            x_scale=1.0,
+            method="trf",
+        )
+        return res.x
+
+    def _estimate_noise(self, x: np.ndarray, mask: np.ndarray) -> None:
+        """Set the cost's noise sigmas from the robust spread of the inlier errors."""
+        err = self.cost.pair_errors(self.box.params(x))[mask]
+        self.cost.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
+        self.cost.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+
+    def _inliers(self, x: np.ndarray) -> np.ndarray:
+        r = self.cost.residuals(self.box.params(x))
+        limit = chi2.ppf(self.settings.trim_probability, r.shape[1])
+        return np.sum(r**2, axis=1) < limit
+
+    def run(self, progress: Callable[[int, int], None] | None = None) -> Solution:
+        n_pairs = len(self.cost.pairs)
+        x = self.direct(progress)
+        mask = np.ones(n_pairs, dtype=bool)
+        x = self.polish(x, None, "soft_l1")
+        for _ in range(self.settings.noise_rounds):
+            self._estimate_noise(x, mask)
+            mask = self._inliers(x)
+            x = self.polish(x, mask, "linear")
+        self._estimate_noise(x, mask)
+        mask = self._inliers(x)
+        x = self.polish(x, mask, "linear")
+        jac = self._jacobian(x, mask)
+        residuals = self.cost.residuals(self.box.params(x))[mask]
+        return Solution(x, mask, jac, residuals, self.evaluations, self.history)
+
+    def _jacobian(self, x: np.ndarray, mask: np.ndarray, step: float = 1e-6) -> np.ndarray:
+        """Central-difference Jacobian of the inlier residuals in scaled coordinates."""
+        cols = []
+        for k in range(len(x)):
+            dx = np.zeros_like(x)
+            dx[k] = step
+            plus = self.cost.residuals(self.box.params(x + dx))[mask].ravel()
+            minus = self.cost.residuals(self.box.params(x - dx))[mask].ravel()
+            cols.append((plus - minus) / (2 * step))
+        return np.column_stack(cols)
