@@ -101,7 +101,9 @@ def laser_motions(
         candidates = _seconds(log.poses.stamps_ns, t0)
     else:
         raise InsufficientData("the log has neither scans nor laser poses")
-    inside = (candidates - offset >= odometry.times[0]) & (candidates - offset <= odometry.times[-1])
+    inside = (candidates - offset >= odometry.times[0]) & (
+        candidates - offset <= odometry.times[-1]
+    )
     idx = np.flatnonzero(inside)
     if len(idx) < 2:
         raise InsufficientData("scans/poses and joint states do not overlap in time")
@@ -113,8 +115,16 @@ def laser_motions(
     pairs = make_pairs(len(keys), settings.pairing)
     if log.scans is not None:
         return scan_motions(
-            log.scans, keys, candidates[keys], pairs, odometry, t0, initial, settings.match,
-            settings.deskew, progress,
+            log.scans,
+            keys,
+            candidates[keys],
+            pairs,
+            odometry,
+            t0,
+            initial,
+            settings.match,
+            settings.deskew,
+            progress,
         )
     return pose_stream_motions(log.poses, keys, candidates[keys], pairs)
 
@@ -165,7 +175,10 @@ def calibrate(
     unc = assess(solution, box)
     final = box.params(solution.x)
     inlier_cost = PairCost(
-        odometry, motions.key_times, cost.pairs[solution.inliers], cost.laser_motion[solution.inliers]
+        odometry,
+        motions.key_times,
+        cost.pairs[solution.inliers],
+        cost.laser_motion[solution.inliers],
     )
     warnings += _warnings(unc, solution, len(good))
     result = Result(
@@ -186,8 +199,12 @@ def calibrate(
         details=_details(cost, solution, unc, spec.initial, final, motions),
     )
     if not unc.observable:
-        hints = "; ".join(f"{n}: {MANOEUVRE_HINTS.get(n, 'more varied motion')}" for n in unc.unobservable)
-        raise InsufficientData(f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result)
+        hints = "; ".join(
+            f"{n}: {MANOEUVRE_HINTS.get(n, 'more varied motion')}" for n in unc.unobservable
+        )
+        raise InsufficientData(
+            f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result
+        )
     return result
 
 

@@ -352,7 +352,7 @@ class LogWriter:
 
     def __init__(self, target: str | Path | IO[bytes], chunk_size: int = 1 << 20) -> None:
         self._own = not hasattr(target, "write")
-        self._file: IO[bytes] = open(target, "wb") if self._own else target  # type: ignore[arg-type]
+        self._file: IO[bytes] = open(target, "wb") if self._own else target  # type: ignore[arg-type]  # noqa: SIM115
         self._writer = Writer(self._file, chunk_size=chunk_size)
         self._schemas: dict[str, Any] = {}
 
@@ -367,9 +367,7 @@ class LogWriter:
             topic, self.schema(schema_name), message, log_time=stamp, publish_time=stamp
         )
 
-    def joint_state(
-        self, topic: str, stamp: int, names: list[str], positions: list[float]
-    ) -> None:
+    def joint_state(self, topic: str, stamp: int, names: list[str], positions: list[float]) -> None:
         self.write(
             topic, "sensor_msgs/msg/JointState", joint_state_message(stamp, names, positions), stamp
         )

@@ -44,6 +44,8 @@ def make_pairs(n_keys: int, strategy: str = "consecutive") -> np.ndarray:
     if strategy == "first":
         return np.column_stack((np.zeros_like(j), j))
     if strategy == "mixed":
-        spans = [np.column_stack((np.arange(0, n_keys - s), np.arange(s, n_keys))) for s in (1, 2, 4)]
+        spans = [
+            np.column_stack((np.arange(0, n_keys - s), np.arange(s, n_keys))) for s in (1, 2, 4)
+        ]
         return np.vstack([p for p in spans if len(p)])
     raise ValueError(f"unknown pairing strategy {strategy!r}; known: {list(STRATEGIES)}")

@@ -50,6 +50,8 @@ def assess(solution: Solution, box: Box) -> Uncertainty:
     cov = cov_x * np.outer(box.half, box.half)
     std_x = np.sqrt(np.diag(cov_x))
     std = {n: float(v) for n, v in zip(box.names, np.sqrt(np.diag(cov)), strict=True)}
-    unobservable = tuple(n for n, v in zip(box.names, std_x, strict=True) if v > OBSERVABLE_FRACTION)
+    unobservable = tuple(
+        n for n, v in zip(box.names, std_x, strict=True) if v > OBSERVABLE_FRACTION
+    )
     at_edge = tuple(n for n, v in zip(box.names, solution.x, strict=True) if abs(v) > EDGE)
     return Uncertainty(std, cov, s / s_max, unobservable, at_edge)
