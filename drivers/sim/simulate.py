@@ -1,0 +1,301 @@
+"""The virtual robot: a calibration drive simulated into a log in the contract, plus truth.
+
+``simulate(SimConfig(...))`` gives a SimLog; ``write(sim, directory, name)`` writes
+``NAME.mcap``, ``NAME.robot.toml`` (the initial guess and box, as a user would write it)
+and ``NAME.truth.json`` (true, initial, bounds, noise; SI and rad).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from calib.log import LogWriter
+from drivers.sim.manoeuvre import Spiral, commands
+from drivers.sim.robot import drive
+from drivers.sim.scanner import ScannerModel, scan
+from drivers.sim.world import circle_segments, make_world
+
+# The reference robots' initial guess and box (METHOD.md for the tricycle).
+REFERENCE = {
+    "tricycle": {
+        "joints": {"wheel": "front_wheel", "steering": "steering"},
+        "initial": {
+            "wheel_diameter": 0.1522,
+            "wheelbase": 0.5891,
+            "steering_offset": math.radians(-56.72),
+            "laser_x": 0.194,
+            "laser_y": 0.0,
+            "laser_yaw": 0.0,
+            "time_offset": 0.0,
+        },
+        "bounds": {
+            "wheel_diameter": 0.01,
+            "wheelbase": 0.025,
+            "steering_offset": math.radians(2.5),
+            "laser_x": 0.02,
+            "laser_y": 0.02,
+            "laser_yaw": math.radians(2.5),
+            "time_offset": 0.05,
+        },
+    },
+    "differential": {
+        "joints": {"left": "left_wheel", "right": "right_wheel"},
+        "initial": {
+            "wheel_radius_left": 0.075,
+            "wheel_radius_right": 0.075,
+            "wheel_separation": 0.4,
+            "laser_x": 0.15,
+            "laser_y": 0.0,
+            "laser_yaw": 0.0,
+            "time_offset": 0.0,
+        },
+        "bounds": {
+            "wheel_radius_left": 0.005,
+            "wheel_radius_right": 0.005,
+            "wheel_separation": 0.03,
+            "laser_x": 0.03,
+            "laser_y": 0.03,
+            "laser_yaw": math.radians(3.0),
+            "time_offset": 0.05,
+        },
+    },
+}
+ANGLES = ("steering_offset", "laser_yaw")
+START_NS = 1_765_000_000_000_000_000
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    model: str = "tricycle"
+    seed: int = 0
+    spiral: Spiral = field(default_factory=Spiral)
+    scanner: ScannerModel = field(default_factory=ScannerModel)
+    people: int = 0
+    time_offset: float = 0.0  # scan stamp minus true time of the first beam (s)
+    estimate_time_offset: bool = False
+    joint_rate_hz: float = 25.0
+    sim_rate_hz: float = 400.0
+    ticks_per_rev: int = 163840
+    steering_sigma_deg: float = 0.05
+    steering_resolution_deg: float = 0.01
+    truth_fraction: tuple[float, float] = (0.3, 0.8)  # |true - initial| / half-width
+
+
+@dataclass
+class SimLog:
+    config: SimConfig
+    true: dict[str, float]
+    initial: dict[str, float]
+    bounds: dict[str, float]
+    joint_names: list[str]
+    joint_stamps: np.ndarray  # ns
+    joint_positions: np.ndarray  # measured, as logged
+    scan_stamps: np.ndarray  # ns (header stamps, with the time offset)
+    scan_ranges: np.ndarray
+    scan_poses: np.ndarray  # true robot pose at each scan's first beam
+    joint_poses: np.ndarray  # true robot pose at each joint sample
+    segments: np.ndarray
+
+
+def draw_truth(config: SimConfig, rng: np.random.Generator) -> dict[str, float]:
+    """True parameters inside the box but away from its centre."""
+    ref = REFERENCE[config.model]
+    true = {}
+    for name, centre in ref["initial"].items():
+        lo, hi = config.truth_fraction
+        delta = ref["bounds"][name] * rng.uniform(lo, hi) * rng.choice((-1.0, 1.0))
+        true[name] = centre + delta
+    true["time_offset"] = config.time_offset
+    return true
+
+
+def _people(rng: np.random.Generator, segments: np.ndarray, count: int):
+    """Walking people: each a 0.2 m circle pacing a line across the room at ~1 m/s."""
+    lo, hi = segments[:, :2].min(axis=0), segments[:, :2].max(axis=0)
+    walks = [
+        (rng.uniform(lo + 0.5, hi - 0.5), rng.uniform(lo + 0.5, hi - 0.5), rng.uniform(0.7, 1.2))
+        for _ in range(count)
+    ]
+
+    def at(t: float) -> np.ndarray:
+        parts = []
+        for a, b, v in walks:
+            length = max(float(np.hypot(*(b - a))), 0.1)
+            phase = (t * v / length) % 2.0
+            s = phase if phase <= 1.0 else 2.0 - phase
+            c = a + s * (b - a)
+            parts.append(circle_segments(c[0], c[1], 0.2, 8))
+        return np.vstack(parts) if parts else np.zeros((0, 4))
+
+    return at
+
+
+def simulate(config: SimConfig) -> SimLog:
+    """Simulate the calibration manoeuvre with the config's true robot and sensors."""
+    rng = np.random.default_rng(config.seed)
+    ref = REFERENCE[config.model]
+    true = draw_truth(config, rng)
+    dt = 1.0 / config.sim_rate_hz
+    times, speed, curvature = commands(config.spiral, dt)
+    poses, joints = drive(config.model, true, dt, speed, curvature)
+    # Start somewhere in a world made around the path.
+    segments = make_world(poses[:, :2], rng)
+    people = _people(rng, segments, config.people)
+    extrinsic = np.array([true["laser_x"], true["laser_y"], true["laser_yaw"]])
+
+    def robot_at(t: np.ndarray) -> np.ndarray:
+        return np.column_stack([np.interp(t, times, poses[:, k]) for k in range(3)])
+
+    def laser_at(t: np.ndarray) -> np.ndarray:
+        r = robot_at(t)
+        c, s = np.cos(r[:, 2]), np.sin(r[:, 2])
+        return np.column_stack(
+            (
+                r[:, 0] + c * extrinsic[0] - s * extrinsic[1],
+                r[:, 1] + s * extrinsic[0] + c * extrinsic[1],
+                r[:, 2] + extrinsic[2],
+            )
+        )
+
+    # Joints at the joint rate, as the sensors report them.
+    jt = np.arange(0.0, times[-1], 1.0 / config.joint_rate_hz)
+    true_joints = np.column_stack([np.interp(jt, times, joints[:, k]) for k in range(2)])
+    measured = true_joints.copy()
+    tick = 2 * np.pi / config.ticks_per_rev
+    if config.model == "tricycle":
+        measured[:, 0] = np.floor(true_joints[:, 0] / tick) * tick
+        steer = (true_joints[:, 1] - true["steering_offset"]) / true.get("steering_scale", 1.0)
+        steer += rng.normal(0.0, math.radians(config.steering_sigma_deg), len(jt))
+        res = math.radians(config.steering_resolution_deg)
+        measured[:, 1] = np.round(steer / res) * res if res > 0 else steer
+    else:
+        measured = np.floor(true_joints / tick) * tick
+
+    # Scans: the first beam at t, every 1/rate; the stamp carries the time offset.
+    sc = config.scanner
+    st = np.arange(0.05, times[-1] - 1.0 / sc.rate_hz, 1.0 / sc.rate_hz)
+    ranges = np.empty((len(st), sc.beams), dtype=np.float32)
+    for k, t in enumerate(st):
+        world = segments if not config.people else np.vstack((segments, people(t)))
+        ranges[k] = scan(sc, t, laser_at, world, rng)
+
+    bounds = dict(ref["bounds"])
+    if not config.estimate_time_offset:
+        bounds["time_offset"] = 0.0
+    start = START_NS + config.seed * 1_000_000_000
+    return SimLog(
+        config=config,
+        true=true,
+        initial=dict(ref["initial"]),
+        bounds=bounds,
+        joint_names=[ref["joints"][r] for r in ref["joints"]],
+        joint_stamps=start + np.round(jt * 1e9).astype(np.int64),
+        joint_positions=measured,
+        scan_stamps=start + np.round((st + config.time_offset) * 1e9).astype(np.int64),
+        scan_ranges=ranges,
+        scan_poses=robot_at(st),
+        joint_poses=robot_at(jt),
+        segments=segments,
+    )
+
+
+def write_log(sim: SimLog, path: str | Path) -> None:
+    """The log in the contract: /joint_states and /scan, ordered by time."""
+    sc = sim.config.scanner
+    with LogWriter(path) as log:
+        events = [(int(s), 0, k) for k, s in enumerate(sim.joint_stamps)]
+        events += [(int(s), 1, k) for k, s in enumerate(sim.scan_stamps)]
+        for stamp, kind, k in sorted(events):
+            if kind == 0:
+                log.joint_state(
+                    "/joint_states", stamp, sim.joint_names, list(sim.joint_positions[k])
+                )
+            else:
+                log.laser_scan(
+                    "/scan",
+                    stamp,
+                    sim.scan_ranges[k],
+                    angle_min=sc.angle_min,
+                    angle_increment=sc.angle_increment,
+                    time_increment=sc.time_increment,
+                    scan_time=1.0 / sc.rate_hz,
+                    range_min=sc.range_min,
+                    range_max=sc.range_max,
+                )
+
+
+def robot_toml(sim: SimLog, robot_id: str) -> str:
+    """A robot file with the reference initial guess and box for the simulated robot."""
+    ref = REFERENCE[sim.config.model]
+
+    def entries(values: dict[str, float]) -> list[str]:
+        out = []
+        for name, value in values.items():
+            if name == "time_offset" and not sim.config.estimate_time_offset:
+                continue
+            if name in ANGLES:
+                out.append(f"{name}_deg = {math.degrees(value)!r}")
+            else:
+                out.append(f"{name} = {value!r}")
+        return out
+
+    lines = [
+        "[robot]",
+        f'id = "{robot_id}"',
+        f'model = "{sim.config.model}"',
+        "[joints]",
+        *(f'{role} = "{name}"' for role, name in ref["joints"].items()),
+        "[initial]",
+        *entries(sim.initial),
+        "[bounds]",
+        *entries(sim.bounds),
+        "[topics]",
+        'scan = "/scan"',
+        'joints = "/joint_states"',
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def write(sim: SimLog, directory: str | Path, name: str) -> dict[str, Path]:
+    """Write NAME.mcap, NAME.robot.toml and NAME.truth.json (+ .truth_traj.npz)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "log": directory / f"{name}.mcap",
+        "robot": directory / f"{name}.robot.toml",
+        "truth": directory / f"{name}.truth.json",
+        "trajectory": directory / f"{name}.truth_traj.npz",
+    }
+    write_log(sim, paths["log"])
+    paths["robot"].write_text(robot_toml(sim, name), encoding="utf-8")
+    cfg = sim.config
+    truth = {
+        "model": cfg.model,
+        "true": sim.true,
+        "initial": sim.initial,
+        "bounds": sim.bounds,
+        "noise": {
+            **{k: v for k, v in asdict(cfg.scanner).items() if k.startswith(("range", "outlier"))},
+            "dynamic_obstacles": cfg.people,
+            "encoder_ticks_per_rev": cfg.ticks_per_rev,
+            "steering_sigma_deg": cfg.steering_sigma_deg,
+        },
+        "seed": cfg.seed,
+        "duration_s": float((sim.joint_stamps[-1] - sim.joint_stamps[0]) * 1e-9),
+        "manoeuvre": asdict(cfg.spiral),
+    }
+    paths["truth"].write_text(json.dumps(truth, indent=1), encoding="utf-8")
+    np.savez_compressed(
+        paths["trajectory"],
+        scan_stamp_ns=sim.scan_stamps,
+        scan_pose=sim.scan_poses,
+        joint_stamp_ns=sim.joint_stamps,
+        joint_pose=sim.joint_poses,
+        world_segments=sim.segments,
+    )
+    return paths
