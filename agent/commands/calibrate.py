@@ -1,0 +1,86 @@
+"""`selfcal calibrate LOG --robot ROBOT.toml --output RESULT.json [--report DIR]`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from agent.progress import TerminalProgress
+from calib.calibrate import InsufficientData, Result, Settings, calibrate
+from calib.log import LogError, read_log
+from calib.pairs import STRATEGIES
+from calib.report import summary, write_plots
+from calib.robotfile import RobotFileError, RobotSpec, load_robot
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT = 0, 2, 3
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("calibrate", help="calibrate odometry and laser pose from an MCAP log")
+    p.add_argument("log", type=Path, help="MCAP log in the selfcal log contract")
+    p.add_argument("--robot", type=Path, required=True, help="robot file (TOML)")
+    p.add_argument("--output", type=Path, required=True, help="result JSON to write")
+    p.add_argument("--report", type=Path, help="directory for PNG plots")
+    p.add_argument("--pairing", choices=STRATEGIES, help="pairing strategy (default: consecutive)")
+    p.add_argument("--segment-length", type=float, help="metres between key instants")
+    p.add_argument("--quiet", action="store_true", help="no summary, no progress")
+    p.set_defaults(func=run)
+
+
+def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
+    """Defaults, then the robot file's [calibration] table, then command-line options."""
+    settings = Settings()
+    table = dict(spec.sections.get("calibration", {}))
+    if args.pairing:
+        table["pairing"] = args.pairing
+    if args.segment_length:
+        table["segment_length"] = args.segment_length
+    allowed = ("segment_length", "segment_angle", "pairing", "use_heading", "deskew")
+    for key in table:
+        if key not in allowed:
+            raise RobotFileError(f"[calibration] unknown key {key!r}; known: {list(allowed)}")
+    if "pairing" in table and table["pairing"] not in STRATEGIES:
+        raise RobotFileError(f"[calibration] pairing must be one of {list(STRATEGIES)}")
+    return replace(settings, **table)
+
+
+def write_result(result: Result, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        spec = load_robot(args.robot)
+        settings = settings_for(args, spec)
+        log = read_log(
+            args.log,
+            joint_names=spec.joint_names(),
+            joints_topic=spec.topics.joints,
+            scan_topic=spec.topics.scan,
+            pose_topic=spec.topics.laser_pose,
+        )
+    except (RobotFileError, LogError) as exc:
+        print(f"selfcal: bad input: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    progress = None if args.quiet else TerminalProgress()
+    try:
+        result = calibrate(log, spec, settings, progress)
+        code = EXIT_OK
+    except InsufficientData as exc:
+        print(f"selfcal: data not sufficient to calibrate: {exc}", file=sys.stderr)
+        if exc.result is None:
+            return EXIT_INSUFFICIENT
+        result, code = exc.result, EXIT_INSUFFICIENT
+    finally:
+        if progress:
+            progress.close()
+    write_result(result, args.output)
+    if args.report:
+        write_plots(result, args.report)
+    if not args.quiet:
+        print(summary(result))
+    return code

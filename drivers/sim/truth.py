@@ -1,0 +1,50 @@
+"""Compare a calibration with the simulator's ground truth."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+# The accuracy selfcal promises on the simulated manoeuvre (issue 2), SI and rad.
+TOLERANCE = {
+    "wheel_diameter": 0.0002,
+    "wheel_radius_left": 0.0001,
+    "wheel_radius_right": 0.0001,
+    "wheelbase": 0.002,
+    "wheel_separation": 0.002,
+    "steering_offset": math.radians(0.05),
+    "laser_x": 0.003,
+    "laser_y": 0.003,
+    "laser_yaw": math.radians(0.1),
+    "time_offset": 0.010,
+}
+
+
+def load_truth(path: str | Path) -> dict[str, float]:
+    return json.loads(Path(path).read_text(encoding="utf-8"))["true"]
+
+
+def errors(estimate: dict[str, float], truth: dict[str, float], estimated: list[str]) -> dict:
+    """Estimate minus truth for each estimated parameter."""
+    return {n: estimate[n] - truth[n] for n in estimated if n in truth}
+
+
+def within_tolerance(errs: dict[str, float]) -> dict[str, bool]:
+    return {n: abs(e) <= TOLERANCE.get(n, math.inf) for n, e in errs.items()}
+
+
+def table(errs: dict[str, float]) -> str:
+    """Errors in human units beside the tolerance."""
+    rows = [f"{'parameter':20s} {'error':>12s} {'tolerance':>12s}"]
+    for name, e in errs.items():
+        if name in ("steering_offset", "laser_yaw"):
+            f, unit = math.degrees(1.0), "deg"
+        elif name == "time_offset":
+            f, unit = 1e3, "ms"
+        else:
+            f, unit = 1e3, "mm"
+        tol = TOLERANCE.get(name, math.inf) * f
+        mark = "ok" if abs(e) * f <= tol else "OUT"
+        rows.append(f"{name:20s} {e * f:+9.4f} {unit:3s} {tol:8.3f} {unit:3s} {mark}")
+    return "\n".join(rows)
