@@ -347,6 +347,46 @@ def joint_state_message(stamp: int, names: list[str], positions: list[float]) ->
     }
 
 
+def laser_scan_message(
+    stamp: int,
+    ranges: np.ndarray,
+    *,
+    angle_min: float,
+    angle_increment: float,
+    time_increment: float,
+    scan_time: float,
+    range_min: float,
+    range_max: float,
+    frame_id: str = "laser",
+    intensities: np.ndarray | None = None,
+) -> dict:
+    """A ``sensor_msgs/msg/LaserScan`` dict stamped ``stamp`` ns (no return = inf)."""
+    n = len(ranges)
+    return {
+        "header": {"stamp": ros_time(stamp), "frame_id": frame_id},
+        "angle_min": angle_min,
+        "angle_max": angle_min + angle_increment * (n - 1),
+        "angle_increment": angle_increment,
+        "time_increment": time_increment,
+        "scan_time": scan_time,
+        "range_min": range_min,
+        "range_max": range_max,
+        "ranges": np.asarray(ranges, dtype=np.float32).tolist(),
+        "intensities": [] if intensities is None else list(map(float, intensities)),
+    }
+
+
+def pose_stamped_message(stamp: int, x: float, y: float, yaw: float, frame_id: str = "map") -> dict:
+    """A ``geometry_msgs/msg/PoseStamped`` dict of a planar pose (m, rad)."""
+    return {
+        "header": {"stamp": ros_time(stamp), "frame_id": frame_id},
+        "pose": {
+            "position": {"x": float(x), "y": float(y), "z": 0.0},
+            "orientation": quaternion_z(float(yaw)),
+        },
+    }
+
+
 class LogWriter:
     """Write contract messages to an MCAP file (zstd chunks); use as a context manager."""
 
@@ -387,40 +427,25 @@ class LogWriter:
         frame_id: str = "laser",
         intensities: np.ndarray | None = None,
     ) -> None:
-        n = len(ranges)
-        self.write(
-            topic,
-            "sensor_msgs/msg/LaserScan",
-            {
-                "header": {"stamp": ros_time(stamp), "frame_id": frame_id},
-                "angle_min": angle_min,
-                "angle_max": angle_min + angle_increment * (n - 1),
-                "angle_increment": angle_increment,
-                "time_increment": time_increment,
-                "scan_time": scan_time,
-                "range_min": range_min,
-                "range_max": range_max,
-                "ranges": np.asarray(ranges, dtype=np.float32).tolist(),
-                "intensities": [] if intensities is None else list(map(float, intensities)),
-            },
+        message = laser_scan_message(
             stamp,
+            ranges,
+            angle_min=angle_min,
+            angle_increment=angle_increment,
+            time_increment=time_increment,
+            scan_time=scan_time,
+            range_min=range_min,
+            range_max=range_max,
+            frame_id=frame_id,
+            intensities=intensities,
         )
+        self.write(topic, "sensor_msgs/msg/LaserScan", message, stamp)
 
     def pose_stamped(
         self, topic: str, stamp: int, x: float, y: float, yaw: float, frame_id: str = "map"
     ) -> None:
-        self.write(
-            topic,
-            "geometry_msgs/msg/PoseStamped",
-            {
-                "header": {"stamp": ros_time(stamp), "frame_id": frame_id},
-                "pose": {
-                    "position": {"x": float(x), "y": float(y), "z": 0.0},
-                    "orientation": quaternion_z(float(yaw)),
-                },
-            },
-            stamp,
-        )
+        message = pose_stamped_message(stamp, x, y, yaw, frame_id)
+        self.write(topic, "geometry_msgs/msg/PoseStamped", message, stamp)
 
     def flush(self) -> None:
         """Close the open chunk so a crash loses at most what came after."""
