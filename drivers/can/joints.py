@@ -1,0 +1,71 @@
+"""CAN frames in, log-contract messages out: raw frames and ``/joint_states`` samples."""
+
+from __future__ import annotations
+
+import can
+from cantools.database import Database
+
+from calib.log import joint_state_message
+from drivers.can.config import CanConfig
+from drivers.can.decoder import FrameDecoder
+from drivers.can.frames import SCHEMA as FRAME_SCHEMA
+from drivers.can.frames import frame_message
+from drivers.can.pairing import Pairing
+from drivers.source import LogMessage
+
+JOINT_SCHEMA = "sensor_msgs/msg/JointState"
+
+
+class JointStream:
+    """Decode, unwrap and pair frames into JointState messages (names: wheel, steering)."""
+
+    def __init__(
+        self,
+        config: CanConfig,
+        db: Database,
+        names: tuple[str, str],
+        joints_topic: str = "/joint_states",
+        frame_id: str = "",
+    ) -> None:
+        self.config = config
+        self.names = [names[0], names[1]]
+        self.joints_topic = joints_topic
+        self.frame_id = frame_id
+        self.decoder = FrameDecoder(config, db)
+        self.pairing = Pairing(config.policy, config.max_skew, config.max_age)
+
+    def feed(self, msg: can.Message) -> list[LogMessage]:
+        """The log messages one frame gives: its raw frame, and a joint sample if one is due."""
+        out: list[LogMessage] = []
+        topic = self.config.frames_topic
+        if topic is not None:
+            stamp = round(float(msg.timestamp) * 1e9)
+            out.append(
+                LogMessage(topic, FRAME_SCHEMA, frame_message(msg, stamp, self.frame_id), stamp)
+            )
+        for reading in self.decoder.decode(msg):
+            sample = self.pairing.offer(reading.role, reading.value, reading.stamp_ns)
+            if sample is not None:
+                stamp, wheel, steering = sample
+                out.append(
+                    LogMessage(
+                        self.joints_topic,
+                        JOINT_SCHEMA,
+                        joint_state_message(stamp, self.names, [wheel, steering]),
+                        stamp,
+                    )
+                )
+        return out
+
+    def reset(self) -> None:
+        """Start afresh after a gap in the frames (a reconnect)."""
+        self.decoder.reset()
+        self.pairing.reset()
+
+    def stats(self) -> dict[str, int]:
+        s = dict(self.decoder.counts)
+        s.update(self.pairing.counts)
+        s["wraps"] = self.decoder.wraps
+        s["bus_off_now"] = int(self.decoder.bus_off)
+        s.update({f"{role}_stale": int(v) for role, v in self.pairing.stale.items()})
+        return s

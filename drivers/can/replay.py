@@ -1,0 +1,101 @@
+"""Recorded CAN frames: read python-can logs (candump ``.log``, ``.asc``, ``.blf``, ...) or
+the raw frames of an MCAP log, decode them to joint samples, or put them back on a bus."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import can
+import numpy as np
+from cantools.database import Database
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from calib.log import JointSamples
+from drivers.can.config import CanConfig, load_dbc
+from drivers.can.fake import Sender
+from drivers.can.frames import message_from_frame
+from drivers.can.joints import JointStream
+
+
+class ReplayError(ValueError):
+    """A CAN log that cannot be read; the message names the file."""
+
+
+def _mcap_frames(path: Path, topic: str) -> Iterator[can.Message]:
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, _, frame in reader.iter_decoded_messages(topics=[topic]):
+            yield message_from_frame(frame)
+
+
+def read_frames(path: str | Path, frames_topic: str = "/can/frames") -> Iterator[can.Message]:
+    """The frames of a CAN log, in file order (MCAP: the ``frames_topic`` messages)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ReplayError(f"{path}: no such CAN log")
+    try:
+        if path.suffix == ".mcap":
+            yield from _mcap_frames(path, frames_topic)
+            return
+        with can.LogReader(path) as reader:
+            yield from reader
+    except ReplayError:
+        raise
+    except (ValueError, OSError, EOFError, can.CanError) as exc:
+        raise ReplayError(f"{path}: not a readable CAN log: {exc}") from exc
+
+
+def decode_frames(
+    frames: Iterable[can.Message],
+    config: CanConfig,
+    names: tuple[str, str],
+    db: Database | None = None,
+) -> tuple[JointSamples, dict[str, int]]:
+    """Run frames through the driver's decoding; the joint samples and the counters."""
+    stream = JointStream(config, db or load_dbc(config), names, frame_id="")
+    stamps: list[int] = []
+    positions: list[list[float]] = []
+    for msg in frames:
+        for out in stream.feed(msg):
+            if out.topic == stream.joints_topic:
+                stamps.append(out.stamp_ns)
+                positions.append(out.message["position"])
+    samples = JointSamples(
+        np.asarray(stamps, dtype=np.int64),
+        tuple(names),
+        np.asarray(positions, dtype=np.float64).reshape(-1, 2),
+    )
+    return samples, stream.stats()
+
+
+def replay(
+    bus: Sender,
+    frames: Iterable[can.Message],
+    *,
+    speed: float = 1.0,
+    stop: threading.Event | None = None,
+) -> int:
+    """Send recorded frames at their recorded pace (``speed`` x real time; inf: at once)."""
+    if not speed > 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    stop = stop or threading.Event()
+    t0_wall: float | None = None
+    t0 = 0.0
+    sent = 0
+    for msg in frames:
+        if t0_wall is None:
+            t0_wall, t0 = time.monotonic(), msg.timestamp
+        elif not math.isinf(speed):
+            delay = t0_wall + (msg.timestamp - t0) / speed - time.monotonic()
+            if delay > 0 and stop.wait(delay):
+                break
+        if stop.is_set():
+            break
+        bus.send(msg)
+        sent += 1
+    return sent
