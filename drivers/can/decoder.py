@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,6 +23,7 @@ log = logging.getLogger(__name__)
 
 CAN_ERR_BUSOFF = 0x40  # SocketCAN error class bit, in the error frame's identifier
 CAN_ERR_RESTARTED = 0x100
+LOG_INTERVAL = 10.0  # s: bus-off is logged at most this often (always counted)
 COUNTERS = (
     "frames",
     "readings",
@@ -57,6 +59,7 @@ class FrameDecoder:
         self.unknown_ids: set[int] = set()
         self._logged: set[tuple[str, int]] = set()
         self._bus_off = False
+        self._bus_off_logged = -math.inf
         self._status_bad = False
         self._targets: dict[tuple[int, bool], _Target] = {}
         w, s = config.wheel, config.steering
@@ -88,7 +91,9 @@ class FrameDecoder:
         cls = msg.arbitration_id
         if cls & CAN_ERR_BUSOFF:
             self.counts["bus_off"] += 1
-            if not self._bus_off:
+            now = time.monotonic()
+            if not self._bus_off and now - self._bus_off_logged > LOG_INTERVAL:
+                self._bus_off_logged = now
                 log.error("CAN bus-off reported (error frame class 0x%X)", cls)
             self._bus_off = True
         elif cls & CAN_ERR_RESTARTED:

@@ -1,0 +1,163 @@
+"""The driver as a Source on python-can's virtual bus: the fake robot in, joint states out."""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+
+import can
+import numpy as np
+import pytest
+
+from drivers.can.config import CanConfig, load_dbc
+from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
+from drivers.can.source import CanJointSource
+from drivers.source import LogMessage
+
+SAMPLE = "/work/shared/data/sample_tricycle.mcap"
+NAMES = ("front_wheel", "steering")
+TICK = 2 * math.pi / 163840
+STEER_Q = math.radians(0.01) / 2 + 1e-12
+PART = slice(1000, 1300)  # 12 s of driving and steering
+
+
+def _virtual_config() -> CanConfig:
+    return CanConfig().with_bus(interface="virtual", channel=f"selfcal-{uuid.uuid4().hex}")
+
+
+def _collect(src: CanJointSource, topic: str, n: int, timeout: float = 10.0) -> list[LogMessage]:
+    got: list[LogMessage] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and sum(m.topic == topic for m in got) < n:
+        got += src.read(0.2)
+    return got
+
+
+def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not src.stats()["connected"]:
+        assert time.monotonic() < deadline, "the source did not open its bus"
+        time.sleep(0.01)
+
+
+@pytest.fixture(scope="module")
+def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    stamps, wheel, steering = joint_arrays(SAMPLE)
+    return stamps[PART], wheel[PART], steering[PART]
+
+
+def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> None:
+    config = _virtual_config()
+    src = CanJointSource(config, NAMES)
+    src.start()
+    try:
+        _wait_connected(src)
+        stamps, wheel, steering = sample
+        with can.Bus(
+            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
+        ) as robot:
+            enc = JointFrameEncoder(
+                config, load_dbc(config), counter_start=2**31 - 600_000 - round(wheel[0] / TICK)
+            )
+            assert publish(robot, enc, stamps, wheel, steering, speed=math.inf) == len(stamps)
+            got = _collect(src, "/joint_states", len(stamps))
+        stats = src.stats()
+    finally:
+        src.stop()
+    joints = [m for m in got if m.topic == "/joint_states"]
+    frames = [m for m in got if m.topic == "/can/frames"]
+    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    assert stats["wraps"] == 1 and stats["samples"] == len(stamps) and stats["unpaired"] == 0
+    assert [m.message["name"] for m in joints[:1]] == [list(NAMES)]
+    pos = np.array([m.message["position"] for m in joints])
+    got_stamps = np.array([m.stamp_ns for m in joints])
+    assert np.abs(got_stamps - stamps).max() < 1000
+    assert np.abs((pos[:, 0] - pos[0, 0]) - (wheel - wheel[0])).max() < TICK
+    assert np.abs(pos[:, 1] - steering).max() <= STEER_Q
+    raw = frames[0].message
+    assert (raw["id"], raw["dlc"], raw["is_extended"], len(raw["data"])) == (0x181, 8, False, 8)
+
+
+def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -> None:
+    config = _virtual_config()
+    src = CanJointSource(config, NAMES)
+    src.start()
+    try:
+        _wait_connected(src)
+        stamps, wheel, steering = sample
+        enc = JointFrameEncoder(config, load_dbc(config))
+        rng = np.random.default_rng(4)
+        with can.Bus(
+            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
+        ) as robot:
+            for k in range(60):
+                t = stamps[k] * 1e-9
+                for msg in enc.frames(wheel[k], steering[k], t):
+                    robot.send(msg)
+                junk = [
+                    can.Message(
+                        timestamp=t,
+                        arbitration_id=int(rng.integers(0x200, 0x7FF)),
+                        is_extended_id=False,
+                        data=rng.bytes(8),
+                    ),
+                    can.Message(
+                        timestamp=t,
+                        arbitration_id=0x181,
+                        is_extended_id=False,
+                        data=rng.bytes(int(rng.integers(0, 8))),
+                    ),
+                    can.Message(
+                        timestamp=t, arbitration_id=0x40, is_error_frame=True, data=bytes(8)
+                    ),
+                ]
+                robot.send(junk[k % 3])
+            got = _collect(src, "/can/frames", 180)
+        stats = src.stats()
+    finally:
+        src.stop()
+    assert sum(m.topic == "/joint_states" for m in got) == 60
+    assert (stats["unknown_id"], stats["wrong_dlc"], stats["error_frames"]) == (20, 20, 20)
+    assert stats["bus_off"] == 20 and stats["frames"] == 180
+    assert stats["internal_errors"] == 0 and stats["bus_lost"] == 0
+
+
+def test_a_bus_that_cannot_open_is_retried_and_stop_is_prompt() -> None:
+    # This machine's kernel has no SocketCAN: python-can raises a bare OSError.
+    src = CanJointSource(CanConfig().with_bus(interface="socketcan", channel="can9"), NAMES)
+    cpu = time.process_time()
+    src.start()
+    time.sleep(0.8)
+    t0 = time.monotonic()
+    src.stop()
+    assert time.monotonic() - t0 < 1.0
+    stats = src.stats()
+    assert stats["connected"] == 0 and 2 <= stats["open_failures"] <= 6
+    assert "can9" in src.last_error
+    assert time.process_time() - cpu < 0.5  # back-off, not a spin
+    assert src.read(0.01) == []
+
+
+def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
+    config = _virtual_config()
+    src = CanJointSource(config, NAMES)
+    src.start()
+    try:
+        _wait_connected(src)
+        stamps, wheel, steering = sample
+        enc = JointFrameEncoder(config, load_dbc(config))
+        with can.Bus(
+            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
+        ) as robot:
+            for k in range(20):
+                frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
+                for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
+                    robot.send(msg)
+            got = _collect(src, "/can/frames", 25)
+        stats = src.stats()
+    finally:
+        src.stop()
+    assert sum(m.topic == "/joint_states" for m in got) == 5  # no sample invented
+    assert stats["steering_stale"] == 1 and stats["stale_episodes"] == 1
+    assert stats["unpaired"] == 14
