@@ -46,7 +46,7 @@ def read_frames(path: str | Path, frames_topic: str = "/can/frames") -> Iterator
             yield from reader
     except ReplayError:
         raise
-    except (ValueError, OSError, EOFError, can.CanError) as exc:
+    except Exception as exc:  # noqa: BLE001 - each format's reader fails in its own way
         raise ReplayError(f"{path}: not a readable CAN log: {exc}") from exc
 
 
