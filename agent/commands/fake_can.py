@@ -105,7 +105,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"fake-can: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM, signal.SIGINT)}
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {
+            s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGTERM, signal.SIGINT)
+        }
     errors: list[str] = []
 
     def guarded(target: Any, *a: Any) -> None:
