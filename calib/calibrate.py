@@ -30,6 +30,7 @@ class Settings:
     pairing: str = "consecutive"
     use_heading: bool = True
     deskew: bool = True
+    refine_matches: bool = True  # deskew + match again with the first solution
     min_pairs: int = 10
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)
@@ -83,50 +84,80 @@ def _seconds(stamps_ns: np.ndarray, t0: int) -> np.ndarray:
     return (stamps_ns - t0).astype(np.float64) * 1e-9
 
 
+def _candidates(log: LogData, t0: int) -> np.ndarray:
+    """Laser-clock times (s) of every scan's middle beam, or of every laser pose."""
+    if log.scans is not None:
+        n_beams = log.scans.ranges.shape[1]
+        mid = 0.5 * (n_beams - 1) * log.scans.time_increment
+        return _seconds(log.scans.stamps_ns, t0) + mid
+    if log.poses is not None:
+        return _seconds(log.poses.stamps_ns, t0)
+    raise InsufficientData("the log has neither scans nor laser poses")
+
+
+def select_keys(
+    log: LogData, odometry: Odometry, t0: int, p: dict[str, float], settings: Settings
+) -> tuple[np.ndarray, np.ndarray]:
+    """Key instants (indices of scans or poses) and their laser-clock times."""
+    candidates = _candidates(log, t0)
+    t_joint = candidates - p["time_offset"]
+    inside = (t_joint >= odometry.times[0]) & (t_joint <= odometry.times[-1])
+    idx = np.flatnonzero(inside)
+    if len(idx) < 2:
+        raise InsufficientData("scans/poses and joint states do not overlap in time")
+    dist, rot = odometry.travel(p)
+    travel = np.interp(t_joint[idx], odometry.times, dist)
+    rotation = np.interp(t_joint[idx], odometry.times, rot)
+    keys = idx[key_instants(travel, rotation, settings.segment_length, settings.segment_angle)]
+    return keys, candidates[keys]
+
+
 def laser_motions(
     log: LogData,
     odometry: Odometry,
     t0: int,
-    initial: dict[str, float],
+    keys: np.ndarray,
+    key_times: np.ndarray,
+    p: dict[str, float],
     settings: Settings,
     progress: Progress | None = None,
 ) -> LaserMotions:
-    """Key instants on the laser's clock and the laser's motion for each pair."""
-    offset = initial["time_offset"]
-    if log.scans is not None:
-        scans = log.scans
-        n_beams = scans.ranges.shape[1]
-        candidates = _seconds(scans.stamps_ns, t0) + 0.5 * (n_beams - 1) * scans.time_increment
-    elif log.poses is not None:
-        candidates = _seconds(log.poses.stamps_ns, t0)
-    else:
-        raise InsufficientData("the log has neither scans nor laser poses")
-    inside = (candidates - offset >= odometry.times[0]) & (
-        candidates - offset <= odometry.times[-1]
-    )
-    idx = np.flatnonzero(inside)
-    if len(idx) < 2:
-        raise InsufficientData("scans/poses and joint states do not overlap in time")
-    dist, rot = odometry.travel(initial)
-    t_joint = candidates[idx] - offset
-    travel = np.interp(t_joint, odometry.times, dist)
-    rotation = np.interp(t_joint, odometry.times, rot)
-    keys = idx[key_instants(travel, rotation, settings.segment_length, settings.segment_angle)]
+    """The laser's motion for each pair of key instants (scans deskewed with p)."""
     pairs = make_pairs(len(keys), settings.pairing)
     if log.scans is not None:
         return scan_motions(
             log.scans,
             keys,
-            candidates[keys],
+            key_times,
             pairs,
             odometry,
             t0,
-            initial,
+            p,
             settings.match,
             settings.deskew,
             progress,
         )
-    return pose_stream_motions(log.poses, keys, candidates[keys], pairs)
+    return pose_stream_motions(log.poses, keys, key_times, pairs)
+
+
+def _solve(
+    motions: LaserMotions, odometry: Odometry, box: Box, settings: Settings, progress
+) -> tuple[PairCost, Solution]:
+    good = motions.ok
+    if int(good.sum()) < settings.min_pairs:
+        raise InsufficientData(
+            f"only {int(good.sum())} usable pairs (need {settings.min_pairs}); "
+            f"{len(good) - int(good.sum())} scan matches were rejected: drive longer"
+        )
+    cost = PairCost(
+        odometry,
+        motions.key_times,
+        motions.pairs[good],
+        motions.motion[good],
+        use_heading=settings.use_heading,
+    )
+    solve_progress = (lambda done, total: progress("optimise", done, total)) if progress else None
+    return cost, Optimiser(cost, box, settings.solve).run(solve_progress)
 
 
 def calibrate(
@@ -152,26 +183,20 @@ def calibrate(
             "drive the calibration manoeuvre (a spiral inwards, then outwards the other way)"
         )
 
-    motions = laser_motions(log, odometry, t0, spec.initial, settings, progress)
-    good = motions.ok
-    if int(good.sum()) < settings.min_pairs:
-        raise InsufficientData(
-            f"only {int(good.sum())} usable pairs (need {settings.min_pairs}); "
-            f"{len(good) - int(good.sum())} scan matches were rejected: drive longer"
-        )
-    cost = PairCost(
-        odometry,
-        motions.key_times,
-        motions.pairs[good],
-        motions.motion[good],
-        use_heading=settings.use_heading,
-    )
     box = Box.from_spec(spec.initial, spec.bounds)
     if not box.names:
         raise InsufficientData("no parameter has a non-zero bound: nothing to estimate")
-    optimiser = Optimiser(cost, box, settings.solve)
-    solve_progress = (lambda done, total: progress("optimise", done, total)) if progress else None
-    solution = optimiser.run(solve_progress)
+    keys, key_times = select_keys(log, odometry, t0, spec.initial, settings)
+    motions = laser_motions(log, odometry, t0, keys, key_times, spec.initial, settings, progress)
+    cost, solution = _solve(motions, odometry, box, settings, progress)
+    evaluations = solution.evaluations
+    if settings.refine_matches and log.scans is not None and settings.deskew:
+        # Deskew and match again with the solved parameters, then solve again.
+        solved = box.params(solution.x)
+        motions = laser_motions(log, odometry, t0, keys, key_times, solved, settings, progress)
+        cost, solution = _solve(motions, odometry, box, settings, progress)
+        evaluations += solution.evaluations
+    good = motions.ok
     unc = assess(solution, box)
     final = box.params(solution.x)
     inlier_cost = PairCost(
@@ -191,7 +216,7 @@ def calibrate(
         cost_final=inlier_cost.position_cost(final),
         pairs=int(solution.inliers.sum()),
         rejected_pairs=int(len(motions.ok) - solution.inliers.sum()),
-        evaluations=solution.evaluations,
+        evaluations=evaluations,
         elapsed_s=time.perf_counter() - started,
         observable=unc.observable,
         warnings=warnings,

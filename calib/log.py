@@ -16,7 +16,9 @@ from typing import IO, Any
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
@@ -173,26 +175,38 @@ def _iter_decoded(path: Path, topics: list[str], warnings: list[str]) -> Iterato
                 first_error = exc
             f.seek(0)
             salvaged = 0
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
             try:
-                for schema, channel, message in NonSeekingReader(f).iter_messages(topics=topics):
-                    decoder = decoders.get(channel.id)
-                    if decoder is None:
-                        decoder = factory.decoder_for(channel.message_encoding, schema)
+                for record in StreamReader(f).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Message):
+                        channel = channels.get(record.channel_id)
+                        if channel is None or channel.topic not in topics:
+                            continue
+                        decoder = decoders.get(channel.id)
                         if decoder is None:
-                            raise LogError(f"{path}: topic {channel.topic}: cannot decode")
-                        decoders[channel.id] = decoder
-                    msg = decoder(message.data)
-                    salvaged += 1
-                    yield channel.topic, msg
+                            decoder = factory.decoder_for(
+                                channel.message_encoding, schemas.get(channel.schema_id)
+                            )
+                            if decoder is None:
+                                raise LogError(f"{path}: topic {channel.topic}: cannot decode")
+                            decoders[channel.id] = decoder
+                        msg = decoder(record.data)
+                        salvaged += 1
+                        yield channel.topic, msg
             except LogError:
                 raise
             except Exception as exc:  # noqa: BLE001 - any damage ends the salvage
                 if not salvaged:
                     raise LogError(f"{path}: not a readable MCAP file ({first_error})") from exc
-                warnings.append(
-                    f"{path.name}: log is truncated or damaged ({first_error}); "
-                    f"salvaged {salvaged} messages"
-                )
+            warnings.append(
+                f"{path.name}: log is truncated or damaged ({first_error}); "
+                f"salvaged {salvaged} messages"
+            )
     except FileNotFoundError as exc:
         raise LogError(f"{path}: no such file") from exc
 

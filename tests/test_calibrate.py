@@ -1,0 +1,97 @@
+"""End-to-end accuracy against ground truth (simulated) and the published real calibration."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from calib.calibrate import InsufficientData, calibrate
+from calib.log import read_log
+from calib.robotfile import load_robot
+from drivers.sim.manoeuvre import Spiral
+from drivers.sim.truth import TOLERANCE, errors, load_truth
+
+
+def run(log_path, robot_path):
+    spec = load_robot(robot_path)
+    log = read_log(
+        log_path,
+        joint_names=spec.joint_names(),
+        joints_topic=spec.topics.joints,
+        scan_topic=spec.topics.scan,
+        pose_topic=spec.topics.laser_pose,
+    )
+    return spec, calibrate(log, spec)
+
+
+def assert_within_tolerance(spec, result, truth):
+    errs = errors(result.parameters, truth, list(spec.estimated))
+    assert set(errs) == set(spec.estimated)
+    bad = {n: e for n, e in errs.items() if abs(e) > TOLERANCE[n]}
+    assert not bad, f"outside tolerance: {bad}"
+
+
+@pytest.mark.parametrize("name", ["sample_tricycle", "sample_differential"])
+def test_shared_simulated_samples(shared_data, name):
+    spec, result = run(shared_data / f"{name}.mcap", shared_data / f"{name}.robot.toml")
+    assert_within_tolerance(spec, result, load_truth(shared_data / f"{name}.truth.json"))
+    assert result.observable and result.cost_final < 0.1 * result.cost_initial
+    assert result.elapsed_s < 15
+
+
+def test_real_censi_log_matches_published_calibration(shared_data):
+    spec, result = run(
+        shared_data / "censi_lstraight.mcap", shared_data / "censi_lstraight.robot.toml"
+    )
+    pub = json.loads((shared_data / "censi_lstraight.published.json").read_text())
+    for (name, value), sd in zip(
+        pub["published"].items(), pub["published_std_from_covariance"], strict=True
+    ):
+        floor = math.radians(0.1) if name == "laser_yaw" else 1e-4
+        allowed = max(3 * sd, floor)
+        assert abs(result.parameters[name] - value) <= allowed, name
+    assert result.rejected_pairs > 0  # the log's bad intervals were found and dropped
+
+
+SIM_CASES = [
+    dict(model="tricycle", seed=11, people=0),
+    dict(model="tricycle", seed=12, people=2),
+    dict(model="differential", seed=21, people=0),
+    dict(model="differential", seed=22, people=2),
+    dict(model="tricycle", seed=13, people=1, time_offset=0.03, estimate_time_offset=True),
+]
+
+
+@pytest.mark.parametrize("case", SIM_CASES, ids=lambda c: "-".join(f"{v}" for v in c.values()))
+def test_simulated_manoeuvre_accuracy(sim_logs, case):
+    paths = sim_logs(**case)
+    spec, result = run(paths["log"], paths["robot"])
+    truth = load_truth(paths["truth"])
+    assert_within_tolerance(spec, result, truth)
+    assert not result.warnings
+    # The reported uncertainty is in the right range: errors within 5 sigma.
+    for name in spec.estimated:
+        assert abs(result.parameters[name] - truth[name]) < 5 * result.uncertainty[name], name
+
+
+def test_straight_line_only_is_unobservable(sim_logs):
+    paths = sim_logs(model="differential", seed=31, spiral=Spiral(straight=True, turns=0.3))
+    spec = load_robot(paths["robot"])
+    log = read_log(paths["log"], joint_names=spec.joint_names())
+    with pytest.raises(InsufficientData, match="unobservable") as info:
+        calibrate(log, spec)
+    assert "wheel_separation" in info.value.result.unobservable
+    assert "turn" in str(info.value)
+
+
+def test_no_motion_is_insufficient(shared_data, tmp_path):
+    from calib.log import JointSamples, LogData
+
+    spec = load_robot(shared_data / "sample_tricycle.robot.toml")
+    stamps = np.arange(0, 200) * 40_000_000
+    still = LogData(JointSamples(stamps, spec.joint_names(), np.zeros((200, 2))))
+    with pytest.raises(InsufficientData, match="barely moved"):
+        calibrate(still, spec)

@@ -1,0 +1,126 @@
+"""Key instants, pairing strategies, and the optimiser on a cost with a known minimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib.cost import PairCost
+from calib.models import get_model
+from calib.odometry import Odometry
+from calib.pairs import key_instants, make_pairs
+from calib.se2 import conjugate, inverse, relative
+from calib.solve import Box, Optimiser, SolveSettings
+from calib.uncertainty import assess
+
+
+def test_key_instants_every_segment_length():
+    travel = np.linspace(0, 10, 1001)
+    keys = key_instants(travel, np.zeros_like(travel), 0.5, 1.0)
+    np.testing.assert_allclose(np.diff(travel[keys]), 0.5, atol=0.011)
+    assert keys[0] == 0 and len(keys) == 21
+
+
+def test_key_instants_also_by_rotation():
+    rotation = np.linspace(0, 5, 501)  # turning in place
+    keys = key_instants(np.zeros_like(rotation), rotation, 0.5, 0.5)
+    assert len(keys) == 11
+
+
+@pytest.mark.parametrize(
+    ("strategy", "expected"),
+    [
+        ("consecutive", [[0, 1], [1, 2], [2, 3]]),
+        ("first", [[0, 1], [0, 2], [0, 3]]),
+        ("mixed", [[0, 1], [1, 2], [2, 3], [0, 2], [1, 3]]),
+    ],
+)
+def test_pairing_strategies(strategy, expected):
+    assert make_pairs(4, strategy).tolist() == expected
+
+
+def test_unknown_pairing_is_an_error():
+    with pytest.raises(ValueError, match="unknown pairing"):
+        make_pairs(4, "random")
+
+
+TRUE = {
+    "wheel_radius_left": 0.0748,
+    "wheel_radius_right": 0.0753,
+    "wheel_separation": 0.3915,
+    "laser_x": 0.1432,
+    "laser_y": 0.0085,
+    "laser_yaw": -0.0122,
+    "time_offset": 0.0,
+}
+INITIAL = {
+    **TRUE,
+    "wheel_radius_left": 0.075,
+    "wheel_radius_right": 0.075,
+    "wheel_separation": 0.4,
+    "laser_x": 0.15,
+    "laser_y": 0.0,
+    "laser_yaw": 0.0,
+}
+BOUNDS = {
+    "wheel_radius_left": 0.005,
+    "wheel_radius_right": 0.005,
+    "wheel_separation": 0.03,
+    "laser_x": 0.03,
+    "laser_y": 0.03,
+    "laser_yaw": 0.05,
+    "time_offset": 0.0,
+}
+
+
+def synthetic_cost(noise: float, outliers: int = 0) -> PairCost:
+    """Noise-free-ish laser motions made from the true odometry of a wiggly drive."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 120, 0.04)
+    left = np.cumsum(np.full(t.size, 0.12) + 0.08 * np.sin(t / 5))
+    right = np.cumsum(np.full(t.size, 0.12) - 0.08 * np.sin(t / 5 + 1))
+    odo = Odometry(get_model("differential"), t, np.column_stack((left, right)))
+    key_times = np.arange(0.5, 119, 2.0)
+    robot = odo.poses_at(key_times, TRUE)
+    x = np.array([TRUE["laser_x"], TRUE["laser_y"], TRUE["laser_yaw"]])
+    pairs = make_pairs(len(key_times))
+    motion = conjugate(inverse(x), relative(robot[pairs[:, 0]], robot[pairs[:, 1]]))
+    motion = motion + rng.normal(0, noise, motion.shape) * [1, 1, 0.3]
+    motion[:outliers, :2] += 0.05
+    return PairCost(odo, key_times, pairs, motion)
+
+
+def test_optimiser_finds_the_known_minimum_without_noise():
+    cost = synthetic_cost(noise=0.0)
+    box = Box.from_spec(INITIAL, BOUNDS)
+    solution = Optimiser(cost, box, SolveSettings(direct_evaluations=1500)).run()
+    got = box.params(solution.x)
+    for name in box.names:
+        assert got[name] == pytest.approx(TRUE[name], abs=2e-6), name
+    assert solution.evaluations > 1500
+
+
+def test_optimiser_rejects_outliers_and_reports_honest_uncertainty():
+    cost = synthetic_cost(noise=0.001, outliers=3)
+    box = Box.from_spec(INITIAL, BOUNDS)
+    solution = Optimiser(cost, box).run()
+    assert not solution.inliers[:3].any()
+    unc = assess(solution, box)
+    got = box.params(solution.x)
+    for name in box.names:
+        assert abs(got[name] - TRUE[name]) < 4 * unc.std[name], name
+    assert unc.observable and not unc.at_edge
+
+
+def test_box_maps_the_unit_cube_onto_the_bounds():
+    box = Box.from_spec(INITIAL, BOUNDS)
+    assert "time_offset" not in box.names
+    hi = box.params(np.ones(len(box.names)))
+    assert hi["wheel_separation"] == pytest.approx(0.43)
+    assert hi["time_offset"] == 0.0
+
+
+def test_cost_is_zero_at_truth_and_position_cost_positive_elsewhere():
+    cost = synthetic_cost(noise=0.0)
+    assert cost.position_cost(TRUE) < 1e-20
+    assert cost.position_cost(INITIAL) > 1e-4

@@ -1,0 +1,111 @@
+"""Robot file parsing: units, defaults, and a clear error naming each bad key."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+from calib.robotfile import RobotFileError, load_robot, parse_robot
+
+GOOD = """
+[robot]
+id = "jarvis-01"
+model = "tricycle"
+[joints]
+wheel = "front_wheel"
+steering = "steering"
+[initial]
+wheel_diameter = 0.1522
+wheelbase = 0.5891
+steering_offset_deg = -56.72
+laser_x = 0.194
+laser_y = 0.0
+laser_yaw_deg = 0.0
+[bounds]
+wheel_diameter = 0.01
+wheelbase = 0.025
+steering_offset_deg = 2.5
+laser_x = 0.02
+laser_y = 0.02
+laser_yaw_deg = 2.5
+[topics]
+scan = "/scan"
+joints = "/joint_states"
+"""
+
+
+def write(tmp_path, text):
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    return path
+
+
+def test_good_file_in_si_and_radians(tmp_path):
+    spec = load_robot(write(tmp_path, GOOD))
+    assert spec.robot_id == "jarvis-01" and spec.model == "tricycle"
+    assert spec.initial["steering_offset"] == pytest.approx(math.radians(-56.72))
+    assert spec.bounds["laser_yaw"] == pytest.approx(math.radians(2.5))
+    assert spec.initial["steering_scale"] == 1.0 and spec.bounds["steering_scale"] == 0.0
+    assert spec.initial["time_offset"] == 0.0
+    assert "time_offset" not in spec.estimated and "wheelbase" in spec.estimated
+    assert spec.joint_names() == ("front_wheel", "steering")
+
+
+def test_optional_parameters_estimated_when_initial_and_bounds_given(tmp_path):
+    text = GOOD.replace("[bounds]", "time_offset = 0.0\nsteering_scale = 1.0\n[bounds]")
+    text = text.replace("laser_yaw_deg = 2.5", "laser_yaw_deg = 2.5\ntime_offset = 0.05")
+    spec = load_robot(write(tmp_path, text))
+    assert "time_offset" in spec.estimated and "steering_scale" not in spec.estimated
+
+
+def test_sample_robot_files_parse(shared_data):
+    for path in shared_data.glob("*.robot.toml"):
+        spec = load_robot(path)
+        assert spec.estimated
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("wheel_diameter = 0.1522", "wheel_diameter = -0.15", "wheel_diameter must be positive"),
+        ("wheel_diameter = 0.1522", "wheel_diamter = 0.15", "unknown key 'wheel_diamter'"),
+        ('model = "tricycle"', 'model = "hovercraft"', "unknown model 'hovercraft'"),
+        ('wheel = "front_wheel"', 'left = "front_wheel"', "unknown key 'left'"),
+        ("laser_x = 0.194\n", 'laser_x = "far"\n', "laser_x must be a number"),
+        ("laser_x = 0.02\n", "laser_x = -0.02\n", "laser_x must be >= 0"),
+        ("wheelbase = 0.025", "wheelbase = 0.6", "wheelbase: the box"),
+        ("wheelbase = 0.5891", "wheelbase_deg = 0.5891", "wheelbase is not an angle"),
+        ("[topics]", "[topic]", "unknown section [topic]"),
+        ('scan = "/scan"', 'scan = "scan"', "scan must be a topic name"),
+        ('id = "jarvis-01"', "id = 3", "id must be a non-empty string"),
+        ("laser_y = 0.0\n", "", "missing 'laser_y'"),
+    ],
+)
+def test_bad_values_name_the_key(tmp_path, old, new, message):
+    text = GOOD.replace(old, new, 1)
+    assert text != GOOD
+    with pytest.raises(RobotFileError, match=re.escape(message)):
+        load_robot(write(tmp_path, text))
+
+
+def test_bound_without_initial_is_an_error():
+    import tomllib
+
+    doc = tomllib.loads(GOOD)
+    doc["bounds"]["time_offset"] = 0.05
+    with pytest.raises(RobotFileError, match="time_offset is bounded but has no value"):
+        parse_robot(doc)
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    with pytest.raises(RobotFileError, match="not valid TOML"):
+        load_robot(write(tmp_path, "[robot\nid="))
+    with pytest.raises(RobotFileError, match="no such robot file"):
+        load_robot(tmp_path / "nope.toml")
+
+
+def test_driver_sections_are_kept_for_their_owners(tmp_path):
+    spec = load_robot(write(tmp_path, GOOD + '[nav350]\nhost = "127.0.0.1"\n'))
+    assert spec.sections["nav350"] == {"host": "127.0.0.1"}

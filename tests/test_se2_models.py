@@ -1,0 +1,114 @@
+"""Planar transforms, the conjugation identity, odometry integration and every model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from calib.models import MODELS, get_model
+from calib.odometry import Odometry, integrate
+from calib.se2 import compose, conjugate, from_matrix, inverse, relative, to_matrix, wrap
+
+rng = np.random.default_rng(7)
+
+
+def random_poses(n: int) -> np.ndarray:
+    return np.column_stack((rng.normal(0, 2, (n, 2)), rng.uniform(-np.pi, np.pi, n)))
+
+
+def test_compose_inverse_round_trip():
+    a, b = random_poses(50), random_poses(50)
+    back = compose(inverse(a), compose(a, b))
+    np.testing.assert_allclose(back[:, :2], b[:, :2], atol=1e-12)
+    np.testing.assert_allclose(wrap(back[:, 2] - b[:, 2]), 0, atol=1e-12)
+
+
+def test_matrix_round_trip_matches_compose():
+    a, b = random_poses(1)[0], random_poses(1)[0]
+    m = to_matrix(a) @ to_matrix(b)
+    np.testing.assert_allclose(
+        from_matrix(m), compose(a, b) * [1, 1, 0] + [0, 0, wrap(a[2] + b[2])]
+    )
+
+
+def test_conjugation_identity_laser_and_robot_motions_agree():
+    """T_R(i,j) = X T_L(i,j) X^-1 when laser poses are robot poses times X."""
+    x = np.array([0.19, -0.01, math.radians(3)])
+    robot = random_poses(20)
+    laser = compose(robot, np.broadcast_to(x, robot.shape))
+    t_laser = relative(laser[:-1], laser[1:])
+    t_robot = relative(robot[:-1], robot[1:])
+    got = conjugate(x, t_laser)
+    np.testing.assert_allclose(got[:, :2], t_robot[:, :2], atol=1e-12)
+    np.testing.assert_allclose(wrap(got[:, 2] - t_robot[:, 2]), 0, atol=1e-12)
+
+
+def test_integrate_a_circle_closes():
+    n = 1000
+    dth = np.full(n, 2 * np.pi / n)
+    r = 2.0
+    chord = 2 * r * np.sin(dth / 2)
+    poses = integrate(chord * np.cos(dth / 2), chord * np.sin(dth / 2), dth)
+    np.testing.assert_allclose(poses[-1, :2], [0, 0], atol=1e-9)
+    assert abs(np.max(poses[:, 1]) - 2 * r) < 1e-3
+
+
+TRICYCLE = {
+    "wheel_diameter": 0.15,
+    "wheelbase": 0.6,
+    "steering_offset": -1.0,
+    "steering_scale": 1.0,
+}
+DIFFERENTIAL = {"wheel_radius_left": 0.07, "wheel_radius_right": 0.08, "wheel_separation": 0.4}
+
+
+def test_tricycle_straight_and_turning():
+    m = get_model("tricycle")
+    q0 = np.array([[0.0, 1.0], [0.0, 1.0 + math.radians(30)]])  # measured = real - offset
+    q1 = q0 + [[2.0, 0.0], [2.0, 0.0]]
+    dx, dy, dth = m.increments(q0, q1, TRICYCLE)
+    assert dx[0] == pytest.approx(0.15)  # straight: D/2 * dphi
+    assert dy[0] == pytest.approx(0.0) and dth[0] == pytest.approx(0.0)
+    a = math.radians(30)
+    assert dth[1] == pytest.approx(math.sin(a) / 0.6 * 0.15)
+    assert math.hypot(dx[1], dy[1]) == pytest.approx(math.cos(a) * 0.15)
+
+
+def test_tricycle_steering_scale():
+    m = get_model("tricycle")
+    p = dict(TRICYCLE, steering_scale=2.0, steering_offset=0.0)
+    dx, dy, dth = m.increments(np.array([[0.0, 0.1]]), np.array([[1.0, 0.1]]), p)
+    assert dth[0] == pytest.approx(math.sin(0.2) / 0.6 * 0.075)
+
+
+def test_differential_rotation_in_place_and_straight():
+    m = get_model("differential")
+    q0 = np.zeros((2, 2))
+    q1 = np.array([[-1.0 / 0.07, 1.0 / 0.08], [1.0 / 0.07, 1.0 / 0.08]])
+    dx, dy, dth = m.increments(q0, q1, DIFFERENTIAL)
+    assert dx[0] == pytest.approx(0.0, abs=1e-12) and dth[0] == pytest.approx(2.0 / 0.4)
+    assert dx[1] == pytest.approx(1.0) and dth[1] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_model_partial_steps_compose_to_the_full_step(name):
+    """poses_at at a joint sample equals the integrated pose there; halves compose."""
+    m = get_model(name)
+    p = TRICYCLE if name == "tricycle" else DIFFERENTIAL
+    t = np.arange(0, 10, 0.04)
+    q = np.column_stack((np.cumsum(np.full(t.size, 0.2)), 0.3 * np.sin(t)))
+    if name == "differential":
+        q = np.column_stack((np.cumsum(np.full(t.size, 0.2)), np.cumsum(0.2 + 0.05 * np.sin(t))))
+    odo = Odometry(m, t, q)
+    samples = odo.sample_poses(p)
+    np.testing.assert_allclose(odo.poses_at(t[5:50], p), samples[5:50], atol=1e-12)
+    mid = odo.poses_at(t[:-1] + 0.02, p)
+    assert np.all(np.hypot(*(mid[:, :2] - samples[:-1, :2]).T) > 0)
+    assert len(m.joint_roles) == q.shape[1]
+
+
+def test_unknown_model_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown model 'omni'"):
+        get_model("omni")
