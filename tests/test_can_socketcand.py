@@ -39,6 +39,12 @@ def _collect(src: CanJointSource, topic: str, n: int, timeout: float = 10.0) -> 
     return got
 
 
+def _joints(got: list[LogMessage], into: list[LogMessage]) -> int:
+    new = [m for m in got if m.topic == "/joint_states"]
+    into += new
+    return len(new)
+
+
 def _until(cond, timeout: float = 5.0) -> None:  # noqa: ANN001
     deadline = time.monotonic() + timeout
     while not cond():
@@ -128,18 +134,20 @@ def test_garbage_and_a_dead_server_reconnect_without_spinning(sample: tuple) -> 
     srv = SocketcandServer().start()
     port = srv.port
     config = _config(port)
-    enc = JointFrameEncoder(config, load_dbc(config))
+    wrap_at = round((wheel[19] + wheel[20]) / 2 / TICK)  # the counter wraps while we are away
+    enc = JointFrameEncoder(config, load_dbc(config), counter_start=2**31 - wrap_at)
     src = CanJointSource(config, NAMES)
+    joints: list[LogMessage] = []
     src.start()
     try:
         assert srv.wait_for_client(5.0)
         publish(srv, enc, stamps[:10], wheel[:10], steering[:10], speed=math.inf)
-        assert sum(m.topic == "/joint_states" for m in _collect(src, "/joint_states", 10)) == 10
+        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
         srv.send_text("< frame XYZ not-a-time 00 >")  # python-can's client raises on this
         _until(lambda: src.stats()["opens"] == 2 and src.stats()["connected"])
         assert srv.wait_for_client(5.0)
         publish(srv, enc, stamps[10:20], wheel[10:20], steering[10:20], speed=math.inf)
-        assert sum(m.topic == "/joint_states" for m in _collect(src, "/joint_states", 10)) == 10
+        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
 
         srv.stop()  # the server dies: the client sees a closed socket
         _until(lambda: src.stats()["bus_lost"] == 2)
@@ -151,11 +159,13 @@ def test_garbage_and_a_dead_server_reconnect_without_spinning(sample: tuple) -> 
         srv = SocketcandServer(port=port).start()  # it comes back on the same port
         assert srv.wait_for_client(8.0)
         publish(srv, enc, stamps[20:30], wheel[20:30], steering[20:30], speed=math.inf)
-        assert sum(m.topic == "/joint_states" for m in _collect(src, "/joint_states", 10)) == 10
+        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
         assert src.stats()["internal_errors"] == 0
     finally:
         src.stop()
         srv.stop()
+    pos = np.array([m.message["position"] for m in joints])
+    assert np.abs((pos[:, 0] - pos[0, 0]) - (wheel[:30] - wheel[0])).max() < TICK  # continuous
 
 
 def test_fake_can_command_in_its_own_process(sample: tuple) -> None:

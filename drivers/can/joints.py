@@ -58,8 +58,9 @@ class JointStream:
         return out
 
     def reset(self) -> None:
-        """Start afresh after a gap in the frames (a reconnect)."""
-        self.decoder.reset()
+        """After a gap in the frames (a reconnect): pair afresh. The wheel counter keeps
+        unwrapping from its last reading, so the rotation stays continuous over a gap in
+        which the counter moved less than half its range (any gap for int32 counters)."""
         self.pairing.reset()
 
     def stats(self) -> dict[str, int]:

@@ -3,7 +3,7 @@
 The thread opens the bus (retrying with back-off while it cannot), receives frames and
 feeds them to a JointStream. A bus that fails (CanError or OSError from ``recv``), or
 one that returns nothing while burning CPU (a closed connection), is closed and reopened;
-the counter unwrapping and pairing restart after such a gap.
+pairing restarts after such a gap, the wheel counter keeps unwrapping.
 """
 
 from __future__ import annotations
