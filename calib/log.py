@@ -9,6 +9,7 @@ Data times are the messages' header stamps (int64 nanoseconds).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -169,7 +170,7 @@ def _iter_decoded(path: Path, topics: list[str], warnings: list[str]) -> Iterato
                     count += 1
                     yield channel.topic, msg
                 return
-            except (McapError, EOFError, ValueError, OSError) as exc:
+            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
                 if count:
                     raise LogError(f"{path}: unreadable after {count} messages: {exc}") from exc
                 first_error = exc

@@ -83,7 +83,9 @@ def test_truncated_log_is_salvaged_up_to_the_damage(tmp_path):
     assert any("truncated" in w for w in data.warnings)
 
 
-@pytest.mark.parametrize("content", [b"", b"not an mcap file at all", b"\x89MCAP0\r\n" + b"\0" * 9])
+@pytest.mark.parametrize(
+    "content", [b"", b"garbage", b"not an mcap file at all", b"\x89MCAP0\r\n" + b"\0" * 9]
+)
 def test_garbage_is_a_clear_error(tmp_path, content):
     path = tmp_path / "bad.mcap"
     path.write_bytes(content)

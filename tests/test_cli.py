@@ -1,0 +1,127 @@
+"""`selfcal calibrate` end to end: result file, summary, plots and exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from agent.cli import main
+
+
+def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys):
+    out = tmp_path / "result.json"
+    code = main(
+        [
+            "calibrate",
+            str(shared_data / "sample_tricycle.mcap"),
+            "--robot",
+            str(shared_data / "sample_tricycle.robot.toml"),
+            "--output",
+            str(out),
+            "--report",
+            str(tmp_path / "report"),
+        ]
+    )
+    assert code == 0
+    result = json.loads(out.read_text())
+    expected = {"wheel_diameter", "wheelbase", "steering_offset", "steering_scale"}
+    expected |= {"laser_x", "laser_y", "laser_yaw", "time_offset"}
+    assert set(result["parameters"]) == expected
+    assert set(result["uncertainty"]) == expected and result["uncertainty"]["time_offset"] is None
+    assert result["cost"]["final"] < result["cost"]["initial"]
+    assert result["observable"] is True and result["pairs"] > 50
+    assert result["elapsed_s"] > 0 and result["evaluations"] > 1000
+    assert abs(result["parameters"]["steering_offset"] - (-0.98279)) < 1e-3  # radians in file
+    for png in ("trajectories.png", "residuals.png", "cost.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 10_000
+    text = capsys.readouterr().out
+    assert "deg" in text and "mm" in text and "->" in text
+
+
+def test_bad_robot_file_exit_2_names_the_key(shared_data, tmp_path, capsys):
+    robot = tmp_path / "r.toml"
+    robot.write_text(
+        (shared_data / "sample_tricycle.robot.toml")
+        .read_text()
+        .replace("wheelbase =", "wheelbse =")
+    )
+    code = main(
+        [
+            "calibrate",
+            str(shared_data / "sample_tricycle.mcap"),
+            "--robot",
+            str(robot),
+            "--output",
+            str(tmp_path / "o.json"),
+        ]
+    )
+    assert code == 2
+    assert "wheelbse" in capsys.readouterr().err
+    assert not (tmp_path / "o.json").exists()
+
+
+def test_wrong_joint_names_exit_2(shared_data, tmp_path, capsys):
+    robot = tmp_path / "r.toml"
+    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+    robot.write_text(text.replace('"front_wheel"', '"drive_wheel"'))
+    code = main(
+        [
+            "calibrate",
+            str(shared_data / "sample_tricycle.mcap"),
+            "--robot",
+            str(robot),
+            "--output",
+            str(tmp_path / "o.json"),
+        ]
+    )
+    assert code == 2
+    assert "drive_wheel" in capsys.readouterr().err
+
+
+def test_unreadable_log_exit_2(shared_data, tmp_path, capsys):
+    log = tmp_path / "x.mcap"
+    log.write_bytes(b"garbage")
+    code = main(
+        [
+            "calibrate",
+            str(log),
+            "--robot",
+            str(shared_data / "sample_tricycle.robot.toml"),
+            "--output",
+            str(tmp_path / "o.json"),
+        ]
+    )
+    assert code == 2 and "x.mcap" in capsys.readouterr().err
+
+
+def test_straight_line_exit_3_says_what_to_drive(sim_logs, tmp_path, capsys):
+    from drivers.sim.manoeuvre import Spiral
+
+    paths = sim_logs(model="differential", seed=31, spiral=Spiral(straight=True, turns=0.3))
+    out = tmp_path / "o.json"
+    code = main(
+        [
+            "calibrate",
+            str(paths["log"]),
+            "--robot",
+            str(paths["robot"]),
+            "--output",
+            str(out),
+            "--quiet",
+        ]
+    )
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "unobservable" in err and "wheel_separation" in err and "turn" in err
+    assert json.loads(out.read_text())["observable"] is False
+
+
+@pytest.mark.parametrize("args", [["--help"], ["calibrate", "--help"]])
+def test_console_script_runs(args):
+    proc = subprocess.run(
+        [sys.executable, "-m", "agent.cli", *args], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0 and "selfcal" in proc.stdout
