@@ -14,6 +14,7 @@ import sys
 COMMANDS = (
     "agent.commands.calibrate",
     "agent.commands.simulate",
+    "agent.commands.record",
     "agent.commands.fake_can",
 )
 
