@@ -1,0 +1,119 @@
+"""Map the NAV350's uint32 millisecond clock to host time: unwrap, offset and drift.
+
+Each sample pairs a sensor time with the host time its data arrived. Arrival is later
+than the event by a delay that is never negative, so the mapping is the lower envelope
+of (host - sensor) under a drift fitted over a sliding window: an offset that follows
+the earliest arrivals, a drift (ppm-level rate error) from a least-squares fit of the
+points near that envelope. A sample whose sensor time does not advance is refused (the
+caller drops it); a jump back of more than ``reset_after_s``, or forward of more than
+``max_gap_s``, is a sensor restart and starts the filter over.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+WRAP = 1 << 32
+
+
+class SensorClock:
+    """Sensor ms (uint32, wrapping) -> host ns; feed with ``update``, map with ``to_host_ns``."""
+
+    def __init__(
+        self,
+        window_s: float = 60.0,
+        max_samples: int = 512,
+        min_span_s: float = 5.0,
+        max_drift: float = 1e-3,
+        trim_s: float = 0.005,
+        reset_after_s: float = 5.0,
+        max_gap_s: float = 3600.0,
+    ) -> None:
+        self.window_s = window_s
+        self.min_span_s = min_span_s
+        self.max_drift = max_drift
+        self.trim_s = trim_s
+        self.reset_after_s = reset_after_s
+        self.max_gap_s = max_gap_s
+        self._samples: deque[tuple[float, float]] = deque(maxlen=max_samples)
+        self.backwards = 0  # samples refused because the sensor time did not advance
+        self.resets = 0  # restarts of the filter after a jump (not counting the first)
+        self.drift = 0.0
+        self._offset = 0.0
+        self._last_u: int | None = None
+        self._s_ref = 0  # unwrapped ms at the first sample
+        self._h_ref = 0  # host ns at the first sample
+        self._since_fit = 0
+
+    @property
+    def started(self) -> bool:
+        return self._last_u is not None
+
+    def unwrap(self, sensor_ms: int) -> int:
+        """Unwrapped ms of ``sensor_ms``, taken as the nearest to the last accepted sample."""
+        if self._last_u is None:
+            return sensor_ms
+        delta = (sensor_ms - self._last_u) % WRAP
+        if delta >= WRAP // 2:
+            delta -= WRAP
+        return self._last_u + delta
+
+    def reset(self) -> None:
+        """Forget everything (a new sensor session); counters are kept."""
+        self._samples.clear()
+        self._last_u = None
+        self.drift = 0.0
+        self._offset = 0.0
+
+    def update(self, sensor_ms: int, host_ns: int) -> bool:
+        """Add a sample; False (and counted) if the sensor time did not advance."""
+        if self._last_u is not None:
+            u = self.unwrap(sensor_ms)
+            step_s = (u - self._last_u) / 1000.0
+            if step_s <= 0.0 and -step_s <= self.reset_after_s:
+                self.backwards += 1
+                return False
+            if step_s <= 0.0 or step_s > self.max_gap_s:
+                self.resets += 1
+                self.reset()
+        if self._last_u is None:
+            self._last_u = sensor_ms
+            self._s_ref = sensor_ms
+            self._h_ref = host_ns
+        u = self.unwrap(sensor_ms)
+        self._last_u = u
+        s = (u - self._s_ref) / 1000.0
+        o = (host_ns - self._h_ref) / 1e9 - s
+        self._samples.append((s, o))
+        while self._samples and s - self._samples[0][0] > self.window_s:
+            self._samples.popleft()
+        self._since_fit += 1
+        if self._since_fit >= 8 or len(self._samples) <= 2:
+            self._fit()
+        else:
+            self._offset = min(self._offset, o - self.drift * s)
+        return True
+
+    def _fit(self) -> None:
+        self._since_fit = 0
+        arr = np.asarray(self._samples)
+        s, o = arr[:, 0], arr[:, 1]
+        resid = o - self.drift * s
+        floor = resid.min()
+        if s[-1] - s[0] >= self.min_span_s:
+            near = resid - floor < self.trim_s
+            if np.count_nonzero(near) >= 3 and np.ptp(s[near]) >= self.min_span_s / 2:
+                slope = np.polyfit(s[near], o[near], 1)[0]
+                self.drift = float(np.clip(slope, -self.max_drift, self.max_drift))
+                resid = o - self.drift * s
+                floor = resid.min()
+        self._offset = float(floor)
+
+    def to_host_ns(self, sensor_ms: int) -> int:
+        """Host ns of a sensor time near the latest sample (call after one ``update``)."""
+        if self._last_u is None:
+            raise RuntimeError("SensorClock.to_host_ns before any update")
+        s = (self.unwrap(sensor_ms) - self._s_ref) / 1000.0
+        return self._h_ref + round((s + self._offset + self.drift * s) * 1e9)

@@ -1,0 +1,57 @@
+"""The [nav350] section: defaults, and errors that name the key."""
+
+from __future__ import annotations
+
+import pytest
+
+from calib.robotfile import RobotFileError, load_robot
+from drivers.nav350.config import Nav350ConfigError, config_from_table
+from drivers.nav350.source import Nav350Source, source_from_robot
+
+
+def test_defaults_follow_the_framing():
+    a = config_from_table({"host": "192.168.1.10"})
+    assert (a.port, a.framing, a.access_level, a.password) == (2111, "cola-a", 3, 0xF4724744)
+    assert a.frame_id == "laser" and a.reply_timeout == 5.0
+    b = config_from_table({"host": "nav", "framing": "cola-b", "password": "b21ace26"})
+    assert (b.port, b.password) == (2112, 0xB21ACE26)
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({}, "host is required"),
+        ({"host": "h", "prot": 2111}, "unknown key 'prot'"),
+        ({"host": "h", "port": "2111"}, "port: must be an integer"),
+        ({"host": "h", "port": 70000}, "port: 70000 is outside"),
+        ({"host": "h", "port": True}, "port: must be an integer"),
+        ({"host": "h", "framing": "cola-c"}, "framing: 'cola-c' is not one of"),
+        ({"host": "h", "password": 0xF4724744}, "password: must be 8 hex digits"),
+        ({"host": "h", "reply_timeout": -1}, "reply_timeout: -1 is outside"),
+        ({"host": "h", "frame_id": ""}, "frame_id: must be a non-empty string"),
+        ({"host": "h", "range_min": 5.0, "range_max": 1.0}, "range_max"),
+    ],
+)
+def test_bad_tables_name_the_key(table, message):
+    with pytest.raises(Nav350ConfigError, match=message) as info:
+        config_from_table(table)
+    assert isinstance(info.value, RobotFileError)
+    assert str(info.value).startswith("[nav350]")
+
+
+def test_source_from_robot_reads_section_and_topics(shared_data, tmp_path):
+    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+    text = text.replace('scan = "/scan"', 'scan = "/front_scan"\nlaser_pose = "/nav_pose"')
+    text += '\n[nav350]\nhost = "10.0.0.5"\nframing = "cola-b"\nframe_id = "nav"\n'
+    (tmp_path / "r.toml").write_text(text)
+    src = source_from_robot(load_robot(tmp_path / "r.toml"))
+    assert isinstance(src, Nav350Source)
+    assert (src.config.host, src.config.port, src.config.frame_id) == ("10.0.0.5", 2112, "nav")
+    assert (src.scan_topic, src.pose_topic) == ("/front_scan", "/nav_pose")
+
+
+def test_robot_file_without_host_fails_clearly(shared_data, tmp_path):
+    text = (shared_data / "sample_tricycle.robot.toml").read_text() + "\n[nav350]\nport = 2111\n"
+    (tmp_path / "r.toml").write_text(text)
+    with pytest.raises(Nav350ConfigError, match="host is required"):
+        source_from_robot(load_robot(tmp_path / "r.toml"))

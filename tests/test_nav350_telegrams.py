@@ -1,0 +1,128 @@
+"""Telegram building and parsing in both framings, and the mNPOSGetData answer round trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.nav350.telegrams import (
+    Channel,
+    Pose,
+    PoseData,
+    PoseOpt,
+    Reflector,
+    ReflectorOpt,
+    TelegramError,
+    build_sfa,
+    build_values,
+    parse,
+    read_pose_data,
+    write_pose_data,
+)
+
+
+def sample_data() -> PoseData:
+    rng = np.random.default_rng(1)
+    ranges = rng.integers(0, 80000, 1440).astype(np.uint32)
+    rssi = rng.integers(0, 65535, 1440).astype(np.uint32)
+    return PoseData(
+        version=1,
+        error_code=0,
+        wait=1,
+        mask=2,
+        pose=Pose(-1000, 25000, 359999, PoseOpt(0, 0xFFFFFF00, -3, 1, 7, 4)),
+        reflector_filter=1,
+        reflectors=[
+            Reflector(cart=(-5, 7), polar=(1200, 90000), opt=ReflectorOpt(*range(11))),
+            Reflector(polar=(3000, 0)),
+        ],
+        channels=[Channel("DIST1", 0, 250, 123456, ranges)],
+        remission=Channel("RSSI1", 0, 250, 123456, rssi),
+    )
+
+
+def assert_same(a: PoseData, b: PoseData) -> None:
+    assert (a.version, a.error_code, a.wait, a.mask) == (b.version, b.error_code, b.wait, b.mask)
+    assert a.pose == b.pose and a.reflector_filter == b.reflector_filter
+    assert a.reflectors == b.reflectors
+    for ca, cb in zip(a.channels + [a.remission], b.channels + [b.remission], strict=True):
+        assert (ca.name, ca.start_angle_mdeg, ca.angle_res_mdeg, ca.timestamp_ms) == (
+            cb.name,
+            cb.start_angle_mdeg,
+            cb.angle_res_mdeg,
+            cb.timestamp_ms,
+        )
+        np.testing.assert_array_equal(ca.values, cb.values)
+
+
+@pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
+def test_pose_data_round_trip(framing):
+    data = sample_data()
+    back = read_pose_data(parse(write_pose_data(framing, data), framing))
+    assert_same(data, back)
+
+
+@pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
+def test_absent_blocks_still_send_their_flags(framing):
+    payload = write_pose_data(framing, PoseData(error_code=1))
+    if framing == "cola-a":
+        assert payload == b"sAN mNPOSGetData 1 1 1 2 0 0 0 0"
+    back = read_pose_data(parse(payload, framing))
+    assert back.error_code == 1 and back.pose is None and not back.channels
+
+
+def test_cola_a_signed_values_are_twos_complement_hex():
+    payload = write_pose_data("cola-a", sample_data())
+    tokens = payload.split(b" ")
+    assert tokens[7] == b"FFFFFC18"  # pose x = -1000 mm
+    assert tokens[9] == b"57E3F"  # phi 359999 mdeg, upper-case hex, no prefix
+
+
+def test_start_up_requests_in_both_framings():
+    assert build_values("cola-a", "sMN", "SetAccessMode", 3, 0xF4724744) == (
+        b"sMN SetAccessMode 3 F4724744"
+    )
+    assert build_values("cola-b", "sMN", "SetAccessMode", 3, 0xF4724744) == (
+        b"sMN SetAccessMode \x03\xf4\x72\x47\x44"
+    )
+    assert build_values("cola-a", "sWN", "NLMDLandmarkDataFormat", 0, 1, 1) == (
+        b"sWN NLMDLandmarkDataFormat 0 1 1"
+    )
+    assert build_values("cola-b", "sWA", "NEVACurrLayer") == b"sWA NEVACurrLayer"
+
+
+def test_requests_may_send_signed_decimal():
+    tel = parse(b"sMN mNEVAChangeState +4", "cola-a")
+    assert tel.values() == (4,)
+    with pytest.raises(TelegramError, match="out of range"):
+        parse(b"sMN mNEVAChangeState -4", "cola-a").values()
+
+
+@pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
+def test_sfa_carries_its_code(framing):
+    tel = parse(build_sfa(framing, 0x11), framing)
+    assert tel.kind == "sFA" and tel.sfa_code == 0x11
+
+
+@pytest.mark.parametrize(
+    ("payload", "message"),
+    [
+        (b"sAN mNPOSGetData 1 0 1 2 0 0 0", "ends before rssiValid"),
+        (b"sAN mNPOSGetData 1 0 1 2 2 0 0 0", "poseValid must be 0 or 1"),
+        (b"sAN mNPOSGetData 1 0 1 2 0 0 0 0 5", "trailing"),
+        (b"sAN mNPOSGetData 1 0 1 2 0 0 1 DIST2", "DIST2"),
+        (b"sAN mNPOSGetData 1 0 1 G 0 0 0 0", "mask: 'G' is not a number"),
+        (b"xAN mNPOSGetData", "unknown command type"),
+        (b"sAN  mNPOSGetData", "empty token"),
+        (b"sAN mNPOSGetData 1 0 1 2 1 0 0 57E41", "360000"),
+    ],
+)
+def test_parse_errors_name_the_field(payload, message):
+    with pytest.raises(TelegramError, match=message):
+        read_pose_data(parse(payload, "cola-a"))
+
+
+def test_binary_answer_cut_short_names_the_field():
+    payload = write_pose_data("cola-b", sample_data())
+    with pytest.raises(TelegramError, match="DIST1 values"):
+        read_pose_data(parse(payload[:200], "cola-b"))
