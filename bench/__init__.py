@@ -1,0 +1,1 @@
+"""selfcal benchmarks: accuracy against simulator truth, sensitivity, speed, the reference."""

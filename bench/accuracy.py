@@ -1,0 +1,193 @@
+"""Accuracy against simulator truth: Monte Carlo over seeds and conditions, and repeatability.
+
+    python bench/accuracy.py [--seeds N] [--jobs J]
+
+Conditions: both models x range noise (5, 10, 20 mm) x clutter (a walking person and 1%
+outlier beams) off/on x time offset off/on (estimated when on). Per parameter: mean error,
+std, worst case, share within the issue's tolerance, and how often the truth lies inside
+the reported 2-sigma interval. Repeatability: 5 runs of ONE true robot (different seeds,
+so different room, noise and person), the std per parameter beside the reference's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import (  # noqa: E402
+    SUMMARY_HEADERS,
+    Case,
+    calibrate_case,
+    parallel,
+    save_json,
+    sim_config,
+    summarise,
+    summary_rows,
+    table,
+    unit,
+)
+from drivers.sim.simulate import REFERENCE  # noqa: E402
+
+MODELS = ("tricycle", "differential")
+NOISE = (0.005, 0.01, 0.02)
+# The reference's repeatability (METHOD.md, std over 5 runs of the real robot), SI and rad.
+REFERENCE_STD = {
+    "wheel_diameter": 0.00164,
+    "wheelbase": 0.00546,
+    "steering_offset": 0.0,
+    "laser_x": 0.0153,
+    "laser_y": 0.0178,
+    "laser_yaw": math.radians(0.56),
+}
+
+
+def grid(seeds: int, first_seed: int = 100) -> list[Case]:
+    """All conditions, ``seeds`` seeds each (distinct seeds, so distinct true robots)."""
+    cases = []
+    seed = first_seed
+    for model, noise, clutter, offset in itertools.product(
+        MODELS, NOISE, (False, True), (False, True)
+    ):
+        for _ in range(seeds):
+            cases.append(Case(sim_config(model, seed, noise, clutter, offset)))
+            seed += 1
+    return cases
+
+
+def condition(record: dict) -> str:
+    c = record["case"]
+    return (
+        f"{c['model']} noise={c['scanner']['range_sigma'] * 1e3:.0f}mm "
+        f"clutter={'on' if c['people'] else 'off'} "
+        f"offset={'on' if c['estimate_time_offset'] else 'off'}"
+    )
+
+
+def monte_carlo(workdir: Path, seeds: int, jobs: int) -> dict:
+    records = parallel(calibrate_case, [(c, workdir, None) for c in grid(seeds)], jobs)
+    out: dict = {"seeds_per_condition": seeds, "records": records, "by_model": {}}
+    for model in MODELS:
+        rs = [r for r in records if r["case"]["model"] == model]
+        out["by_model"][model] = {
+            "runs": len(rs),
+            "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
+            "summary": summarise(rs),
+            "by_noise": {
+                f"{n * 1e3:.0f}mm": summarise(
+                    [r for r in rs if r["case"]["scanner"]["range_sigma"] == n]
+                )
+                for n in NOISE
+            },
+            "mean_wall_s": sum(r["wall_s"] for r in rs) / max(len(rs), 1),
+        }
+    return out
+
+
+def fixed_truth(model: str) -> tuple[tuple[str, float], ...]:
+    """One true robot for the repeatability runs: 60% of the box from the guess, signs mixed."""
+    ref = REFERENCE[model]
+    signs = itertools.cycle((1.0, -1.0, -1.0, 1.0))
+    return tuple(
+        (n, v + 0.6 * ref["bounds"][n] * next(signs))
+        for n, v in ref["initial"].items()
+        if n != "time_offset"
+    )
+
+
+def repeatability(workdir: Path, runs: int, jobs: int, model: str = "tricycle") -> dict:
+    """``runs`` calibrations of one true robot; seeds differ (room, noise, person)."""
+    truth = fixed_truth(model)
+    cases = [Case(sim_config(model, 300 + k, clutter=True), truth=truth) for k in range(runs)]
+    records = parallel(calibrate_case, [(c, workdir, None) for c in cases], jobs)
+    ok = [r for r in records if "parameters" in r]
+    std = {}
+    for n in ok[0]["parameters"] if ok else []:
+        vals = [r["parameters"][n] for r in ok]
+        mean = sum(vals) / len(vals)
+        std[n] = math.sqrt(sum((v - mean) ** 2 for v in vals) / max(len(vals) - 1, 1))
+    return {
+        "model": model,
+        "truth": dict(truth),
+        "records": records,
+        "std": std,
+        "reference_std": REFERENCE_STD if model == "tricycle" else {},
+        "summary": summarise(records),
+    }
+
+
+def repeatability_rows(rep: dict) -> list[list[str]]:
+    rows = []
+    for n, s in rep["std"].items():
+        f, u = unit(n)
+        ref = rep["reference_std"].get(n)
+        mean_sigma = [r["sigma"][n] for r in rep["records"] if r.get("sigma", {}).get(n)]
+        rows.append(
+            [
+                n,
+                u,
+                f"{s * f:.4f}",
+                f"{f * sum(mean_sigma) / len(mean_sigma):.4f}" if mean_sigma else "-",
+                f"{ref * f:.3f}" if ref is not None else "-",
+                f"{rep['summary'][n]['worst'] * f:.4f}" if n in rep["summary"] else "-",
+            ]
+        )
+    return rows
+
+
+REPEAT_HEADERS = (
+    "parameter",
+    "unit",
+    "selfcal std (5 runs)",
+    "mean reported σ",
+    "reference std",
+    "worst |err|",
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=2, help="seeds per condition")
+    ap.add_argument("--runs", type=int, default=5, help="repeatability runs")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--workdir", type=Path)
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="selfcal-bench-") as tmp:
+        workdir = args.workdir or Path(tmp)
+        workdir.mkdir(parents=True, exist_ok=True)
+        result = run(workdir, args.seeds, args.runs, args.jobs)
+    print(report(result))
+    return 0
+
+
+def run(workdir: Path, seeds: int, runs: int, jobs: int) -> dict:
+    mc = monte_carlo(workdir, seeds, jobs)
+    rep = repeatability(workdir, runs, jobs)
+    save_json("accuracy", mc)
+    save_json("repeatability", rep)
+    return {"monte_carlo": mc, "repeatability": rep}
+
+
+def report(result: dict) -> str:
+    mc, rep = result["monte_carlo"], result["repeatability"]
+    parts = []
+    for model, m in mc["by_model"].items():
+        parts.append(
+            f"\nAccuracy, {model}: {m['runs']} runs (12 conditions x "
+            f"{mc['seeds_per_condition']} seeds), {len(m['failures'])} failed"
+        )
+        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
+        parts += [f"  failed: {f}" for f in m["failures"]]
+    parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
+    parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
+    return "\n".join(parts)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

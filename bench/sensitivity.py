@@ -1,0 +1,252 @@
+"""Sensitivity: accuracy vs manoeuvre length, segment length and pairing strategy.
+
+    python bench/sensitivity.py [--seeds N] [--jobs J]
+
+Scans: simulated tricycle logs (10 mm noise, clutter on), errors against truth, in units of
+the issue's tolerance. Pose stream: the real censi_lstraight log (no truth), differences
+from the published calibration in units of its published std. Plots go to docs/img/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import (  # noqa: E402
+    DATA,
+    REPO,
+    Case,
+    calibrate_case,
+    ensure_log,
+    load,
+    parallel,
+    run_calibration,
+    save_json,
+    sim_config,
+    table,
+    with_settings,
+)
+from drivers.sim.truth import TOLERANCE  # noqa: E402
+
+TURNS = (0.75, 1.0, 1.58)
+SEGMENTS = (0.25, 0.5, 1.0)
+PAIRINGS = ("consecutive", "first", "mixed")
+IMG = REPO / "docs" / "img"
+CENSI = "censi_lstraight"
+
+
+def _scaled(record: dict) -> dict[str, float]:
+    """|error| / tolerance per parameter (nan where the run failed)."""
+    err = record.get("error", {})
+    return {n: abs(e) / TOLERANCE[n] for n, e in err.items()}
+
+
+def scans(workdir: Path, seeds: int, jobs: int) -> dict:
+    """Tricycle runs over turns (default settings) and over segment x pairing (1.58 turns)."""
+    seed_list = [500 + k for k in range(seeds)]
+    items = [
+        (Case(sim_config("tricycle", s, clutter=True, turns=t)), workdir, None, {"turns": t})
+        for t, s in itertools.product(TURNS, seed_list)
+    ]
+    items += [
+        (
+            Case(sim_config("tricycle", s, clutter=True)),
+            workdir,
+            with_settings(None, segment_length=seg, pairing=pair),
+            {"segment_length": seg, "pairing": pair},
+        )
+        for seg, pair, s in itertools.product(SEGMENTS, PAIRINGS, seed_list)
+    ]
+    unique = list({it[0].name: it[0] for it in items}.values())
+    parallel(_ensure, [(c, workdir) for c in unique], jobs)  # simulate each log once
+    records = parallel(_run, items, jobs)
+    return {"seeds": seed_list, "records": records}
+
+
+def _ensure(item: tuple[Case, Path]) -> dict[str, Path]:
+    return ensure_log(*item)
+
+
+def _run(item: tuple) -> dict:
+    case, workdir, settings, tags = item
+    return {**calibrate_case((case, workdir, settings)), "tags": tags}
+
+
+def censi() -> dict:
+    """Every segment x pairing on the real pose-stream log, against the published values."""
+    paths = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}
+    published = json.loads((DATA / f"{CENSI}.published.json").read_text("utf-8"))
+    pub, pub_std = published["published"], published["published_std_from_covariance"]
+    std = dict(zip(pub, pub_std, strict=True))
+    log, spec, _ = load(paths)
+    records = []
+    for seg, pair in itertools.product(SEGMENTS, PAIRINGS):
+        r = run_calibration(log, spec, {}, with_settings(None, segment_length=seg, pairing=pair))
+        r["tags"] = {"segment_length": seg, "pairing": pair}
+        if "parameters" in r:
+            r["minus_published"] = {n: r["parameters"][n] - pub[n] for n in pub}
+            r["in_published_std"] = {n: abs(r["minus_published"][n]) / std[n] for n in pub}
+        records.append(r)
+    return {"published": pub, "published_std": std, "records": records}
+
+
+def _mean(records: list[dict], key: str, **tags: object) -> dict[str, float]:
+    rs = [r for r in records if all(r["tags"].get(k) == v for k, v in tags.items())]
+    names = sorted({n for r in rs for n in r.get(key, {})})
+    out = {}
+    for n in names:
+        vals = [r[key][n] for r in rs if n in r.get(key, {})]
+        out[n] = float(np.mean(vals)) if vals else float("nan")
+    return out
+
+
+def plots(scan_res: dict, censi_res: dict) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    IMG.mkdir(parents=True, exist_ok=True)
+    for r in scan_res["records"]:
+        r["scaled"] = _scaled(r)
+    out = []
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    names = list(_mean(scan_res["records"], "scaled", turns=TURNS[-1]))
+    for n in names:
+        ax.plot(
+            TURNS,
+            [_mean(scan_res["records"], "scaled", turns=t).get(n) for t in TURNS],
+            "o-",
+            label=n,
+        )
+    ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    ax.set(
+        xlabel="spiral turns (each way)",
+        ylabel="|error| / tolerance (mean over seeds)",
+        yscale="log",
+        title="tricycle: accuracy vs manoeuvre length",
+    )
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out.append(IMG / "sensitivity_turns.png")
+    fig.savefig(out[-1])
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 3, figsize=(10, 6), dpi=80, sharey="row")
+    for row, (res, key, ylabel) in enumerate(
+        (
+            (scan_res, "scaled", "scans: |error| / tolerance"),
+            (censi_res, "in_published_std", "censi: |est - published| / std"),
+        )
+    ):
+        for col, pair in enumerate(PAIRINGS):
+            ax = axes[row, col]
+            curves = {
+                s: _mean(res["records"], key, segment_length=s, pairing=pair) for s in SEGMENTS
+            }
+            for n in sorted({n for c in curves.values() for n in c}):
+                ax.plot(SEGMENTS, [curves[s].get(n, np.nan) for s in SEGMENTS], "o-", label=n)
+            ax.axhline(1.0, color="k", lw=0.8, ls="--")
+            ax.set(
+                xscale="log",
+                yscale="log",
+                xticks=SEGMENTS,
+                xticklabels=map(str, SEGMENTS),
+                title=f"{pair}",
+                xlabel="segment length (m)",
+            )
+            if col == 0:
+                ax.set_ylabel(ylabel)
+        axes[row, -1].legend(fontsize=6)
+    fig.tight_layout()
+    out.append(IMG / "sensitivity_segments.png")
+    fig.savefig(out[-1])
+    plt.close(fig)
+    return out
+
+
+def report(scan_res: dict, censi_res: dict) -> str:
+    lines = ["Sensitivity (tricycle scans; |error| / tolerance, mean over seeds):"]
+    rs = scan_res["records"]
+    for r in rs:
+        r.setdefault("scaled", _scaled(r))
+    names = list(_mean(rs, "scaled", turns=TURNS[-1]))
+    rows = []
+    for t in TURNS:
+        m = _mean(rs, "scaled", turns=t)
+        sel = [r for r in rs if r["tags"].get("turns") == t]
+        rows.append(
+            [
+                f"turns {t}",
+                *(f"{m.get(n, np.nan):.2f}" for n in names),
+                sum(bool(r["failure"]) for r in sel),
+            ]
+        )
+    for seg, pair in itertools.product(SEGMENTS, PAIRINGS):
+        m = _mean(rs, "scaled", segment_length=seg, pairing=pair)
+        sel = [
+            r
+            for r in rs
+            if r["tags"].get("segment_length") == seg and r["tags"].get("pairing") == pair
+        ]
+        rows.append(
+            [
+                f"{pair} {seg} m",
+                *(f"{m.get(n, np.nan):.2f}" for n in names),
+                sum(bool(r["failure"]) for r in sel),
+            ]
+        )
+    lines.append(table(("setting", *names, "failed"), rows))
+    lines.append("\ncensi_lstraight pose stream (|estimate - published| / published std):")
+    rows = []
+    pub_names = list(censi_res["published"])
+    for r in censi_res["records"]:
+        t = r["tags"]
+        vals = r.get("in_published_std", {})
+        rows.append(
+            [
+                f"{t['pairing']} {t['segment_length']} m",
+                r.get("pairs", 0),
+                *(f"{vals[n]:.1f}" if n in vals else "-" for n in pub_names),
+                "ok" if not r["failure"] else "failed",
+            ]
+        )
+    lines.append(table(("setting", "pairs", *pub_names, ""), rows))
+    return "\n".join(lines)
+
+
+def run(workdir: Path, seeds: int, jobs: int, plot: bool = True) -> dict:
+    scan_res = scans(workdir, seeds, jobs)
+    censi_res = censi()
+    images = plots(scan_res, censi_res) if plot else []
+    res = {"scans": scan_res, "censi": censi_res, "images": [str(p) for p in images]}
+    save_json("sensitivity", res)
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--workdir", type=Path)
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="selfcal-bench-") as tmp:
+        workdir = args.workdir or Path(tmp)
+        workdir.mkdir(parents=True, exist_ok=True)
+        res = run(workdir, args.seeds, args.jobs, not args.no_plots)
+    print(report(res["scans"], res["censi"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
