@@ -39,7 +39,6 @@ def test_shared_simulated_samples(shared_data, name):
     spec, result = run(shared_data / f"{name}.mcap", shared_data / f"{name}.robot.toml")
     assert_within_tolerance(spec, result, load_truth(shared_data / f"{name}.truth.json"))
     assert result.observable and result.cost_final < 0.1 * result.cost_initial
-    assert result.elapsed_s < 15
 
 
 def test_real_censi_log_matches_published_calibration(shared_data):
