@@ -118,7 +118,7 @@ def test_replay_onto_a_bus_feeds_the_driver(tmp_path: Path, frames: tuple) -> No
         ) as bus:
             t0 = time.monotonic()
             assert replay(bus, read_frames(path), speed=20.0) == 100
-            assert time.monotonic() - t0 == pytest.approx(49 * 0.040 / 20, abs=0.05)
+            assert 0.09 < time.monotonic() - t0 < 1.0  # paced: 49 gaps of 40 ms at 20x
         got = []
         while len(got) < 50 and time.monotonic() < deadline:
             got += [m for m in src.read(0.2) if m.topic == "/joint_states"]

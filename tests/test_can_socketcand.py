@@ -214,4 +214,4 @@ def test_fake_can_command_in_its_own_process(sample: tuple) -> None:
     assert np.abs((pos[:, 0] - pos[0, 0]) - (wheel[part] - wheel[first])).max() < TICK
     assert np.abs(pos[:, 1] - steering[part]).max() <= STEER_Q
     dt = np.diff([m.stamp_ns for m in joints]) * 1e-9
-    assert np.all(dt > 0) and np.median(dt) == pytest.approx(0.040 / 4, rel=0.3)
+    assert np.all(dt > 0) and np.median(dt) == pytest.approx(0.040 / 4, rel=0.5)

@@ -29,7 +29,9 @@ log = logging.getLogger(__name__)
 RECV_TIMEOUT = 0.1  # s: how often the thread looks at its stop flag
 BACKOFF = (0.1, 5.0)  # s: first and longest wait between attempts to open the bus
 STABLE = 2.0  # s: a bus open this long was working; its loss restarts the back-off
-SPIN_LIMIT = 3  # empty receives in a row that used most of a core: the bus is dead
+SPIN_LIMIT = 3  # empty receives in a row that burnt CPU: the bus is dead
+SPIN_SHARE = 0.1  # CPU s per wall s of an empty receive that counts as burning (a waiting
+# receive uses well under 1 %; a spinning one gets its share of a loaded machine's cores)
 
 
 class CanJointSource:
@@ -150,7 +152,8 @@ class CanJointSource:
                 return
             if msg is None:
                 wall, cpu = time.monotonic() - wall, time.thread_time() - cpu
-                spins = spins + 1 if wall > 0.5 * RECV_TIMEOUT and cpu > 0.5 * wall else 0
+                spinning = wall > 0.5 * RECV_TIMEOUT and cpu > SPIN_SHARE * wall
+                spins = spins + 1 if spinning else 0
                 if spins >= SPIN_LIMIT:
                     self._last_error = f"CAN bus dead ({describe(self.config.bus)}): recv spins"
                     log.error("%s", self._last_error)
