@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from pathlib import Path
 
 import can
@@ -238,15 +237,3 @@ def test_counter_start_zero_reproduces_absolute_wheel_angle(sample: tuple) -> No
     got, _ = decode_frames(frames, config, NAMES)
     assert np.abs(got.positions[:, 0] - wheel[:50]).max() < TICK / 2
 
-
-def test_decoding_sustains_ten_times_the_robot_frame_rate() -> None:
-    config = CanConfig()
-    enc = JointFrameEncoder(config, load_dbc(config))
-    frames = [m for k in range(1000) for m in enc.frames(0.05 * k, 0.3, 1.7e9 + 0.04 * k)]
-    stream = JointStream(config, load_dbc(config), NAMES)
-    t0 = time.perf_counter()
-    for msg in frames:
-        stream.feed(msg)
-    rate = len(frames) / (time.perf_counter() - t0)
-    assert stream.stats()["samples"] == 1000
-    assert rate > 10 * 50  # the full benchmark: bench/bench_can_throughput.py
