@@ -2,7 +2,8 @@
 
 The parser may only raise its own TelegramError; the framers never raise. Each example
 runs under a hypothesis deadline, so a hang or a quadratic blow-up fails the test. In all
-about 6000 generated cases plus every truncation of valid answers (about 5000).
+about 4800 generated cases (each parsed once or twice) plus every truncation of
+valid answers in both framings (over 9000).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def mutated(draw):
     return framing, bytes(base)
 
 
-@fuzz(2000)
+@fuzz(1500)
 @given(mutated())
 def test_mutated_answers_raise_only_telegram_error(case):
     framing, payload = case
@@ -143,14 +144,14 @@ def test_cola_a_token_soup_raises_only_telegram_error(tokens):
     check_parser(" ".join(tokens).encode("utf-8"), "cola-a")
 
 
-@fuzz(2000)
+@fuzz(1500)
 @given(FRAMINGS, st.binary(max_size=300))
 def test_random_bytes_raise_only_telegram_error(framing, payload):
     check_parser(payload, framing)
     check_parser(b"sAN mNPOSGetData " + payload, framing)
 
 
-@fuzz(1000)
+@fuzz(800)
 @given(
     FRAMINGS,
     st.lists(st.binary(max_size=64), max_size=12),

@@ -59,6 +59,10 @@ class LinkDown(Nav350Error):
     counter = "link_errors"
 
 
+class ConnectFailed(LinkDown):
+    counter = "connect_failures"
+
+
 class ReplyTimeout(Nav350Error):
     counter = "reply_timeouts"
 
@@ -236,7 +240,7 @@ class Nav350Client:
                 cfg.host, cfg.port, type=socket.SOCK_STREAM
             )[0]
         except (OSError, UnicodeError) as exc:
-            raise LinkDown(f"cannot resolve {cfg.host!r}: {exc}") from exc
+            raise ConnectFailed(f"cannot resolve {cfg.host!r}: {exc}") from exc
         sock = socket.socket(family, kind, proto)
         try:
             sock.setblocking(False)
@@ -247,17 +251,17 @@ class Nav350Client:
                     raise _Stopped
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
-                    raise LinkDown(f"connect to {self._addr} timed out")
+                    raise ConnectFailed(f"connect to {self._addr} timed out")
                 _, writable, _ = select.select([], [sock], [], min(remaining, SLICE_S))
                 if writable:
                     err = sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR)
             if err:
-                raise LinkDown(f"connect to {self._addr} failed: {os.strerror(err)}")
+                raise ConnectFailed(f"connect to {self._addr} failed: {os.strerror(err)}")
             sock.setblocking(True)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         except OSError as exc:
             sock.close()
-            raise LinkDown(f"connect to {self._addr} failed: {exc}") from exc
+            raise ConnectFailed(f"connect to {self._addr} failed: {exc}") from exc
         except BaseException:
             sock.close()
             raise
@@ -303,7 +307,9 @@ class Nav350Client:
                     return tel.values()
                 except TelegramError as exc:
                     raise StartupError(f"bad answer to {kind} {name}: {exc}") from exc
-            if not (tel.kind == "sMA" and tel.name == name):
+            if tel.name == "mNPOSGetData":
+                self._count("stale_answers")  # the answer to a poll we stopped waiting for
+            elif not (tel.kind == "sMA" and tel.name == name):
                 self._count("unexpected")
 
     def _parse(self, payload: bytes) -> Telegram | None:

@@ -56,7 +56,7 @@ FAULT_KINDS = (
     "oversize",  # size=...: an oversized frame before the answer
     "corrupt",  # the answer with its body cut short
     "backwards",  # ms=...: the answer's timestamps that much in the past
-)
+)  # any fault also takes instant=True: answer at once instead of at the end of the scan
 SLICE_S = 0.25
 WRAP = 1 << 32
 
@@ -331,7 +331,7 @@ class FakeNav350:
             return
         now = time.monotonic()
         k = int((now - self._t0) * self.rate / self.period)  # the revolution in progress
-        if wait:
+        if wait and not (fault and fault.params.get("instant")):
             k = max(k, session["last_k"] + 1)
             send_at = self.scan_start(k + 1) + self.processing_s
         else:

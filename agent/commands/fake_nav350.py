@@ -1,0 +1,94 @@
+"""`selfcal fake-nav350 [--port 2111] [--framing cola-a] [--log LOG.mcap]`: a fake sensor.
+
+Serves the NAV350 protocol on loopback (unless ``--host`` says otherwise) from scans
+replayed out of a log, or from the simulator's world when no log is given, until Ctrl-C.
+Also runnable as ``python -m agent.commands.fake_nav350``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from calib.log import LogError
+from drivers.nav350.config import DEFAULT_PORTS
+from drivers.nav350.fake import FakeNav350
+from drivers.nav350.scansource import ReplaySource, WorldSource
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
+    p.add_argument("--port", type=int, help="TCP port, 0 = any free (default 2111 / 2112)")
+    p.add_argument("--framing", choices=sorted(DEFAULT_PORTS), default="cola-a")
+    p.add_argument("--log", type=Path, help="MCAP log whose scans are replayed (looping)")
+    p.add_argument("--topic", default="/scan", help="scan topic in --log (default /scan)")
+    p.add_argument("--pose-topic", help="PoseStamped topic in --log served as the sensor pose")
+    p.add_argument("--rate", type=float, default=8.0, help="revolutions per second (8)")
+    p.add_argument("--seed", type=int, default=0, help="world seed when no --log is given")
+    p.add_argument("--clock-start-ms", type=int, default=0, help="sensor clock at start (ms)")
+    p.add_argument("--drift-ppm", type=float, default=0.0, help="sensor clock rate error")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fake-nav350", help="serve a fake NAV350 (replayed log or sim world)")
+    add_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 0 < args.rate <= 100:
+        print(f"selfcal: bad input: --rate {args.rate} is outside 0..100 Hz", file=sys.stderr)
+        return 2
+    port = DEFAULT_PORTS[args.framing] if args.port is None else args.port
+    if not 0 <= port <= 65535:
+        print(f"selfcal: bad input: --port {port} is outside 0..65535", file=sys.stderr)
+        return 2
+    try:
+        if args.log is not None:
+            source = ReplaySource.from_log(args.log, args.topic, args.pose_topic)
+            what = f"{source.count} scans from {args.log}"
+        else:
+            source = WorldSource(rate_hz=args.rate, seed=args.seed)
+            what = f"simulated world (seed {args.seed})"
+    except (LogError, ValueError) as exc:
+        print(f"selfcal: bad input: {exc}", file=sys.stderr)
+        return 2
+    fake = FakeNav350(
+        source,
+        host=args.host,
+        port=port,
+        framing=args.framing,
+        rate_hz=args.rate,
+        clock_start_ms=args.clock_start_ms % (1 << 32),
+        clock_drift_ppm=args.drift_ppm,
+    )
+    try:
+        fake.start()
+    except OSError as exc:
+        print(f"selfcal: cannot listen on {args.host}:{port}: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    print(f"fake NAV350 listening on {args.host}:{fake.port} ({args.framing}), {what}", flush=True)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        fake.stop()
+    print(f"fake NAV350 stopped: {dict(fake.stats)}", flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="fake-nav350", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

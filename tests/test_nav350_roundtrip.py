@@ -1,0 +1,148 @@
+"""Round trip: scans of a log -> fake NAV350 -> driver -> LaserScan, over a loopback socket.
+
+Equal to the original within the protocol's resolution (1 mm, 0.001 deg), at 8 Hz, with
+the sensor clock wrapping during the run; and the whole log through the telegram codec.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from calib.log import read_log
+from drivers.nav350.config import Nav350Config
+from drivers.nav350.convert import Nav350Scan, ranges_m, ros_angle
+from drivers.nav350.fake import FakeNav350
+from drivers.nav350.scansource import ReplaySource
+from drivers.nav350.source import Nav350Source
+from drivers.nav350.telegrams import (
+    Channel,
+    PoseData,
+    parse,
+    read_pose_data,
+    write_pose_data,
+)
+
+MDEG = math.radians(0.001)
+
+
+@pytest.fixture(scope="module")
+def replay(shared_data) -> ReplaySource:
+    return ReplaySource.from_log(shared_data / "sample_tricycle.mcap")
+
+
+def beam_angles(msg: dict) -> np.ndarray:
+    return msg["angle_min"] + msg["angle_increment"] * np.arange(len(msg["ranges"]))
+
+
+@pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
+def test_log_to_laserscan_at_8_hz(replay, framing):
+    scans = replay.scans
+    fake = FakeNav350(replay, framing=framing, clock_start_ms=(1 << 32) - 1500).start()
+    cfg = Nav350Config(host="127.0.0.1", port=fake.port, framing=framing, reply_timeout=1.0)
+    source = Nav350Source(cfg)
+    msgs = []
+    try:
+        source.start()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.0:
+            msgs += [m for m in source.read(0.2) if m.topic == "/scan"]
+    finally:
+        source.stop()
+        fake.stop()
+    served = list(fake.served)
+    assert 22 <= len(msgs) <= 26  # 8 Hz for 3 s
+    assert len(msgs) >= len(served) - 1  # at most the answer in flight at stop is missing
+    stats = source.stats()
+    assert stats["connects"] == 1 and "reconnects" not in stats
+    assert stats.get("backwards_dropped", 0) == 0 and stats.get("parse_errors", 0) == 0
+    assert stats["no_pose"] == stats["answers"]  # the log has no poses: errorCode 4
+
+    orig_angles = scans.angles
+    stamps = []
+    for m, (k, _, wall_ns) in zip(msgs, served, strict=False):
+        d = m.message
+        orig = scans.ranges[k % len(scans.stamps_ns)]
+        got = np.asarray(d["ranges"], dtype=np.float64)
+        assert np.array_equal(np.isinf(got), np.isinf(orig))
+        fin = np.isfinite(orig)
+        assert np.max(np.abs(got[fin] - orig[fin])) <= 0.001
+        assert np.max(np.abs(beam_angles(d) - orig_angles)) < MDEG
+        assert d["time_increment"] == pytest.approx(scans.time_increment, rel=1e-6)
+        assert d["scan_time"] == pytest.approx(0.125)
+        assert d["header"]["frame_id"] == "laser"
+        assert len(d["intensities"]) == len(got)
+        # The stamp is the host time of the first beam, mapped from the sensor clock.
+        assert 0 <= m.stamp_ns - wall_ns < 15_000_000, (m.stamp_ns - wall_ns) / 1e6
+        stamps.append(m.stamp_ns)
+    period = np.diff(stamps) / 1e9
+    assert np.all(period > 0)
+    assert np.median(period) == pytest.approx(0.125, abs=0.002)
+    assert served[0][1] > served[-1][1]  # the uint32 sensor clock wrapped during the run
+
+
+@pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
+def test_whole_log_through_the_telegrams(replay, framing):
+    """All 1240 scans: encode as the fake does, parse as the driver does."""
+    scans = replay.scans
+    for k in range(len(scans.stamps_ns)):
+        fs = replay.scan(k)
+        data = PoseData(
+            error_code=4,
+            channels=[
+                Channel("DIST1", replay.start_angle_mdeg, replay.angle_res_mdeg, k, fs.ranges_mm)
+            ],
+        )
+        back = read_pose_data(parse(write_pose_data(framing, data), framing))
+        ch = back.channels[0]
+        got = ranges_m(ch)
+        orig = scans.ranges[k]
+        assert np.array_equal(np.isinf(got), np.isinf(orig))
+        fin = np.isfinite(orig)
+        assert np.max(np.abs(got[fin] - orig[fin]), initial=0.0) <= 0.001
+    assert abs(ros_angle(ch.start_angle_mdeg) - scans.angle_min) < MDEG
+    assert abs(math.radians(ch.angle_res_mdeg / 1000) * 1440 - 2 * math.pi) < MDEG
+
+
+def test_recorded_log_reads_back_like_the_original(replay, tmp_path):
+    """Driver output written with the log contract reads back as the same scans."""
+    from calib.log import LogWriter
+
+    fake = FakeNav350(replay, rate_hz=40.0).start()
+    cfg = Nav350Config(host="127.0.0.1", port=fake.port, scan_rate=40.0, reply_timeout=1.0)
+    source = Nav350Source(cfg)
+    path = tmp_path / "rec.mcap"
+    try:
+        source.start()
+        with LogWriter(path) as log:
+            n = 0
+            t0 = time.monotonic()
+            while n < 20 and time.monotonic() - t0 < 5.0:
+                for m in source.read(0.2):
+                    log.write(m.topic, m.schema, m.message, m.stamp_ns)
+                    log.joint_state("/joint_states", m.stamp_ns, ["w"], [0.0])
+                    n += 1
+    finally:
+        source.stop()
+        fake.stop()
+    back = read_log(path, joint_names=("w",)).scans
+    assert back is not None and len(back.stamps_ns) == 20
+    k0 = fake.served[0][0]
+    orig = replay.scans.ranges[k0 : k0 + 20]
+    fin = np.isfinite(orig)
+    assert np.array_equal(np.isfinite(back.ranges), fin)
+    assert np.max(np.abs(back.ranges[fin] - orig[fin])) <= 0.001
+    assert abs(back.angle_min - replay.scans.angle_min) < MDEG
+
+
+def test_scan_fields_in_si_units():
+    """A hand-made answer: mm -> m, 0 -> inf, start angle 90 deg -> -90 deg in ROS."""
+    vals = np.array([0, 1, 1500, 250000], dtype=np.uint32)
+    ch = Channel("DIST1", 90000, 1000, 0, vals)
+    r = ranges_m(ch)
+    assert np.isinf(r[0]) and r[1] == pytest.approx(0.001) and r[3] == pytest.approx(250.0)
+    assert ros_angle(90000) == pytest.approx(-math.pi / 2)
+    assert Nav350Scan.__dataclass_fields__["stamp_ns"]
