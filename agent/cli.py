@@ -16,6 +16,7 @@ COMMANDS = (
     "agent.commands.simulate",
     "agent.commands.record",
     "agent.commands.fake_can",
+    "agent.commands.fake_nav350",
 )
 
 

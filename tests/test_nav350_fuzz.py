@@ -3,7 +3,7 @@
 The parser may only raise its own TelegramError; the framers never raise. Each example
 runs under a hypothesis deadline, so a hang or a quadratic blow-up fails the test. In all
 about 4800 generated cases (each parsed once or twice) plus every truncation of
-valid answers in both framings (over 9000).
+valid answers in both framings (about 4900).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ def test_mutated_answers_raise_only_telegram_error(case):
 
 
 def test_every_truncation_raises_only_telegram_error():
-    """Every prefix of valid answers (thousands of frames), exhaustively."""
+    """Every prefix of eight valid answers (about 4900 frames), exhaustively."""
     count = 0
     for (framing, _), full in VALID.items():
         # CoLa-A has no length: a cut inside the last number leaves a valid, smaller one.
