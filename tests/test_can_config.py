@@ -16,6 +16,7 @@ from drivers.can.config import (
     parse_can_section,
 )
 from drivers.can.source import source_from_robot
+from tests.conftest import SHARED_DATA
 
 ROBOT = """
 [robot]
@@ -122,6 +123,6 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
 
 
 def test_source_needs_wheel_and_steering_joints() -> None:
-    spec = load_robot("/work/shared/data/sample_differential.robot.toml")
+    spec = load_robot(SHARED_DATA / "sample_differential.robot.toml")
     with pytest.raises(CanConfigError, match="wheel and a steering joint"):
         source_from_robot(spec)

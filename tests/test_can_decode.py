@@ -19,8 +19,9 @@ from drivers.can.joints import JointStream
 from drivers.can.pairing import Pairing
 from drivers.can.replay import decode_frames
 from drivers.can.unwrap import CounterUnwrapper
+from tests.conftest import SHARED_DATA
 
-SAMPLE = "/work/shared/data/sample_tricycle.mcap"
+SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12  # half a 0.01 deg step

@@ -17,8 +17,9 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream
 from drivers.can.replay import ReplayError, decode_frames, read_frames, replay
 from drivers.can.source import CanJointSource
+from tests.conftest import SHARED_DATA
 
-SAMPLE = "/work/shared/data/sample_tricycle.mcap"
+SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12

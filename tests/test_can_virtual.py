@@ -14,8 +14,9 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
+from tests.conftest import SHARED_DATA
 
-SAMPLE = "/work/shared/data/sample_tricycle.mcap"
+SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12
