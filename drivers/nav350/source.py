@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import deque
@@ -13,6 +14,7 @@ from drivers.nav350.convert import Nav350Scan, log_messages
 from drivers.source import LogMessage
 
 MAX_QUEUED = 2000  # messages kept for a reader that is late; the oldest go first
+log = logging.getLogger("drivers.nav350")
 
 
 class Nav350Source:
@@ -35,6 +37,7 @@ class Nav350Source:
         self._queue: deque[LogMessage] = deque()
         self._max = max_queued
         self._dropped = 0
+        self._internal_errors = 0
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self.last_scan: Nav350Scan | None = None
@@ -46,15 +49,25 @@ class Nav350Source:
         self._thread.start()
 
     def _run(self) -> None:
-        for scan in self.client.scans():
-            msgs = log_messages(scan, self.config, self.scan_topic, self.pose_topic)
-            with self._cond:
-                self.last_scan = scan
-                self._queue.extend(msgs)
-                while len(self._queue) > self._max:
-                    self._queue.popleft()
-                    self._dropped += 1
-                self._cond.notify_all()
+        """The client's scans into the queue; a bug in the driver restarts it, never kills it."""
+        while not self.client.stopping:
+            try:
+                for scan in self.client.scans():
+                    self._put(log_messages(scan, self.config, self.scan_topic, self.pose_topic))
+                    with self._cond:
+                        self.last_scan = scan
+            except Exception:  # noqa: BLE001 - a source never dies on bad data
+                self._internal_errors += 1
+                log.exception("NAV350 driver failed; restarting it in 1 s")
+                time.sleep(1.0)
+
+    def _put(self, msgs: list[LogMessage]) -> None:
+        with self._cond:
+            self._queue.extend(msgs)
+            while len(self._queue) > self._max:
+                self._queue.popleft()
+                self._dropped += 1
+            self._cond.notify_all()
 
     def read(self, timeout: float) -> list[LogMessage]:
         """Messages since the last call; waits up to ``timeout`` s for the first one."""
@@ -80,6 +93,8 @@ class Nav350Source:
         with self._cond:
             out["queue_dropped"] = self._dropped
             out["queued"] = len(self._queue)
+        if self._internal_errors:
+            out["internal_errors"] = self._internal_errors
         return out
 
 

@@ -1,0 +1,64 @@
+"""`selfcal fake-nav350` as its own process: serves the protocol, stops on SIGTERM, and
+rejects bad input with exit code 2."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from drivers.nav350.client import Nav350Client
+from drivers.nav350.config import Nav350Config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_fake_process_serves_a_driver_and_stops_on_sigterm(shared_data):
+    cmd = [
+        sys.executable,
+        "-m",
+        "agent.cli",
+        "fake-nav350",
+        "--port",
+        "0",
+        "--framing",
+        "cola-b",
+        "--log",
+        str(shared_data / "sample_tricycle.mcap"),
+        "--rate",
+        "16",
+    ]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert "listening on 127.0.0.1:" in line and "1240 scans" in line
+        port = int(line.split("127.0.0.1:")[1].split()[0])
+        client = Nav350Client(
+            Nav350Config(host="127.0.0.1", port=port, framing="cola-b", scan_rate=16.0)
+        )
+        got = []
+        for scan in client.scans():
+            got.append(scan)
+            if len(got) == 3:
+                client.stop()
+        assert len(got) == 3 and got[0].ranges.shape == (1440,)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=5)
+        assert proc.returncode == 0
+        assert "fake NAV350 stopped" in out and "'answers': 3" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bad_input_exits_2(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "agent.commands.fake_nav350", "--log", str(tmp_path / "no.mcap")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 2 and "bad input" in r.stderr and "no such file" in r.stderr
