@@ -77,6 +77,14 @@ class Result:
             "observable": self.observable,
             "unobservable": list(self.unobservable),
             "warnings": self.warnings,
+            "observability": {
+                "singular_values": [float(v) for v in self.details.get("singular_values", [])],
+                "estimated": list(self.details.get("estimated", ())),
+            },
+            "noise": {
+                "position": self.details.get("sigma_position"),
+                "heading": self.details.get("sigma_heading"),
+            },
         }
 
 
@@ -264,6 +272,7 @@ def _details(
         "inliers": solution.inliers,
         "history": np.asarray(solution.history),
         "singular_values": unc.singular_values,
+        "estimated": tuple(unc.std),
         "sigma_position": cost.sigma_position,
         "sigma_heading": cost.sigma_heading,
         "match_reasons": motions.reasons,
