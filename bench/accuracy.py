@@ -184,6 +184,22 @@ def report(result: dict) -> str:
         )
         parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
         parts += [f"  failed: {f}" for f in m["failures"]]
+        rows = []
+        for noise, summ in m["by_noise"].items():
+            if not summ:
+                continue
+            worst = max(summ.items(), key=lambda kv: kv[1]["worst"] / kv[1]["tolerance"])
+            cover = [v["coverage_2sigma"] for v in summ.values()]
+            intol = [v["within_tolerance"] for v in summ.values()]
+            rows.append(
+                [
+                    noise,
+                    f"{worst[0]} {worst[1]['worst'] / worst[1]['tolerance']:.2f}",
+                    f"{100 * min(intol):.0f}%",
+                    f"{100 * sum(cover) / len(cover):.0f}% (min {100 * min(cover):.0f}%)",
+                ]
+            )
+        parts.append(table(("range noise", "worst |err|/tol", "min in tol", "truth in 2σ"), rows))
     parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
     parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
     return "\n".join(parts)

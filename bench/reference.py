@@ -185,12 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evaluations", type=int, default=20, help="reference DIRECT evaluations")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workdir", type=Path)
+    ap.add_argument("--name", default="reference", help="results file bench/results/NAME.json")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="selfcal-bench-") as tmp:
         workdir = args.workdir or Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
         res = compare(workdir, args.evaluations, args.seed)
-    save_json("reference", res)
+    save_json(args.name, res)
     print(report(res))
     return 0
 

@@ -121,17 +121,17 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
     out = []
     fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
     names = list(_mean(scan_res["records"], "scaled", turns=TURNS[-1]))
-    for n in names:
-        ax.plot(
-            TURNS,
-            [_mean(scan_res["records"], "scaled", turns=t).get(n) for t in TURNS],
-            "o-",
-            label=n,
-        )
+    for r in scan_res["records"]:
+        r["scaled_sigma"] = {n: v / TOLERANCE[n] for n, v in r.get("sigma", {}).items() if v}
+    for k, n in enumerate(names):
+        err = [_mean(scan_res["records"], "scaled", turns=t).get(n) for t in TURNS]
+        sig = [_mean(scan_res["records"], "scaled_sigma", turns=t).get(n) for t in TURNS]
+        ax.plot(TURNS, err, "o-", color=f"C{k}", label=n)
+        ax.plot(TURNS, sig, ":", color=f"C{k}")
     ax.axhline(1.0, color="k", lw=0.8, ls="--")
     ax.set(
         xlabel="spiral turns (each way)",
-        ylabel="|error| / tolerance (mean over seeds)",
+        ylabel="|error| (solid), σ (dotted) / tol.",
         yscale="log",
         title="tricycle: accuracy vs manoeuvre length",
     )
@@ -157,10 +157,8 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
                 ax.plot(SEGMENTS, [curves[s].get(n, np.nan) for s in SEGMENTS], "o-", label=n)
             ax.axhline(1.0, color="k", lw=0.8, ls="--")
             ax.set(
-                xscale="log",
                 yscale="log",
                 xticks=SEGMENTS,
-                xticklabels=map(str, SEGMENTS),
                 title=f"{pair}",
                 xlabel="segment length (m)",
             )

@@ -84,7 +84,35 @@ def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
         "imports_mb": longest["imports_mb"],
         "target_mb": MEMORY_TARGET_MB,
     }
-    return {"runs": rows, "memory": memory}
+    res = {"runs": rows, "memory": memory}
+    res["image"] = str(plot(res))
+    return res
+
+
+def plot(res: dict) -> Path:
+    """Stacked stage times vs log length -> docs/img/speed_scale.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted(res["runs"], key=lambda r: r["duration_s"])
+    x = [r["duration_s"] / 60 for r in runs]
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    stages = ("read_s", "deskew_s", "match_s", "optimise_s")
+    ax.stackplot(x, [[r[s] for r in runs] for s in stages], labels=[s[:-2] for s in stages])
+    ax.set(
+        xlabel="log length (min)",
+        ylabel="wall time (s)",
+        title="calibration time by stage (tricycle, 1 process)",
+    )
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    path = REPO / "docs" / "img" / "speed_scale.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 HEADERS = (
