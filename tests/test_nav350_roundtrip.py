@@ -41,7 +41,9 @@ def beam_angles(msg: dict) -> np.ndarray:
 @pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
 def test_log_to_laserscan_at_8_hz(replay, framing):
     scans = replay.scans
-    fake = FakeNav350(replay, framing=framing, clock_start_ms=(1 << 32) - 1500).start()
+    fake = FakeNav350(
+        replay, framing=framing, clock_start_ms=(1 << 32) - 1500, clock_drift_ppm=150.0
+    ).start()
     cfg = Nav350Config(host="127.0.0.1", port=fake.port, framing=framing, reply_timeout=1.0)
     source = Nav350Source(cfg)
     msgs = []
