@@ -42,26 +42,27 @@ def record(
     """
     counts: dict[str, int] = {}
     deadline = None if seconds is None else time.monotonic() + seconds
-    for source in sources:
-        source.start()
-    try:
-        with LogWriter(output) as log:
+    with LogWriter(output) as log:
+
+        def drain(timeout: float) -> None:
+            for source in sources:
+                for m in source.read(timeout=timeout):
+                    log.write(m.topic, m.schema, m.message, m.stamp_ns)
+                    counts[m.topic] = counts.get(m.topic, 0) + 1
+
+        for source in sources:
+            source.start()
+        try:
             last_flush = time.monotonic()
             while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
-                for source in sources:
-                    for m in source.read(timeout=0.05):
-                        log.write(m.topic, m.schema, m.message, m.stamp_ns)
-                        counts[m.topic] = counts.get(m.topic, 0) + 1
+                drain(0.05)
                 if time.monotonic() - last_flush >= FLUSH_EVERY_S:
                     log.flush()
                     last_flush = time.monotonic()
                     if on_flush:
                         on_flush(counts)
-            for source in sources:  # drain what arrived before the stop
-                for m in source.read(timeout=0.0):
-                    log.write(m.topic, m.schema, m.message, m.stamp_ns)
-                    counts[m.topic] = counts.get(m.topic, 0) + 1
-    finally:
-        for source in sources:
-            source.stop()
+        finally:
+            for source in sources:
+                source.stop()
+            drain(0.0)  # what arrived before the sources stopped
     return counts
