@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -13,7 +13,7 @@ from calib.log import LogData
 from calib.matching import MatchSettings
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
-from calib.pairs import key_instants, make_pairs
+from calib.pairs import STRATEGIES, key_instants, make_pairs
 from calib.robotfile import RobotSpec
 from calib.solve import Box, Optimiser, Solution, SolveSettings
 from calib.uncertainty import MANOEUVRE_HINTS, Uncertainty, assess
@@ -34,6 +34,36 @@ class Settings:
     min_pairs: int = 10
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)
+
+
+def settings_from_table(table: dict, base: Settings | None = None) -> Settings:
+    """Settings from a robot file's ``[calibration]`` table; errors name the key."""
+    from calib.robotfile import RobotFileError
+
+    base = base or Settings()
+    kinds = {
+        "segment_length": float,
+        "segment_angle": float,
+        "pairing": str,
+        "use_heading": bool,
+        "deskew": bool,
+        "refine_matches": bool,
+    }
+    values = {}
+    for key, value in table.items():
+        kind = kinds.get(key)
+        if kind is None:
+            raise RobotFileError(f"[calibration] unknown key {key!r}; known: {list(kinds)}")
+        if kind is float:
+            if isinstance(value, bool) or not isinstance(value, int | float) or value <= 0:
+                raise RobotFileError(f"[calibration] {key} must be a positive number")
+            value = float(value)
+        elif not isinstance(value, kind):
+            raise RobotFileError(f"[calibration] {key} must be a {kind.__name__}")
+        values[key] = value
+    if "pairing" in values and values["pairing"] not in STRATEGIES:
+        raise RobotFileError(f"[calibration] pairing must be one of {list(STRATEGIES)}")
+    return replace(base, **values)
 
 
 class InsufficientData(Exception):

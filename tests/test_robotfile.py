@@ -109,3 +109,27 @@ def test_not_toml_and_missing_file(tmp_path):
 def test_driver_sections_are_kept_for_their_owners(tmp_path):
     spec = load_robot(write(tmp_path, GOOD + '[nav350]\nhost = "127.0.0.1"\n'))
     assert spec.sections["nav350"] == {"host": "127.0.0.1"}
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        ({"segment_lenght": 0.5}, "unknown key 'segment_lenght'"),
+        ({"segment_length": -1}, "segment_length must be a positive number"),
+        ({"segment_length": "far"}, "segment_length must be a positive number"),
+        ({"pairing": "random"}, "pairing must be one of"),
+        ({"deskew": "yes"}, "deskew must be a bool"),
+    ],
+)
+def test_calibration_table_errors_name_the_key(table, message):
+    from calib.calibrate import settings_from_table
+
+    with pytest.raises(RobotFileError, match=re.escape(message)):
+        settings_from_table(table)
+
+
+def test_calibration_table_overrides_defaults():
+    from calib.calibrate import settings_from_table
+
+    s = settings_from_table({"segment_length": 1, "pairing": "mixed", "use_heading": False})
+    assert s.segment_length == 1.0 and s.pairing == "mixed" and not s.use_heading

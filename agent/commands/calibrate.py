@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, Result, Settings, calibrate
+from calib.calibrate import InsufficientData, Result, Settings, calibrate, settings_from_table
 from calib.log import LogError, read_log
 from calib.pairs import STRATEGIES
 from calib.report import summary, write_plots
@@ -32,19 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
-    settings = Settings()
     table = dict(spec.sections.get("calibration", {}))
     if args.pairing:
         table["pairing"] = args.pairing
     if args.segment_length:
         table["segment_length"] = args.segment_length
-    allowed = ("segment_length", "segment_angle", "pairing", "use_heading", "deskew")
-    for key in table:
-        if key not in allowed:
-            raise RobotFileError(f"[calibration] unknown key {key!r}; known: {list(allowed)}")
-    if "pairing" in table and table["pairing"] not in STRATEGIES:
-        raise RobotFileError(f"[calibration] pairing must be one of {list(STRATEGIES)}")
-    return replace(settings, **table)
+    return settings_from_table(table)
 
 
 def write_result(result: Result, path: Path) -> None:
