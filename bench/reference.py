@@ -161,11 +161,13 @@ def report(res: dict) -> str:
     lines = [
         f"Reference formulation vs selfcal on {res['log']} (tricycle, seed {res['seed']}):",
         f"  reference: {ref['evaluations']} DIRECT evaluations in {ref['wall_s']:.1f} s, "
-        f"{ref['per_evaluation_s']:.3f} s/evaluation ({ref['pairs']} pairs re-matched each); "
-        f"{PUBLISHED_EVALUATIONS} evaluations -> {ref['extrapolated_published_s']:.0f} s "
-        "(extrapolated)"
-        if ref["evaluations"] < PUBLISHED_EVALUATIONS
-        else "",
+        f"{ref['per_evaluation_s']:.3f} s/evaluation ({ref['pairs']} pairs re-matched each)"
+        + (
+            f"; {PUBLISHED_EVALUATIONS} evaluations -> {ref['extrapolated_published_s']:.0f} s "
+            "(extrapolated)"
+            if ref["evaluations"] < PUBLISHED_EVALUATIONS
+            else ""
+        ),
         f"  selfcal:   {ours['wall_s']:.2f} s total ({st['match_s']:.2f} s matching once, "
         f"{st['evaluations']} evaluations in {st['optimise_s']:.2f} s, "
         f"{st['per_evaluation_s'] * 1e6:.0f} us/evaluation)",
@@ -177,7 +179,7 @@ def report(res: dict) -> str:
         f, u = unit(n)
         rows.append([n, u, f"{e * f:+.4f}", f"{ref['error'][n] * f:+.4f}"])
     heads = ("parameter", "unit", "selfcal error", f"reference error ({ref['evaluations']} ev.)")
-    return "\n".join([*(ln for ln in lines if ln), table(heads, rows)])
+    return "\n".join([*lines, table(heads, rows)])
 
 
 def main(argv: list[str] | None = None) -> int:
