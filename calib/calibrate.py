@@ -5,11 +5,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
 from calib.cost import PairCost
-from calib.log import LogData
+from calib.log import LogData, read_log
 from calib.matching import MatchSettings
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
@@ -116,6 +117,17 @@ class Result:
                 "heading": self.details.get("sigma_heading"),
             },
         }
+
+
+def load_log(path: str | Path, spec: RobotSpec) -> LogData:
+    """Read the joints and scans (or laser poses) that ``spec`` names from an MCAP log."""
+    return read_log(
+        path,
+        joint_names=spec.joint_names(),
+        joints_topic=spec.topics.joints,
+        scan_topic=spec.topics.scan,
+        pose_topic=spec.topics.laser_pose,
+    )
 
 
 def _seconds(stamps_ns: np.ndarray, t0: int) -> np.ndarray:

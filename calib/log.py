@@ -427,33 +427,9 @@ class LogWriter:
             topic, "sensor_msgs/msg/JointState", joint_state_message(stamp, names, positions), stamp
         )
 
-    def laser_scan(
-        self,
-        topic: str,
-        stamp: int,
-        ranges: np.ndarray,
-        *,
-        angle_min: float,
-        angle_increment: float,
-        time_increment: float,
-        scan_time: float,
-        range_min: float,
-        range_max: float,
-        frame_id: str = "laser",
-        intensities: np.ndarray | None = None,
-    ) -> None:
-        message = laser_scan_message(
-            stamp,
-            ranges,
-            angle_min=angle_min,
-            angle_increment=angle_increment,
-            time_increment=time_increment,
-            scan_time=scan_time,
-            range_min=range_min,
-            range_max=range_max,
-            frame_id=frame_id,
-            intensities=intensities,
-        )
+    def laser_scan(self, topic: str, stamp: int, ranges: np.ndarray, **fields: Any) -> None:
+        """Write a LaserScan; ``fields`` are those of :func:`laser_scan_message`."""
+        message = laser_scan_message(stamp, ranges, **fields)
         self.write(topic, "sensor_msgs/msg/LaserScan", message, stamp)
 
     def pose_stamped(

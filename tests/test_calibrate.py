@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from calib.calibrate import InsufficientData, calibrate
+from calib.calibrate import InsufficientData, calibrate, load_log
 from calib.log import read_log
 from calib.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
@@ -17,14 +17,7 @@ from drivers.sim.truth import TOLERANCE, errors, load_truth
 
 def run(log_path, robot_path):
     spec = load_robot(robot_path)
-    log = read_log(
-        log_path,
-        joint_names=spec.joint_names(),
-        joints_topic=spec.topics.joints,
-        scan_topic=spec.topics.scan,
-        pose_topic=spec.topics.laser_pose,
-    )
-    return spec, calibrate(log, spec)
+    return spec, calibrate(load_log(log_path, spec), spec)
 
 
 def assert_within_tolerance(spec, result, truth):

@@ -8,15 +8,12 @@ from calib.calibrate import calibrate
 from calib.log import read_log
 from calib.robotfile import load_robot
 from calib.se2 import compose
-from drivers.sim.simulate import SimConfig, simulate
+from drivers.sim.simulate import SimConfig, robot_toml, simulate, write_log
 from drivers.sim.truth import TOLERANCE, errors
 
 
 def pose_stream_log(tmp_path, bad_intervals: int):
     """The simulated drive with the laser's true poses (+1 mm noise) instead of scans."""
-    from calib.log import LogWriter
-    from drivers.sim.simulate import robot_toml
-
     sim = simulate(SimConfig(model="differential", seed=41, scanner=_tiny_scanner()))
     rng = np.random.default_rng(0)
     x = np.array([sim.true["laser_x"], sim.true["laser_y"], sim.true["laser_yaw"]])
@@ -26,19 +23,9 @@ def pose_stream_log(tmp_path, bad_intervals: int):
     for k in bad:  # an interval wrong by centimetres: every later pose shifts
         laser[k:, :2] += rng.choice([-1, 1], 2) * 0.04
     path = tmp_path / "poses.mcap"
-    with LogWriter(path) as log:
-        events = [(int(s), 0, k) for k, s in enumerate(sim.joint_stamps)]
-        events += [(int(s), 1, k) for k, s in enumerate(sim.scan_stamps)]
-        for stamp, kind, k in sorted(events):
-            if kind == 0:
-                log.joint_state(
-                    "/joint_states", stamp, sim.joint_names, list(sim.joint_positions[k])
-                )
-            else:
-                log.pose_stamped("/laser_pose", stamp, *laser[k])
+    write_log(sim, path, laser_poses=laser)
     robot = tmp_path / "robot.toml"
-    text = robot_toml(sim, "pose-stream").replace('scan = "/scan"', 'laser_pose = "/laser_pose"')
-    robot.write_text(text)
+    robot.write_text(robot_toml(sim, "pose-stream", 'laser_pose = "/laser_pose"'))
     return path, robot, sim.true
 
 

@@ -8,8 +8,15 @@ import sys
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, Result, Settings, calibrate, settings_from_table
-from calib.log import LogError, read_log
+from calib.calibrate import (
+    InsufficientData,
+    Result,
+    Settings,
+    calibrate,
+    load_log,
+    settings_from_table,
+)
+from calib.log import LogError
 from calib.pairs import STRATEGIES
 from calib.report import summary, write_plots
 from calib.robotfile import RobotFileError, RobotSpec, load_robot
@@ -48,13 +55,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         spec = load_robot(args.robot)
         settings = settings_for(args, spec)
-        log = read_log(
-            args.log,
-            joint_names=spec.joint_names(),
-            joints_topic=spec.topics.joints,
-            scan_topic=spec.topics.scan,
-            pose_topic=spec.topics.laser_pose,
-        )
+        log = load_log(args.log, spec)
     except (RobotFileError, LogError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

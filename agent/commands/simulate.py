@@ -7,8 +7,7 @@ import sys
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, calibrate
-from calib.log import read_log
+from calib.calibrate import InsufficientData, calibrate, load_log
 from calib.report import summary, write_plots
 from calib.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
@@ -65,7 +64,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"simulating a {args.model} calibration drive (seed {args.seed}) ...", flush=True)
     paths = write(simulate(_config(args)), args.output_dir, "demo")
     spec = load_robot(paths["robot"])
-    log = read_log(paths["log"], joint_names=spec.joint_names())
+    log = load_log(paths["log"], spec)
     print(f"log: {paths['log']}; calibrating ...", flush=True)
     progress = TerminalProgress()
     try:

@@ -204,8 +204,9 @@ def simulate(config: SimConfig) -> SimLog:
     )
 
 
-def write_log(sim: SimLog, path: str | Path) -> None:
-    """The log in the contract: /joint_states and /scan, ordered by time."""
+def write_log(sim: SimLog, path: str | Path, laser_poses: np.ndarray | None = None) -> None:
+    """The log in the contract, ordered by time: /joint_states and /scan, or, given
+    ``laser_poses`` (one per scan), /laser_pose instead of /scan."""
     sc = sim.config.scanner
     with LogWriter(path) as log:
         events = [(int(s), 0, k) for k, s in enumerate(sim.joint_stamps)]
@@ -215,6 +216,8 @@ def write_log(sim: SimLog, path: str | Path) -> None:
                 log.joint_state(
                     "/joint_states", stamp, sim.joint_names, list(sim.joint_positions[k])
                 )
+            elif laser_poses is not None:
+                log.pose_stamped("/laser_pose", stamp, *laser_poses[k])
             else:
                 log.laser_scan(
                     "/scan",
@@ -229,7 +232,7 @@ def write_log(sim: SimLog, path: str | Path) -> None:
                 )
 
 
-def robot_toml(sim: SimLog, robot_id: str) -> str:
+def robot_toml(sim: SimLog, robot_id: str, laser_topic: str = 'scan = "/scan"') -> str:
     """A robot file with the reference initial guess and box for the simulated robot."""
     ref = REFERENCE[sim.config.model]
 
@@ -255,7 +258,7 @@ def robot_toml(sim: SimLog, robot_id: str) -> str:
         "[bounds]",
         *entries(sim.bounds),
         "[topics]",
-        'scan = "/scan"',
+        laser_topic,
         'joints = "/joint_states"',
     ]
     return "\n".join(lines) + "\n"
