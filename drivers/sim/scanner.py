@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.sim.world import raycast
+from drivers.sim.world import raycast_sweep
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ def scan(
     i = np.arange(model.beams)
     poses = laser_pose_at(start + i * model.time_increment)
     angles = poses[:, 2] + model.angle_min + i * model.angle_increment
-    ranges = raycast(poses[:, :2], angles, segments, model.range_max)
+    ranges = raycast_sweep(poses[:, :2], angles, segments, model.range_max)
     ranges = ranges + rng.normal(0.0, model.range_sigma, model.beams)
     outlier = rng.random(model.beams) < model.outlier_rate
     ranges[outlier] = rng.uniform(model.range_min, model.range_max * 0.3, int(outlier.sum()))
