@@ -15,7 +15,6 @@ import argparse
 import itertools
 import math
 import sys
-import tempfile
 from pathlib import Path
 
 if __package__ in (None, ""):
@@ -70,8 +69,8 @@ def condition(record: dict) -> str:
     )
 
 
-def monte_carlo(workdir: Path, seeds: int, jobs: int) -> dict:
-    records = parallel(calibrate_case, [(c, workdir, None) for c in grid(seeds)], jobs)
+def monte_carlo(records: list[dict], seeds: int) -> dict:
+    """Per-model summaries of the grid's records."""
     out: dict = {"seeds_per_condition": seeds, "records": records, "by_model": {}}
     for model in MODELS:
         rs = [r for r in records if r["case"]["model"] == model]
@@ -101,11 +100,14 @@ def fixed_truth(model: str) -> tuple[tuple[str, float], ...]:
     )
 
 
-def repeatability(workdir: Path, runs: int, jobs: int, model: str = "tricycle") -> dict:
-    """``runs`` calibrations of one true robot; seeds differ (room, noise, person)."""
+def repeatability_cases(runs: int, model: str = "tricycle") -> list[Case]:
+    """``runs`` logs of one true robot; seeds differ (room, noise, person)."""
     truth = fixed_truth(model)
-    cases = [Case(sim_config(model, 300 + k, clutter=True), truth=truth) for k in range(runs)]
-    records = parallel(calibrate_case, [(c, workdir, None) for c in cases], jobs)
+    return [Case(sim_config(model, 300 + k, clutter=True), truth=truth) for k in range(runs)]
+
+
+def repeatability(records: list[dict], model: str = "tricycle") -> dict:
+    """Std of the estimates over the runs of one true robot."""
     ok = [r for r in records if "parameters" in r]
     std = {}
     for n in ok[0]["parameters"] if ok else []:
@@ -114,7 +116,7 @@ def repeatability(workdir: Path, runs: int, jobs: int, model: str = "tricycle") 
         std[n] = math.sqrt(sum((v - mean) ** 2 for v in vals) / max(len(vals) - 1, 1))
     return {
         "model": model,
-        "truth": dict(truth),
+        "truth": dict(fixed_truth(model)),
         "records": records,
         "std": std,
         "reference_std": REFERENCE_STD if model == "tricycle" else {},
@@ -156,19 +158,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="seeds per condition")
     ap.add_argument("--runs", type=int, default=5, help="repeatability runs")
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--workdir", type=Path)
     args = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="selfcal-bench-") as tmp:
-        workdir = args.workdir or Path(tmp)
-        workdir.mkdir(parents=True, exist_ok=True)
-        result = run(workdir, args.seeds, args.runs, args.jobs)
-    print(report(result))
+    print(report(run(args.seeds, args.runs, args.jobs)))
     return 0
 
 
-def run(workdir: Path, seeds: int, runs: int, jobs: int) -> dict:
-    mc = monte_carlo(workdir, seeds, jobs)
-    rep = repeatability(workdir, runs, jobs)
+def run(seeds: int, runs: int, jobs: int) -> dict:
+    """The grid and the repeatability runs in one process pool; logs stay in memory."""
+    grid_cases, rep_cases = grid(seeds), repeatability_cases(runs)
+    records = parallel(calibrate_case, [(c, None, None) for c in grid_cases + rep_cases], jobs)
+    mc = monte_carlo(records[: len(grid_cases)], seeds)
+    rep = repeatability(records[len(grid_cases) :])
     save_json("accuracy", mc)
     save_json("repeatability", rep)
     return {"monte_carlo": mc, "repeatability": rep}

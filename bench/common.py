@@ -13,6 +13,7 @@ import os
 import platform
 import subprocess
 import time
+import tomllib
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
@@ -23,12 +24,12 @@ from unittest import mock
 import numpy as np
 
 from calib.calibrate import InsufficientData, Result, Settings, calibrate
-from calib.log import LogData, read_log
-from calib.robotfile import RobotSpec, load_robot
+from calib.log import JointSamples, LogData, Scans, read_log
+from calib.robotfile import RobotSpec, load_robot, parse_robot
 from drivers.sim import simulate as sim_module
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.scanner import ScannerModel
-from drivers.sim.simulate import SimConfig, SimLog, simulate, write
+from drivers.sim.simulate import SimConfig, SimLog, robot_toml, simulate, write
 from drivers.sim.truth import TOLERANCE, errors
 
 BENCH = Path(__file__).resolve().parent
@@ -245,10 +246,35 @@ def describe(result: Result | None, spec: RobotSpec, truth: dict[str, float]) ->
     return record
 
 
-def calibrate_case(item: tuple[Case, Path, Settings | None]) -> dict:
-    """Simulate (if needed), read and calibrate one case; picklable for ``parallel``."""
+def in_memory(case: Case) -> tuple[LogData, RobotSpec, dict[str, float]]:
+    """Simulate a case straight into LogData (as read_log would give it), no file.
+
+    Skips writing and reading the MCAP (about 1.5 s a log; timed in bench/speed.py).
+    """
+    sim = simulate_case(case)
+    sc = sim.config.scanner
+    spec = parse_robot(tomllib.loads(robot_toml(sim, case.name)))
+    scans = Scans(
+        stamps_ns=sim.scan_stamps,
+        # As read_log gives them: float32 message fields, the layout rounded.
+        angle_min=round(float(np.float32(sc.angle_min)), 7),
+        angle_increment=round(float(np.float32(sc.angle_increment)), 9),
+        time_increment=float(np.float32(sc.time_increment)),
+        range_min=float(np.float32(sc.range_min)),
+        range_max=float(np.float32(sc.range_max)),
+        ranges=sim.scan_ranges,
+    )
+    joints = JointSamples(sim.joint_stamps, tuple(sim.joint_names), sim.joint_positions)
+    return LogData(joints, scans=scans), spec, dict(sim.true)
+
+
+def calibrate_case(item: tuple[Case, Path | None, Settings | None]) -> dict:
+    """Simulate (if needed), read and calibrate one case; picklable for ``parallel``.
+
+    With no work directory the log stays in memory (``in_memory``).
+    """
     case, workdir, settings = item
-    log, spec, truth = load(ensure_log(case, workdir))
+    log, spec, truth = in_memory(case) if workdir is None else load(ensure_log(case, workdir))
     record = run_calibration(log, spec, truth, settings)
     record["case"] = {**asdict(case.config), "name": case.name}
     record["truth"] = {n: truth[n] for n in record["estimated"] if n in truth}

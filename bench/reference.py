@@ -1,6 +1,6 @@
 """The reference's formulation beside selfcal's default, on the same simulated log.
 
-    python bench/reference.py [--evaluations 20] [--seed 1]
+    python bench/reference.py [--evaluations 10] [--seed 1]
 
 Reference (Sousa et al., METHOD.md): pairs start -> j, scans not deskewed, EVERY cost
 evaluation re-runs ICP on every pair with the guess from the current parameters,
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import sys
 import tempfile
 import time
@@ -29,9 +30,9 @@ if __package__ in (None, ""):
 
 from bench.common import (  # noqa: E402
     Case,
+    describe,
     ensure_log,
     load,
-    run_calibration,
     save_json,
     sim_config,
     table,
@@ -138,10 +139,13 @@ def run_reference(log: LogData, spec: RobotSpec, evaluations: int) -> dict:
 def compare(workdir: Path, evaluations: int, seed: int = 1) -> dict:
     """Both formulations on one tricycle log; accuracy against the simulator's truth."""
     paths = ensure_log(Case(sim_config("tricycle", seed)), workdir)
-    log, spec, truth = load(paths)
+    kept: list = []
+    stages = timed_calibration(paths["log"], paths["robot"], keep=kept)
+    spec, result = kept
+    truth = json.loads(paths["truth"].read_text("utf-8"))["true"]
     names = list(spec.estimated)
-    ours = run_calibration(log, spec, truth)
-    stages = timed_calibration(paths["log"], paths["robot"])
+    ours = {**describe(result, spec, truth), "wall_s": stages["total_s"]}
+    log, _, _ = load(paths)
     ref = run_reference(log, spec, evaluations)
     ref["error"] = errors(ref["parameters"], truth, names)
     ref["parameters"] = {n: ref["parameters"][n] for n in names}
@@ -168,7 +172,8 @@ def report(res: dict) -> str:
             if ref["evaluations"] < PUBLISHED_EVALUATIONS
             else ""
         ),
-        f"  selfcal:   {ours['wall_s']:.2f} s total ({st['match_s']:.2f} s matching once, "
+        f"  selfcal:   {ours['wall_s']:.2f} s total incl. reading ({st['match_s']:.2f} s for "
+        f"{st['matches']} matches, "
         f"{st['evaluations']} evaluations in {st['optimise_s']:.2f} s, "
         f"{st['per_evaluation_s'] * 1e6:.0f} us/evaluation)",
         f"  per-evaluation ratio: {res['per_evaluation_ratio']:.0f}x; "
@@ -184,7 +189,7 @@ def report(res: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--evaluations", type=int, default=20, help="reference DIRECT evaluations")
+    ap.add_argument("--evaluations", type=int, default=10, help="reference DIRECT evaluations")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workdir", type=Path)
     ap.add_argument("--name", default="reference", help="results file bench/results/NAME.json")

@@ -143,7 +143,7 @@ def quick_report(res: dict) -> str:
 def standard(workdir: Path, jobs: int, seeds: int, ref_evaluations: int) -> None:
     """Every benchmark at its standard size, each printing its table."""
     steps = (
-        ("accuracy", lambda: accuracy.report(accuracy.run(workdir, seeds, 5, jobs))),
+        ("accuracy", lambda: accuracy.report(accuracy.run(seeds, 5, jobs))),
         ("sensitivity", lambda: _sensitivity(workdir, jobs)),
         ("speed", lambda: speed.report(_speed(workdir, jobs))),
         ("reference", lambda: reference.report(_reference(workdir, ref_evaluations))),
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="short regression check (< 2 min)")
     ap.add_argument("--jobs", type=int, default=2, help="parallel processes for simulation")
     ap.add_argument("--seeds", type=int, default=2, help="accuracy seeds per condition")
-    ap.add_argument("--reference-evaluations", type=int, default=20)
+    ap.add_argument("--reference-evaluations", type=int, default=10)
     ap.add_argument("--workdir", type=Path, help="keep simulated logs here (default: temp)")
     args = ap.parse_args(argv)
     started = time.perf_counter()

@@ -23,6 +23,7 @@ if __package__ in (None, ""):
 
 from bench.common import (  # noqa: E402
     DATA,
+    DEFAULT_TURNS,
     REPO,
     Case,
     calibrate_case,
@@ -35,6 +36,7 @@ from bench.common import (  # noqa: E402
     table,
     with_settings,
 )
+from calib.calibrate import Settings  # noqa: E402
 from drivers.sim.truth import TOLERANCE  # noqa: E402
 
 TURNS = (0.75, 1.0, 1.58)
@@ -42,6 +44,7 @@ SEGMENTS = (0.25, 0.5, 1.0)
 PAIRINGS = ("consecutive", "first", "mixed")
 IMG = REPO / "docs" / "img"
 CENSI = "censi_lstraight"
+CENSI_PATHS = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}
 
 
 def _scaled(record: dict) -> dict[str, float]:
@@ -50,11 +53,18 @@ def _scaled(record: dict) -> dict[str, float]:
     return {n: abs(e) / TOLERANCE[n] for n, e in err.items()}
 
 
-def scans(workdir: Path, seeds: int, jobs: int) -> dict:
-    """Tricycle runs over turns (default settings) and over segment x pairing (1.58 turns)."""
+def sweep(workdir: Path, seeds: int, jobs: int) -> tuple[dict, dict]:
+    """Tricycle runs over turns (default settings) and segment x pairing (1.58 turns), and
+    the censi log over segment x pairing, in one process pool."""
     seed_list = [500 + k for k in range(seeds)]
+    default = Settings()
+    base = {"segment_length": default.segment_length, "pairing": default.pairing}
+
+    def tags(t: float) -> dict:  # the default manoeuvre's runs also serve the segment sweep
+        return {"turns": t, **(base if t == DEFAULT_TURNS else {})}
+
     items = [
-        (Case(sim_config("tricycle", s, clutter=True, turns=t)), workdir, None, {"turns": t})
+        (Case(sim_config("tricycle", s, clutter=True, turns=t)), workdir, None, tags(t))
         for t, s in itertools.product(TURNS, seed_list)
     ]
     items += [
@@ -65,11 +75,14 @@ def scans(workdir: Path, seeds: int, jobs: int) -> dict:
             {"segment_length": seg, "pairing": pair},
         )
         for seg, pair, s in itertools.product(SEGMENTS, PAIRINGS, seed_list)
+        if {"segment_length": seg, "pairing": pair} != base
     ]
     unique = list({it[0].name: it[0] for it in items}.values())
     parallel(_ensure, [(c, workdir) for c in unique], jobs)  # simulate each log once
-    records = parallel(_run, items, jobs)
-    return {"seeds": seed_list, "records": records}
+    censi_items = [("censi", seg, pair) for seg, pair in itertools.product(SEGMENTS, PAIRINGS)]
+    records = parallel(_run, items + censi_items, jobs)
+    scan_res = {"seeds": seed_list, "records": records[: len(items)]}
+    return scan_res, censi(records[len(items) :])
 
 
 def _ensure(item: tuple[Case, Path]) -> dict[str, Path]:
@@ -77,25 +90,24 @@ def _ensure(item: tuple[Case, Path]) -> dict[str, Path]:
 
 
 def _run(item: tuple) -> dict:
+    if item[0] == "censi":
+        _, seg, pair = item
+        log, spec, _ = load(CENSI_PATHS)
+        r = run_calibration(log, spec, {}, with_settings(None, segment_length=seg, pairing=pair))
+        return {**r, "tags": {"segment_length": seg, "pairing": pair}}
     case, workdir, settings, tags = item
     return {**calibrate_case((case, workdir, settings)), "tags": tags}
 
 
-def censi() -> dict:
-    """Every segment x pairing on the real pose-stream log, against the published values."""
-    paths = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}
+def censi(records: list[dict]) -> dict:
+    """The censi runs against the published calibration (in units of its published std)."""
     published = json.loads((DATA / f"{CENSI}.published.json").read_text("utf-8"))
     pub, pub_std = published["published"], published["published_std_from_covariance"]
     std = dict(zip(pub, pub_std, strict=True))
-    log, spec, _ = load(paths)
-    records = []
-    for seg, pair in itertools.product(SEGMENTS, PAIRINGS):
-        r = run_calibration(log, spec, {}, with_settings(None, segment_length=seg, pairing=pair))
-        r["tags"] = {"segment_length": seg, "pairing": pair}
+    for r in records:
         if "parameters" in r:
             r["minus_published"] = {n: r["parameters"][n] - pub[n] for n in pub}
             r["in_published_std"] = {n: abs(r["minus_published"][n]) / std[n] for n in pub}
-        records.append(r)
     return {"published": pub, "published_std": std, "records": records}
 
 
@@ -223,8 +235,7 @@ def report(scan_res: dict, censi_res: dict) -> str:
 
 
 def run(workdir: Path, seeds: int, jobs: int, plot: bool = True) -> dict:
-    scan_res = scans(workdir, seeds, jobs)
-    censi_res = censi()
+    scan_res, censi_res = sweep(workdir, seeds, jobs)
     images = plots(scan_res, censi_res) if plot else []
     res = {"scans": scan_res, "censi": censi_res, "images": [str(p) for p in images]}
     save_json("sensitivity", res)

@@ -6,7 +6,7 @@ Longer logs: more spiral turns (same radii and speed). Logs are simulated first 
 parallel), then calibrated one at a time so the timings do not compete. Stages: log
 reading, deskew, scan matching, optimisation (DIRECT + polish + covariance; see
 bench/stages.py). Peak memory: maxrss of the process that reads and calibrates the longest
-log (target < 1 GiB). Each log is timed in its own fresh process.
+log (target < 1 GiB), timed in a fresh process.
 """
 
 from __future__ import annotations
@@ -54,6 +54,10 @@ def timed_in_subprocess(paths: dict[str, Path]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _args(paths: dict[str, Path]) -> dict[str, Path]:
+    return {"log_path": paths["log"], "robot_path": paths["robot"]}
+
+
 def _probe(log_path: str, robot_path: str) -> None:
     def rss() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
@@ -67,8 +71,10 @@ def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
     cases = [case_for(m) for m in minutes]
     logs = parallel(_log, [(c, workdir) for c in cases], jobs)
     rows = []
-    for m, c, paths in zip(minutes, cases, logs, strict=True):
-        st = timed_in_subprocess(paths)
+    longest = max(range(len(minutes)), key=lambda k: minutes[k])
+    for k, (m, c, paths) in enumerate(zip(minutes, cases, logs, strict=True)):
+        # Only the longest log needs a fresh process (for its peak memory).
+        st = timed_in_subprocess(paths) if k == longest else timed_calibration(**_args(paths))
         rows.append(
             {
                 "minutes": m,
@@ -77,7 +83,7 @@ def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
                 **st,
             }
         )
-    longest = max(rows, key=lambda r: r["duration_s"])
+    longest = rows[longest]
     memory = {
         "minutes": longest["duration_s"] / 60.0,
         "peak_mb": longest["peak_mb"],
@@ -141,7 +147,7 @@ def report(res: dict) -> str:
             f"{r['match_s']:.2f}",
             f"{r['optimise_s']:.2f}",
             f"{r['total_s']:.2f}",
-            f"{r['peak_mb']:.0f}",
+            f"{r['peak_mb']:.0f}" if "peak_mb" in r else "-",
             r["evaluations"],
             f"{r['per_evaluation_s'] * 1e6:.0f}",
         ]
