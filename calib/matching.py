@@ -25,6 +25,12 @@ class MatchSettings:
         (0.02, 0.06, 0.02),
     )
     max_points_per_voxel: int = 50
+    # Point-to-line polish after KISS-ICP (0 iterations: off): point-to-point matching of
+    # sampled walls carries a bias of a few tenths of a millimetre along the motion.
+    line_iterations: int = 10
+    line_neighbours: int = 6
+    line_max_distance: float = 0.05
+    line_kernel: float = 0.01
     max_iterations: int = 200
     convergence: float = 1e-6
     inlier_distance: float = 0.05
@@ -86,12 +92,46 @@ class PairMatcher:
                 source3, voxel_map, m, max_correspondence, kernel
             )
         pose = from_matrix(m)
+        if s.line_iterations:
+            pose = self.point_to_line(target, source, pose)
         overlap, rmse = self.quality(target, source, pose)
         if overlap < s.min_overlap:
             return Match(pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}")
         if rmse > s.max_rmse:
             return Match(pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}")
         return Match(pose, overlap, rmse, True)
+
+    def point_to_line(self, target: np.ndarray, source: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Refine ``pose`` by robust Gauss-Newton on source-point distances to the target's
+        local lines (normals from the target's nearest neighbours)."""
+        s = self.settings
+        tree = cKDTree(target)
+        k = min(s.line_neighbours, len(target))
+        _, nbr = tree.query(target, k=k)
+        local = target[nbr] - target[nbr].mean(axis=1, keepdims=True)
+        cov = np.einsum("nki,nkj->nij", local, local)
+        _, vecs = np.linalg.eigh(cov)
+        normals = vecs[:, :, 0]  # the direction of least spread
+        pose = np.asarray(pose, dtype=float).copy()
+        for _ in range(s.line_iterations):
+            moved = transform_points(pose, source)
+            d, idx = tree.query(moved, distance_upper_bound=s.line_max_distance)
+            ok = np.isfinite(d)
+            if ok.sum() < 10:
+                break
+            n = normals[idx[ok]]
+            p = moved[ok]
+            r = np.einsum("ij,ij->i", n, p - target[idx[ok]])
+            # d(moved)/d(theta) = perpendicular of (moved - translation)
+            rel = p - pose[:2]
+            jac = np.column_stack((n[:, 0], n[:, 1], n[:, 0] * -rel[:, 1] + n[:, 1] * rel[:, 0]))
+            w = 1.0 / (1.0 + (r / s.line_kernel) ** 2)  # Cauchy weights
+            a = jac.T @ (jac * w[:, None])
+            step = np.linalg.solve(a + 1e-9 * np.eye(3), -(jac.T @ (w * r)))
+            pose += step
+            if np.abs(step[:2]).max() < 1e-7 and abs(step[2]) < 1e-8:
+                break
+        return pose
 
     def quality(
         self, target: np.ndarray, source: np.ndarray, pose: np.ndarray

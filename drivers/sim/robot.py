@@ -25,9 +25,12 @@ def drive(
     else:
         raise ValueError(f"the simulator has no model {model!r}")
     theta = _cumulative(omega, dt)
-    mid = np.concatenate(([0.0], 0.5 * (theta[1:] + theta[:-1])))
-    x = _cumulative(speed * np.cos(mid), dt)
-    y = _cumulative(speed * np.sin(mid), dt)
+    # Each step moves along the heading at its middle (second-order exact); a heading
+    # lagging by half a step would act like a lever arm of speed * dt / 2.
+    heading = 0.5 * (theta[1:] + theta[:-1])
+    step = 0.5 * (speed[1:] + speed[:-1]) * dt
+    x = np.concatenate(([0.0], np.cumsum(step * np.cos(heading))))
+    y = np.concatenate(([0.0], np.cumsum(step * np.sin(heading))))
     return np.column_stack((x, y, theta)), joints
 
 
