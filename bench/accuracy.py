@@ -149,7 +149,7 @@ REPEAT_HEADERS = (
     "selfcal std (5 runs)",
     "mean reported σ",
     "reference std",
-    "worst |err|",
+    "worst abs err",
 )
 
 
@@ -199,7 +199,7 @@ def report(result: dict) -> str:
                     f"{100 * sum(cover) / len(cover):.0f}% (min {100 * min(cover):.0f}%)",
                 ]
             )
-        parts.append(table(("range noise", "worst |err|/tol", "min in tol", "truth in 2σ"), rows))
+        parts.append(table(("range noise", "worst err/tol", "min in tol", "truth in 2σ"), rows))
     parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
     parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
     return "\n".join(parts)

@@ -93,9 +93,16 @@ def context() -> dict:
         commit = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True
         ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no", "calib", "drivers"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+        ).stdout.split("\n")
     except OSError:
-        commit = ""
+        commit, dirty = "", []
     return {
+        "engine_uncommitted": [line[3:] for line in dirty if line.strip()],
         "time": time.strftime("%Y-%m-%d %H:%M:%S"),
         "commit": commit,
         "cpus": os.cpu_count(),
@@ -330,7 +337,7 @@ SUMMARY_HEADERS = (
     "runs",
     "mean err",
     "std",
-    "worst |err|",
+    "worst abs err",
     "tolerance",
     "in tol",
     "truth in 2σ",
