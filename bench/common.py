@@ -19,14 +19,12 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 import numpy as np
 
 from calib.calibrate import InsufficientData, Result, Settings, calibrate
 from calib.log import JointSamples, LogData, Scans, read_log
 from calib.robotfile import RobotSpec, load_robot, parse_robot
-from drivers.sim import simulate as sim_module
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.scanner import ScannerModel
 from drivers.sim.simulate import SimConfig, SimLog, robot_toml, simulate, write
@@ -35,7 +33,9 @@ from drivers.sim.truth import TOLERANCE, errors
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
 RESULTS = BENCH / "results"
-DATA = Path(os.environ.get("SELFCAL_DATA", "/work/shared/data"))
+DATA = Path(
+    os.environ.get("SELFCAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
+)
 DEFAULT_TURNS = 1.58
 ANGLES = ("steering_offset", "laser_yaw")
 
@@ -159,20 +159,10 @@ def sim_config(
 
 
 def simulate_case(case: Case) -> SimLog:
-    """Simulate; with ``case.truth`` the true robot is that one instead of a random draw.
-
-    The simulator has no hook for a given truth, so its ``draw_truth`` is replaced for the
-    duration of the call (the rest of the random stream then differs, which is fine).
-    """
+    """Simulate; with ``case.truth`` the true robot is that one instead of a random draw."""
     if case.truth is None:
         return simulate(case.config)
-    fixed = dict(case.truth)
-
-    def given(config: SimConfig, rng: np.random.Generator) -> dict[str, float]:
-        return {**fixed, "time_offset": config.time_offset}
-
-    with mock.patch.object(sim_module, "draw_truth", given):
-        return simulate(case.config)
+    return simulate(replace(case.config, truth=dict(case.truth)))
 
 
 def ensure_log(case: Case, workdir: Path) -> dict[str, Path]:

@@ -249,6 +249,7 @@ def read_log(
     s_stamps: list[int] = []
     s_ranges: list[np.ndarray] = []
     s_layout: tuple[float, ...] | None = None
+    s_geometry = (0.0, 0.0, 0.0)
     s_limits = (0.0, math.inf)
     s_frame = "laser"
     p_stamps: list[int] = []
@@ -273,7 +274,12 @@ def read_log(
                 len(msg.ranges),
             )
             if s_layout is None:
-                s_layout = layout
+                s_layout = layout  # rounded: a key to compare later scans' layouts by
+                s_geometry = (
+                    float(msg.angle_min),
+                    float(msg.angle_increment),
+                    float(msg.time_increment),
+                )
                 s_limits = (float(msg.range_min), float(msg.range_max))
                 s_frame = msg.header.frame_id or "laser"
             elif layout != s_layout:
@@ -320,9 +326,9 @@ def read_log(
         ranges[bad] = np.inf
         data.scans = Scans(
             stamps_ns=ss[keep],
-            angle_min=s_layout[0],
-            angle_increment=s_layout[1],
-            time_increment=s_layout[2],
+            angle_min=s_geometry[0],
+            angle_increment=s_geometry[1],
+            time_increment=s_geometry[2],
             range_min=lo,
             range_max=hi,
             ranges=ranges,

@@ -39,3 +39,11 @@ def test_manoeuvre_turns_clockwise_inwards_then_counter_clockwise_outwards():
     assert (k[: half // 2] < 0).all() and (k[-half // 2 :] > 0).all()
     assert abs(k[: half // 2]).min() < abs(k[half - 50 : half]).max()  # radius shrinks
     assert 120 < t[-1] < 200  # a 2-3 minute drive
+
+
+def test_a_given_truth_is_the_simulated_robot():
+    from drivers.sim.simulate import REFERENCE, SimConfig, simulate
+
+    given = dict(REFERENCE["differential"]["initial"], wheel_separation=0.41)
+    sim = simulate(SimConfig(model="differential", seed=3, truth=given, spiral=Spiral(turns=0.2)))
+    assert sim.true["wheel_separation"] == 0.41 and sim.true["time_offset"] == 0.0

@@ -84,6 +84,7 @@ class SimConfig:
     steering_sigma_deg: float = 0.05
     steering_resolution_deg: float = 0.01
     truth_fraction: tuple[float, float] = (0.3, 0.8)  # |true - initial| / half-width
+    truth: dict[str, float] | None = None  # a given true robot instead of a random draw
 
 
 @dataclass
@@ -103,8 +104,10 @@ class SimLog:
 
 
 def draw_truth(config: SimConfig, rng: np.random.Generator) -> dict[str, float]:
-    """True parameters inside the box but away from its centre."""
+    """True parameters inside the box but away from its centre (or the config's own)."""
     ref = REFERENCE[config.model]
+    if config.truth is not None:
+        return {**config.truth, "time_offset": config.time_offset}
     true = {}
     for name, centre in ref["initial"].items():
         lo, hi = config.truth_fraction
