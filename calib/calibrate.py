@@ -191,7 +191,12 @@ def laser_motions(
 
 
 def _solve(
-    motions: LaserMotions, odometry: Odometry, box: Box, settings: Settings, progress
+    motions: LaserMotions,
+    odometry: Odometry,
+    box: Box,
+    settings: Settings,
+    progress: Progress | None,
+    start: np.ndarray | None = None,
 ) -> tuple[PairCost, Solution]:
     good = motions.ok
     if int(good.sum()) < settings.min_pairs:
@@ -207,7 +212,7 @@ def _solve(
         use_heading=settings.use_heading,
     )
     solve_progress = (lambda done, total: progress("optimise", done, total)) if progress else None
-    return cost, Optimiser(cost, box, settings.solve).run(solve_progress)
+    return cost, Optimiser(cost, box, settings.solve).run(solve_progress, start)
 
 
 def calibrate(
@@ -241,10 +246,10 @@ def calibrate(
     cost, solution = _solve(motions, odometry, box, settings, progress)
     evaluations = solution.evaluations
     if settings.refine_matches and log.scans is not None and settings.deskew:
-        # Deskew and match again with the solved parameters, then solve again.
+        # Deskew and match again with the solved parameters, then polish from there.
         solved = box.params(solution.x)
         motions = laser_motions(log, odometry, t0, keys, key_times, solved, settings, progress)
-        cost, solution = _solve(motions, odometry, box, settings, progress)
+        cost, solution = _solve(motions, odometry, box, settings, progress, solution.x)
         evaluations += solution.evaluations
     good = motions.ok
     unc = assess(solution, box)

@@ -144,9 +144,12 @@ class Optimiser:
         limit = chi2.ppf(self.settings.trim_probability, r.shape[1])
         return np.sum(r**2, axis=1) < limit
 
-    def run(self, progress: Callable[[int, int], None] | None = None) -> Solution:
+    def run(
+        self, progress: Callable[[int, int], None] | None = None, start: np.ndarray | None = None
+    ) -> Solution:
+        """DIRECT (skipped when a ``start`` in the basin is known), polish, noise, trimming."""
         n_pairs = len(self.cost.pairs)
-        x = self.direct(progress)
+        x = self.direct(progress) if start is None else np.asarray(start, dtype=float)
         mask = np.ones(n_pairs, dtype=bool)
         x = self.polish(x, None, "soft_l1")
         for _ in range(self.settings.noise_rounds):
