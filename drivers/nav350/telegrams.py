@@ -231,14 +231,11 @@ def _check_uint(value: int, bits: int, what: str) -> int:
     return value
 
 
-class AsciiWriter:
-    """Typed writes as CoLa-A tokens (upper-case hex, two's complement, IEEE hex floats)."""
-
-    def __init__(self) -> None:
-        self.tokens: list[str] = []
+class _TypedWriter:
+    """The typed writes both framings share; subclasses put the checked values."""
 
     def uint(self, bits: int, value: int, what: str = "value") -> None:
-        self.tokens.append(f"{_check_uint(value, bits, what):X}")
+        self._put_uint(bits, _check_uint(value, bits, what))
 
     def u8(self, value: int, what: str = "u8") -> None:
         self.uint(8, value, what)
@@ -253,7 +250,38 @@ class AsciiWriter:
         value = int(value)
         if not -(1 << 31) <= value < 1 << 31:
             raise TelegramError(f"cannot send {what}={value}: out of range for i32")
+        self._put_i32(value)
+
+    def uint_array(self, bits: int, values: np.ndarray, what: str = "values") -> None:
+        arr = np.asarray(values)
+        if arr.size and (int(arr.min()) < 0 or int(arr.max()) >= 1 << bits):
+            raise TelegramError(f"cannot send {what}: a value is out of range for u{bits}")
+        self._put_array(bits, arr)
+
+    def _put_uint(self, bits: int, value: int) -> None:
+        raise NotImplementedError
+
+    def _put_i32(self, value: int) -> None:
+        raise NotImplementedError
+
+    def _put_array(self, bits: int, arr: np.ndarray) -> None:
+        raise NotImplementedError
+
+
+class AsciiWriter(_TypedWriter):
+    """Typed writes as CoLa-A tokens (upper-case hex, two's complement, IEEE hex floats)."""
+
+    def __init__(self) -> None:
+        self.tokens: list[str] = []
+
+    def _put_uint(self, bits: int, value: int) -> None:
+        self.tokens.append(f"{value:X}")
+
+    def _put_i32(self, value: int) -> None:
         self.tokens.append(f"{value & 0xFFFFFFFF:X}")
+
+    def _put_array(self, bits: int, arr: np.ndarray) -> None:
+        self.tokens.extend(map("{:X}".format, arr.tolist()))
 
     def f32(self, value: float, what: str = "f32") -> None:
         self.tokens.append(struct.pack(">f", value).hex().upper())
@@ -261,52 +289,31 @@ class AsciiWriter:
     def tag(self, text: str, what: str = "tag") -> None:
         self.tokens.append(text)
 
-    def uint_array(self, bits: int, values: np.ndarray, what: str = "values") -> None:
-        arr = np.asarray(values)
-        if arr.size and (int(arr.min()) < 0 or int(arr.max()) >= 1 << bits):
-            raise TelegramError(f"cannot send {what}: a value is out of range for u{bits}")
-        self.tokens.extend(map("{:X}".format, arr.tolist()))
-
     def args(self) -> bytes:
         return " ".join(self.tokens).encode("ascii")
 
 
-class BinaryWriter:
+class BinaryWriter(_TypedWriter):
     """Typed big-endian writes for CoLa-B."""
 
     def __init__(self) -> None:
         self.data = bytearray()
 
-    def uint(self, bits: int, value: int, what: str = "value") -> None:
-        self.data += _check_uint(value, bits, what).to_bytes(bits // 8, "big")
+    def _put_uint(self, bits: int, value: int) -> None:
+        self.data += value.to_bytes(bits // 8, "big")
 
-    def u8(self, value: int, what: str = "u8") -> None:
-        self.uint(8, value, what)
-
-    def u16(self, value: int, what: str = "u16") -> None:
-        self.uint(16, value, what)
-
-    def u32(self, value: int, what: str = "u32") -> None:
-        self.uint(32, value, what)
-
-    def i32(self, value: int, what: str = "i32") -> None:
-        value = int(value)
-        if not -(1 << 31) <= value < 1 << 31:
-            raise TelegramError(f"cannot send {what}={value}: out of range for i32")
+    def _put_i32(self, value: int) -> None:
         self.data += value.to_bytes(4, "big", signed=True)
+
+    def _put_array(self, bits: int, arr: np.ndarray) -> None:
+        dtype = ">u4" if bits == 32 else ">u2" if bits == 16 else "u1"
+        self.data += arr.astype(dtype).tobytes()
 
     def f32(self, value: float, what: str = "f32") -> None:
         self.data += struct.pack(">f", value)
 
     def tag(self, text: str, what: str = "tag") -> None:
         self.data += text.encode("ascii")
-
-    def uint_array(self, bits: int, values: np.ndarray, what: str = "values") -> None:
-        arr = np.asarray(values)
-        if arr.size and (int(arr.min()) < 0 or int(arr.max()) >= 1 << bits):
-            raise TelegramError(f"cannot send {what}: a value is out of range for u{bits}")
-        dtype = ">u4" if bits == 32 else ">u2" if bits == 16 else "u1"
-        self.data += arr.astype(dtype).tobytes()
 
     def args(self) -> bytes:
         return bytes(self.data)
