@@ -6,6 +6,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -91,6 +92,7 @@ class Result:
     observable: bool
     warnings: list[str]
     unobservable: tuple[str, ...] = ()
+    timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
     details: dict = field(default_factory=dict)  # arrays for plots, not serialised
 
     def to_json(self) -> dict:
@@ -105,6 +107,7 @@ class Result:
             "rejected_pairs": self.rejected_pairs,
             "evaluations": self.evaluations,
             "elapsed_s": self.elapsed_s,
+            "timing": self.timing,
             "observable": self.observable,
             "unobservable": list(self.unobservable),
             "warnings": self.warnings,
@@ -241,15 +244,47 @@ def calibrate(
     box = Box.from_spec(spec.initial, spec.bounds)
     if not box.names:
         raise InsufficientData("no parameter has a non-zero bound: nothing to estimate")
+    timing = {"match_s": 0.0, "optimise_s": 0.0}
+
+    def timed(stage: str, fn: Callable[..., Any], *args: Any) -> Any:
+        t = time.perf_counter()
+        out = fn(*args)
+        timing[stage] += time.perf_counter() - t
+        return out
+
     keys, key_times = select_keys(log, odometry, t0, spec.initial, settings)
-    motions = laser_motions(log, odometry, t0, keys, key_times, spec.initial, settings, progress)
-    cost, solution = _solve(motions, odometry, box, settings, progress)
+    motions = timed(
+        "match_s",
+        laser_motions,
+        log,
+        odometry,
+        t0,
+        keys,
+        key_times,
+        spec.initial,
+        settings,
+        progress,
+    )
+    cost, solution = timed("optimise_s", _solve, motions, odometry, box, settings, progress)
     evaluations = solution.evaluations
     if settings.refine_matches and log.scans is not None and settings.deskew:
         # Deskew and match again with the solved parameters, then polish from there.
         solved = box.params(solution.x)
-        motions = laser_motions(log, odometry, t0, keys, key_times, solved, settings, progress)
-        cost, solution = _solve(motions, odometry, box, settings, progress, solution.x)
+        motions = timed(
+            "match_s",
+            laser_motions,
+            log,
+            odometry,
+            t0,
+            keys,
+            key_times,
+            solved,
+            settings,
+            progress,
+        )
+        cost, solution = timed(
+            "optimise_s", _solve, motions, odometry, box, settings, progress, solution.x
+        )
         evaluations += solution.evaluations
     good = motions.ok
     unc = assess(solution, box)
@@ -273,6 +308,7 @@ def calibrate(
         rejected_pairs=int(len(motions.ok) - solution.inliers.sum()),
         evaluations=evaluations,
         elapsed_s=time.perf_counter() - started,
+        timing=timing,
         observable=unc.observable,
         warnings=warnings,
         unobservable=unc.unobservable,

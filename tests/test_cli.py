@@ -33,7 +33,10 @@ def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys
     assert set(result["uncertainty"]) == expected and result["uncertainty"]["time_offset"] is None
     assert result["cost"]["final"] < result["cost"]["initial"]
     assert result["observable"] is True and result["pairs"] > 50
-    assert result["elapsed_s"] > 0 and result["evaluations"] > 1000
+    assert result["evaluations"] > 1000
+    timing = result["timing"]
+    assert set(timing) == {"read_s", "match_s", "optimise_s"}
+    assert result["elapsed_s"] >= sum(timing.values()) > 0
     assert abs(result["parameters"]["steering_offset"] - (-0.98279)) < 1e-3  # radians in file
     for png in ("trajectories.png", "residuals.png", "cost.png"):
         assert (tmp_path / "report" / png).stat().st_size > 10_000

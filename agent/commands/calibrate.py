@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from agent.progress import TerminalProgress
@@ -52,10 +53,12 @@ def write_result(result: Result, path: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
     try:
         spec = load_robot(args.robot)
         settings = settings_for(args, spec)
         log = load_log(args.log, spec)
+        read_s = time.perf_counter() - started
     except (RobotFileError, LogError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -71,6 +74,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if progress:
             progress.close()
+    # The time a user waits: log reading included.
+    result.timing = {"read_s": read_s, **result.timing}
+    result.elapsed_s = time.perf_counter() - started
     write_result(result, args.output)
     if args.report:
         write_plots(result, args.report)
