@@ -24,6 +24,7 @@ import numpy as np
 
 from calib.calibrate import InsufficientData, Result, Settings, calibrate
 from calib.log import JointSamples, LogData, Scans, read_log
+from calib.models import human_unit
 from calib.robotfile import RobotSpec, load_robot, parse_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.scanner import ScannerModel
@@ -33,11 +34,8 @@ from drivers.sim.truth import TOLERANCE, errors
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
 RESULTS = BENCH / "results"
-DATA = Path(
-    os.environ.get("SELFCAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
-)
+DATA = Path(os.environ.get("SELFCAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
 DEFAULT_TURNS = 1.58
-ANGLES = ("steering_offset", "laser_yaw")
 
 
 # ------------------------------------------------------------------ units and tables
@@ -45,11 +43,7 @@ ANGLES = ("steering_offset", "laser_yaw")
 
 def unit(name: str) -> tuple[float, str]:
     """Display factor and unit of a parameter (SI/rad -> mm, deg, ms)."""
-    if name in ANGLES:
-        return math.degrees(1.0), "deg"
-    if name == "time_offset":
-        return 1e3, "ms"
-    return 1e3, "mm"
+    return human_unit(name)
 
 
 def table(headers: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:

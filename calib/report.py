@@ -2,28 +2,23 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from calib.calibrate import Result
+from calib.models import human_unit
 from calib.se2 import compose, conjugate, relative
 
-ANGULAR = ("steering_offset", "laser_yaw")
+DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
 
 
 def display(name: str, value: float | None) -> str:
     """A parameter in human units: degrees for angles, mm for lengths, ms for time."""
     if value is None:
         return "-"
-    if name in ANGULAR:
-        return f"{math.degrees(value):.3f} deg"
-    if name == "time_offset":
-        return f"{value * 1e3:.2f} ms"
-    if name == "steering_scale":
-        return f"{value:.5f}"
-    return f"{value * 1e3:.2f} mm"
+    factor, unit = human_unit(name)
+    return f"{value * factor:.{DECIMALS[unit]}f} {unit}".rstrip()
 
 
 def summary(result: Result) -> str:

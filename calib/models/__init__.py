@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from calib.models.base import Increments, KinematicModel, ParameterInfo
 from calib.models.differential import Differential
 from calib.models.tricycle import Tricycle
@@ -29,6 +31,23 @@ def all_parameters(model: KinematicModel) -> tuple[ParameterInfo, ...]:
     return model.parameters + COMMON_PARAMETERS
 
 
+def is_angle(name: str) -> bool:
+    """Whether a parameter of any registered model is an angle (rad in code, deg for people)."""
+    infos = [p for m in MODELS.values() for p in m.parameters] + list(COMMON_PARAMETERS)
+    return any(p.name == name and p.angle for p in infos)
+
+
+def human_unit(name: str) -> tuple[float, str]:
+    """Factor and unit that show a parameter to a person: deg, ms, mm, or unitless."""
+    if is_angle(name):
+        return math.degrees(1.0), "deg"
+    if name == "time_offset":
+        return 1e3, "ms"
+    if name == "steering_scale":
+        return 1.0, ""
+    return 1e3, "mm"
+
+
 __all__ = [
     "COMMON_PARAMETERS",
     "MODELS",
@@ -37,4 +56,6 @@ __all__ = [
     "ParameterInfo",
     "all_parameters",
     "get_model",
+    "human_unit",
+    "is_angle",
 ]

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from calib.log import LogWriter
+from calib.models import is_angle
 from drivers.sim.manoeuvre import Spiral, commands
 from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
@@ -65,7 +66,6 @@ REFERENCE = {
         },
     },
 }
-ANGLES = ("steering_offset", "laser_yaw")
 START_NS = 1_765_000_000_000_000_000
 
 
@@ -244,7 +244,7 @@ def robot_toml(sim: SimLog, robot_id: str, laser_topic: str = 'scan = "/scan"') 
         for name, value in values.items():
             if name == "time_offset" and not sim.config.estimate_time_offset:
                 continue
-            if name in ANGLES:
+            if is_angle(name):
                 out.append(f"{name}_deg = {math.degrees(value)!r}")
             else:
                 out.append(f"{name} = {value!r}")

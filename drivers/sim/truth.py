@@ -6,6 +6,8 @@ import json
 import math
 from pathlib import Path
 
+from calib.models import human_unit
+
 # The accuracy selfcal promises on the simulated manoeuvre (issue 2), SI and rad.
 TOLERANCE = {
     "wheel_diameter": 0.0002,
@@ -38,12 +40,7 @@ def table(errs: dict[str, float]) -> str:
     """Errors in human units beside the tolerance."""
     rows = [f"{'parameter':20s} {'error':>12s} {'tolerance':>12s}"]
     for name, e in errs.items():
-        if name in ("steering_offset", "laser_yaw"):
-            f, unit = math.degrees(1.0), "deg"
-        elif name == "time_offset":
-            f, unit = 1e3, "ms"
-        else:
-            f, unit = 1e3, "mm"
+        f, unit = human_unit(name)
         tol = TOLERANCE.get(name, math.inf) * f
         mark = "ok" if abs(e) * f <= tol else "OUT"
         rows.append(f"{name:20s} {e * f:+9.4f} {unit:3s} {tol:8.3f} {unit:3s} {mark}")
