@@ -112,3 +112,11 @@ def test_every_model_partial_steps_compose_to_the_full_step(name):
 def test_unknown_model_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown model 'omni'"):
         get_model("omni")
+
+
+def test_parameter_units_come_from_the_models():
+    from calib.models import human_unit, is_angle
+
+    assert is_angle("laser_yaw") and is_angle("steering_offset") and not is_angle("wheelbase")
+    assert human_unit("laser_yaw")[1] == "deg" and human_unit("wheel_separation") == (1e3, "mm")
+    assert human_unit("time_offset") == (1e3, "ms")
