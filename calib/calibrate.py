@@ -253,39 +253,19 @@ def calibrate(
         return out
 
     keys, key_times = select_keys(log, odometry, t0, spec.initial, settings)
-    motions = timed(
-        "match_s",
-        laser_motions,
-        log,
-        odometry,
-        t0,
-        keys,
-        key_times,
-        spec.initial,
-        settings,
-        progress,
-    )
-    cost, solution = timed("optimise_s", _solve, motions, odometry, box, settings, progress)
-    evaluations = solution.evaluations
-    if settings.refine_matches and log.scans is not None and settings.deskew:
-        # Deskew and match again with the solved parameters, then polish from there.
-        solved = box.params(solution.x)
+    # Pass 1 deskews with the initial guess and runs DIRECT; pass 2 (scans only) deskews
+    # and matches again with pass 1's solution and polishes from there.
+    refine = settings.refine_matches and log.scans is not None and settings.deskew
+    p, start, evaluations = dict(spec.initial), None, 0
+    for _ in range(2 if refine else 1):
         motions = timed(
-            "match_s",
-            laser_motions,
-            log,
-            odometry,
-            t0,
-            keys,
-            key_times,
-            solved,
-            settings,
-            progress,
+            "match_s", laser_motions, log, odometry, t0, keys, key_times, p, settings, progress
         )
         cost, solution = timed(
-            "optimise_s", _solve, motions, odometry, box, settings, progress, solution.x
+            "optimise_s", _solve, motions, odometry, box, settings, progress, start
         )
         evaluations += solution.evaluations
+        p, start = box.params(solution.x), solution.x
     good = motions.ok
     unc = assess(solution, box)
     final = box.params(solution.x)
