@@ -44,60 +44,40 @@ def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys
     assert "deg" in text and "mm" in text and "->" in text
 
 
-def test_bad_robot_file_exit_2_names_the_key(shared_data, tmp_path, capsys):
+def calibrate_cli(log, robot, out) -> int:
+    return main(["calibrate", str(log), "--robot", str(robot), "--output", str(out)])
+
+
+def edited_robot(shared_data, tmp_path, old: str, new: str):
+    """The sample tricycle's robot file with one edit, written to tmp_path."""
+    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+    assert old in text
     robot = tmp_path / "r.toml"
-    robot.write_text(
-        (shared_data / "sample_tricycle.robot.toml")
-        .read_text()
-        .replace("wheelbase =", "wheelbse =")
-    )
-    code = main(
-        [
-            "calibrate",
-            str(shared_data / "sample_tricycle.mcap"),
-            "--robot",
-            str(robot),
-            "--output",
-            str(tmp_path / "o.json"),
-        ]
-    )
-    assert code == 2
+    robot.write_text(text.replace(old, new))
+    return robot
+
+
+def test_bad_robot_file_exit_2_names_the_key(shared_data, tmp_path, capsys):
+    robot = edited_robot(shared_data, tmp_path, "wheelbase =", "wheelbse =")
+    out = tmp_path / "o.json"
+    assert calibrate_cli(shared_data / "sample_tricycle.mcap", robot, out) == 2
     assert "wheelbse" in capsys.readouterr().err
-    assert not (tmp_path / "o.json").exists()
+    assert not out.exists()
 
 
 def test_wrong_joint_names_exit_2(shared_data, tmp_path, capsys):
-    robot = tmp_path / "r.toml"
-    text = (shared_data / "sample_tricycle.robot.toml").read_text()
-    robot.write_text(text.replace('"front_wheel"', '"drive_wheel"'))
-    code = main(
-        [
-            "calibrate",
-            str(shared_data / "sample_tricycle.mcap"),
-            "--robot",
-            str(robot),
-            "--output",
-            str(tmp_path / "o.json"),
-        ]
-    )
-    assert code == 2
+    robot = edited_robot(shared_data, tmp_path, '"front_wheel"', '"drive_wheel"')
+    out = tmp_path / "o.json"
+    assert calibrate_cli(shared_data / "sample_tricycle.mcap", robot, out) == 2
     assert "drive_wheel" in capsys.readouterr().err
 
 
 def test_unreadable_log_exit_2(shared_data, tmp_path, capsys):
     log = tmp_path / "x.mcap"
     log.write_bytes(b"garbage")
-    code = main(
-        [
-            "calibrate",
-            str(log),
-            "--robot",
-            str(shared_data / "sample_tricycle.robot.toml"),
-            "--output",
-            str(tmp_path / "o.json"),
-        ]
-    )
-    assert code == 2 and "x.mcap" in capsys.readouterr().err
+    robot = shared_data / "sample_tricycle.robot.toml"
+    assert calibrate_cli(log, robot, tmp_path / "o.json") == 2
+    assert "x.mcap" in capsys.readouterr().err
 
 
 def test_straight_line_exit_3_says_what_to_drive(sim_logs, tmp_path, capsys):
