@@ -7,8 +7,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from calib.log import LogWriter
-from calib.robotfile import RobotSpec
+from contract.robotfile import RobotSpec
+from contract.writer import LogWriter
 from drivers.source import Source
 
 FLUSH_EVERY_S = 1.0

@@ -40,14 +40,15 @@ from bench.common import (  # noqa: E402
 )
 from bench.stages import timed_calibration  # noqa: E402
 from calib.calibrate import _seconds  # noqa: E402
-from calib.log import LogData  # noqa: E402
 from calib.matching import MatchSettings, PairMatcher, scan_points  # noqa: E402
+from calib.models import get_model  # noqa: E402
 from calib.motions import laser_of_robot  # noqa: E402
 from calib.odometry import Odometry  # noqa: E402
 from calib.pairs import key_instants, make_pairs  # noqa: E402
-from calib.robotfile import RobotSpec  # noqa: E402
-from calib.se2 import conjugate, relative  # noqa: E402
 from calib.solve import Box  # noqa: E402
+from contract.arrays import LogData  # noqa: E402
+from contract.robotfile import RobotSpec  # noqa: E402
+from contract.se2 import conjugate, relative  # noqa: E402
 from drivers.sim.truth import errors  # noqa: E402
 
 PUBLISHED_EVALUATIONS = 200
@@ -61,7 +62,8 @@ class ReferenceCost:
         if scans is None:
             raise ValueError("the reference formulation needs scans")
         t0 = int(joints.stamps_ns[0])
-        self.odometry = Odometry(spec.kinematics, _seconds(joints.stamps_ns, t0), joints.positions)
+        times = _seconds(joints.stamps_ns, t0)
+        self.odometry = Odometry(get_model(spec.model), times, joints.positions)
         # Key instants exactly as selfcal picks them (mid-scan times, initial parameters).
         n_beams = scans.ranges.shape[1]
         candidates = _seconds(scans.stamps_ns, t0) + 0.5 * (n_beams - 1) * scans.time_increment

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from calib.calibrate import Settings, calibrate
-from calib.log import read_log
-from calib.robotfile import load_robot
+from contract.log import read_log
+from contract.robotfile import load_robot
 
 
 class StageClock:

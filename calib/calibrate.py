@@ -5,20 +5,21 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from calib.cost import PairCost
-from calib.log import LogData, read_log
 from calib.matching import MatchSettings
+from calib.models import get_model
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
 from calib.pairs import STRATEGIES, key_instants, make_pairs
-from calib.robotfile import RobotSpec
 from calib.solve import Box, Optimiser, Solution, SolveSettings
-from calib.uncertainty import MANOEUVRE_HINTS, Uncertainty, assess
+from calib.uncertainty import Uncertainty, assess
+from contract.arrays import LogData
+from contract.params import hint
+from contract.robotfile import RobotSpec
 
 Progress = Callable[[str, int, int], None]
 
@@ -40,7 +41,7 @@ class Settings:
 
 def settings_from_table(table: dict, base: Settings | None = None) -> Settings:
     """Settings from a robot file's ``[calibration]`` table; errors name the key."""
-    from calib.robotfile import RobotFileError
+    from contract.robotfile import RobotFileError
 
     base = base or Settings()
     kinds = {
@@ -120,17 +121,6 @@ class Result:
                 "heading": self.details.get("sigma_heading"),
             },
         }
-
-
-def load_log(path: str | Path, spec: RobotSpec) -> LogData:
-    """Read the joints and scans (or laser poses) that ``spec`` names from an MCAP log."""
-    return read_log(
-        path,
-        joint_names=spec.joint_names(),
-        joints_topic=spec.topics.joints,
-        scan_topic=spec.topics.scan,
-        pose_topic=spec.topics.laser_pose,
-    )
 
 
 def _seconds(stamps_ns: np.ndarray, t0: int) -> np.ndarray:
@@ -228,7 +218,7 @@ def calibrate(
     settings = settings or Settings()
     started = time.perf_counter()
     warnings = list(log.warnings)
-    model = spec.kinematics
+    model = get_model(spec.model)
     joints = log.joints
     if len(joints.stamps_ns) < 3:
         raise InsufficientData("too few joint samples to integrate odometry")
@@ -296,7 +286,7 @@ def calibrate(
     )
     if not unc.observable:
         hints = "; ".join(
-            f"{n}: {MANOEUVRE_HINTS.get(n, 'more varied motion')}" for n in unc.unobservable
+            f"{n}: {hint(n)}" for n in unc.unobservable
         )
         raise InsufficientData(
             f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.odometry import Odometry
-from calib.se2 import conjugate, relative, wrap
+from contract.se2 import conjugate, relative, wrap
 
 
 @dataclass

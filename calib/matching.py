@@ -9,7 +9,7 @@ from kiss_icp.mapping import VoxelHashMap
 from kiss_icp.registration import Registration
 from scipy.spatial import cKDTree
 
-from calib.se2 import from_matrix, to_matrix, transform_points
+from contract.se2 import from_matrix, to_matrix, transform_points
 
 
 @dataclass(frozen=True)

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.log import PoseStream, Scans
 from calib.matching import MatchSettings, PairMatcher, scan_points
 from calib.odometry import Odometry
-from calib.se2 import conjugate, inverse, relative
+from contract.arrays import PoseStream, Scans
+from contract.se2 import conjugate, inverse, relative
 
 
 @dataclass(frozen=True)

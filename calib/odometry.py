@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.models import KinematicModel
-from calib.se2 import compose
+from contract.se2 import compose
 
 
 def integrate(dx: np.ndarray, dy: np.ndarray, dth: np.ndarray) -> np.ndarray:

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from calib.calibrate import Result
-from calib.models import human_unit
-from calib.se2 import compose, conjugate, relative
+from contract.params import human_unit
+from contract.se2 import compose, conjugate, relative
 
 DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
 

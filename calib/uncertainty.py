@@ -12,20 +12,6 @@ from calib.solve import Box, Solution
 OBSERVABLE_FRACTION = 0.25
 EDGE = 0.98
 
-MANOEUVRE_HINTS = {
-    "wheel_diameter": "drive a longer distance",
-    "wheel_radius_left": "drive a longer distance, with turns both ways",
-    "wheel_radius_right": "drive a longer distance, with turns both ways",
-    "wheelbase": "turn: drive curves of several radii (the calibration spiral)",
-    "wheel_separation": "turn: drive curves of several radii (the calibration spiral)",
-    "steering_offset": "drive straight and curved, turning both ways",
-    "steering_scale": "turn with a wide range of steering angles, both ways",
-    "laser_x": "turn both ways: the laser's lever arm shows only in rotation",
-    "laser_y": "turn both ways: the laser's lever arm shows only in rotation",
-    "laser_yaw": "drive straight stretches and turns",
-    "time_offset": "change speed and turn rate (start, stop, reverse the spiral)",
-}
-
 
 @dataclass(frozen=True)
 class Uncertainty:

@@ -1,7 +1,7 @@
 """What every sensor driver offers the recorder and the agent: log-contract messages.
 
 A driver is a ``Source``: started once, polled for the messages it produced since the last
-call (each a topic, a schema name of ``calib.log.SCHEMAS``, the message as a dict in the
+call (each a topic, a schema name of ``contract.messages.SCHEMAS``, the message as a dict in the
 ROS 2 layout, and its stamp in ns), stopped once. ``stats()`` reports what it counted
 (frames, drops, reconnects) for status displays. Sources never raise on bad data.
 """

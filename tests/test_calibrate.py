@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from calib.calibrate import InsufficientData, calibrate, load_log
-from calib.log import read_log
-from calib.robotfile import load_robot
+from calib.calibrate import InsufficientData, calibrate
+from contract.log import load_log, read_log
+from contract.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 
@@ -80,7 +80,7 @@ def test_straight_line_only_is_unobservable(sim_logs):
 
 
 def test_no_motion_is_insufficient(shared_data, tmp_path):
-    from calib.log import JointSamples, LogData
+    from contract.arrays import JointSamples, LogData
 
     spec = load_robot(shared_data / "sample_tricycle.robot.toml")
     stamps = np.arange(0, 200) * 40_000_000

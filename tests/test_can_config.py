@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from calib.robotfile import load_robot
+from contract.robotfile import load_robot
 from drivers.can.config import (
     REFERENCE_DBC,
     CanConfig,

@@ -11,7 +11,8 @@ import can
 import numpy as np
 import pytest
 
-from calib.log import LogWriter, read_log
+from contract.log import read_log
+from contract.writer import LogWriter
 from drivers.can.config import CanConfig, load_dbc, parse_can_section
 from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream

@@ -7,7 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from calib.log import LogError, LogWriter, read_log
+from contract.log import read_log
+from contract.mcap_source import LogError
+from contract.writer import LogWriter
 
 NAMES = ["left_wheel", "right_wheel"]
 SCAN = dict(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from calib.robotfile import RobotFileError, load_robot
+from contract.robotfile import RobotFileError, load_robot
 from drivers.nav350.config import Nav350ConfigError, config_from_table
 from drivers.nav350.source import Nav350Source, source_from_robot
 

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from calib.log import PoseStream, Scans
+from contract.arrays import PoseStream, Scans
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.cola import make_framer
 from drivers.nav350.config import Nav350Config

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from calib.log import read_log
+from contract.log import read_log
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.convert import Nav350Scan, ranges_m, ros_angle
 from drivers.nav350.fake import FakeNav350
@@ -111,7 +111,7 @@ def test_whole_log_through_the_telegrams(replay, framing):
 
 def test_recorded_log_reads_back_like_the_original(replay, tmp_path):
     """Driver output written with the log contract reads back as the same scans."""
-    from calib.log import LogWriter
+    from contract.writer import LogWriter
 
     fake = FakeNav350(replay, rate_hz=40.0).start()
     cfg = Nav350Config(host="127.0.0.1", port=fake.port, scan_rate=40.0, reply_timeout=1.0)

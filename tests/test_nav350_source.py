@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from calib.log import yaw_of
+from contract.messages import yaw_of
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.fake import FakeNav350
 from drivers.nav350.scansource import WorldSource

@@ -9,9 +9,9 @@ from calib.cost import PairCost
 from calib.models import get_model
 from calib.odometry import Odometry
 from calib.pairs import key_instants, make_pairs
-from calib.se2 import conjugate, inverse, relative
 from calib.solve import Box, Optimiser, SolveSettings
 from calib.uncertainty import assess
+from contract.se2 import conjugate, inverse, relative
 
 
 def test_key_instants_every_segment_length():

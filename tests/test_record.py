@@ -8,7 +8,7 @@ import can
 import pytest
 
 from agent.cli import main
-from calib.log import read_log
+from contract.log import read_log
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer

@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from calib.robotfile import RobotFileError, load_robot, parse_robot
+from contract.robotfile import RobotFileError, load_robot, parse_robot
 
 GOOD = """
 [robot]

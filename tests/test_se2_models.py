@@ -9,7 +9,7 @@ import pytest
 
 from calib.models import MODELS, get_model
 from calib.odometry import Odometry, integrate
-from calib.se2 import compose, conjugate, from_matrix, inverse, relative, to_matrix, wrap
+from contract.se2 import compose, conjugate, from_matrix, inverse, relative, to_matrix, wrap
 
 rng = np.random.default_rng(7)
 
@@ -115,7 +115,7 @@ def test_unknown_model_is_a_clear_error():
 
 
 def test_parameter_units_come_from_the_models():
-    from calib.models import human_unit, is_angle
+    from contract.params import human_unit, is_angle
 
     assert is_angle("laser_yaw") and is_angle("steering_offset") and not is_angle("wheelbase")
     assert human_unit("laser_yaw")[1] == "deg" and human_unit("wheel_separation") == (1e3, "mm")

@@ -9,18 +9,12 @@ import time
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import (
-    InsufficientData,
-    Result,
-    Settings,
-    calibrate,
-    load_log,
-    settings_from_table,
-)
-from calib.log import LogError
+from calib.calibrate import InsufficientData, Result, Settings, calibrate, settings_from_table
 from calib.pairs import STRATEGIES
 from calib.report import summary, write_plots
-from calib.robotfile import RobotFileError, RobotSpec, load_robot
+from contract.log import load_log
+from contract.mcap_source import LogError
+from contract.robotfile import RobotFileError, RobotSpec, load_robot
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT = 0, 2, 3
 

@@ -15,8 +15,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from calib.log import LogError
-from calib.robotfile import RobotFileError, load_robot
+from contract.mcap_source import LogError
+from contract.robotfile import RobotFileError, load_robot
 from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.replay import ReplayError, read_frames, replay

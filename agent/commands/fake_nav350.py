@@ -13,7 +13,7 @@ import sys
 import threading
 from pathlib import Path
 
-from calib.log import LogError
+from contract.mcap_source import LogError
 from drivers.nav350.config import DEFAULT_PORTS
 from drivers.nav350.fake import FakeNav350
 from drivers.nav350.scansource import ReplaySource, WorldSource

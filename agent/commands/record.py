@@ -9,7 +9,7 @@ import threading
 from pathlib import Path
 
 from agent.recording import record, sources_for
-from calib.robotfile import RobotFileError, load_robot
+from contract.robotfile import RobotFileError, load_robot
 
 
 def register(sub: argparse._SubParsersAction) -> None:

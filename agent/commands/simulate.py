@@ -7,9 +7,10 @@ import sys
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, calibrate, load_log
+from calib.calibrate import InsufficientData, calibrate
 from calib.report import summary, write_plots
-from calib.robotfile import load_robot
+from contract.log import load_log
+from contract.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.simulate import SimConfig, simulate, write
 from drivers.sim.truth import errors, load_truth, table, within_tolerance

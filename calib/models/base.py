@@ -8,29 +8,33 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
+
+from contract.params import ModelParams, ParameterInfo
 
 Increments = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-@dataclass(frozen=True)
-class ParameterInfo:
-    """One kinematic parameter: its name, whether it is an angle, its default if optional."""
-
-    name: str
-    angle: bool = False
-    positive: bool = False
-    default: float | None = None  # None: required in [initial]
-
-
 class KinematicModel(ABC):
-    """Maps joint increments and parameters to body-frame increments."""
+    """Maps joint increments and parameters to body-frame increments.
 
-    name: str
-    joint_roles: tuple[str, ...]
-    parameters: tuple[ParameterInfo, ...]
+    ``params`` (from ``contract.params``) names the model, its joint roles and parameters.
+    """
+
+    params: ModelParams
+
+    @property
+    def name(self) -> str:
+        return self.params.name
+
+    @property
+    def joint_roles(self) -> tuple[str, ...]:
+        return self.params.joint_roles
+
+    @property
+    def parameters(self) -> tuple[ParameterInfo, ...]:
+        return self.params.parameters
 
     @abstractmethod
     def increments(

@@ -6,19 +6,14 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from calib.models.base import Increments, KinematicModel, ParameterInfo
+from calib.models.base import Increments, KinematicModel
+from contract.params import DIFFERENTIAL
 
 
 class Differential(KinematicModel):
     """Wheel radii r_l, r_r and separation b. Joints: ``left``, ``right`` (cumulative, rad)."""
 
-    name = "differential"
-    joint_roles = ("left", "right")
-    parameters = (
-        ParameterInfo("wheel_radius_left", positive=True),
-        ParameterInfo("wheel_radius_right", positive=True),
-        ParameterInfo("wheel_separation", positive=True),
-    )
+    params = DIFFERENTIAL
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]

@@ -6,7 +6,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from calib.models.base import Increments, KinematicModel, ParameterInfo
+from calib.models.base import Increments, KinematicModel
+from contract.params import TRICYCLE
 
 
 class Tricycle(KinematicModel):
@@ -16,14 +17,7 @@ class Tricycle(KinematicModel):
     Real steering angle = steering_scale * measured + steering_offset.
     """
 
-    name = "tricycle"
-    joint_roles = ("wheel", "steering")
-    parameters = (
-        ParameterInfo("wheel_diameter", positive=True),
-        ParameterInfo("wheelbase", positive=True),
-        ParameterInfo("steering_offset", angle=True),
-        ParameterInfo("steering_scale", positive=True, default=1.0),
-    )
+    params = TRICYCLE
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]

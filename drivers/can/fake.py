@@ -18,7 +18,7 @@ import can
 import numpy as np
 from cantools.database import Database
 
-from calib.log import read_log
+from contract.log import read_log
 from drivers.can.config import CanConfig
 
 VELOCITY_SIGNAL = "VelocityActual"

@@ -6,7 +6,7 @@ from typing import Any
 
 import can
 
-from calib.log import ros_time
+from contract.messages import ros_time
 
 SCHEMA = "can_msgs/msg/Frame"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import can
 from cantools.database import Database
 
-from calib.log import joint_state_message
+from contract.messages import joint_state_message
 from drivers.can.config import CanConfig
 from drivers.can.decoder import FrameDecoder
 from drivers.can.frames import SCHEMA as FRAME_SCHEMA

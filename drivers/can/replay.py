@@ -12,10 +12,9 @@ from pathlib import Path
 import can
 import numpy as np
 from cantools.database import Database
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
-from calib.log import JointSamples
+from contract.arrays import JointSamples
+from contract.log import topic_messages
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import Sender
 from drivers.can.frames import message_from_frame
@@ -27,10 +26,8 @@ class ReplayError(ValueError):
 
 
 def _mcap_frames(path: Path, topic: str) -> Iterator[can.Message]:
-    with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        for _, _, _, frame in reader.iter_decoded_messages(topics=[topic]):
-            yield message_from_frame(frame)
+    for frame in topic_messages(path, topic):
+        yield message_from_frame(frame)
 
 
 def read_frames(path: str | Path, frames_topic: str = "/can/frames") -> Iterator[can.Message]:

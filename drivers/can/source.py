@@ -18,7 +18,7 @@ from typing import Any
 import can
 from cantools.database import Database
 
-from calib.robotfile import RobotSpec
+from contract.robotfile import RobotSpec
 from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
 from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section
 from drivers.can.joints import JointStream

@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass, fields
 from typing import Any
 
-from calib.robotfile import RobotFileError
+from contract.robotfile import RobotFileError
 
 DEFAULT_PORTS = {"cola-a": 2111, "cola-b": 2112}
 DEFAULT_PASSWORD = 0xF4724744

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calib.log import laser_scan_message, pose_stamped_message
+from contract.messages import laser_scan_message, pose_stamped_message
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.telegrams import Channel, PoseData
 from drivers.source import LogMessage

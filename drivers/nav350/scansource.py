@@ -14,7 +14,8 @@ from typing import Protocol
 
 import numpy as np
 
-from calib.log import PoseStream, Scans, read_log
+from contract.arrays import PoseStream, Scans
+from contract.log import read_log
 from drivers.nav350.convert import nav_mdeg, ranges_mm
 
 

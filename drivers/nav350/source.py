@@ -7,7 +7,7 @@ import threading
 import time
 from collections import deque
 
-from calib.robotfile import RobotSpec
+from contract.robotfile import RobotSpec
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config, config_from_table
 from drivers.nav350.convert import Nav350Scan, log_messages

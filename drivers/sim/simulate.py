@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.log import LogWriter
-from calib.models import is_angle
+from contract.params import is_angle
+from contract.writer import LogWriter
 from drivers.sim.manoeuvre import Spiral, commands
 from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan

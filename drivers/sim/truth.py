@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from calib.models import human_unit
+from contract.params import human_unit
 
 # The accuracy selfcal promises on the simulated manoeuvre (issue 2), SI and rad.
 TOLERANCE = {

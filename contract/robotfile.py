@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from calib.models import KinematicModel, all_parameters, get_model
+from contract.params import ModelParams, model_params
 
 PASSTHROUGH_SECTIONS = ("nav350", "can", "calibration", "agent")
 TOPIC_KEYS = ("scan", "joints", "laser_pose")
@@ -43,8 +43,8 @@ class RobotSpec:
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
-    def kinematics(self) -> KinematicModel:
-        return get_model(self.model)
+    def params(self) -> ModelParams:
+        return model_params(self.model)
 
     @property
     def estimated(self) -> tuple[str, ...]:
@@ -52,7 +52,7 @@ class RobotSpec:
         return tuple(n for n in self.initial if self.bounds.get(n, 0.0) > 0.0)
 
     def joint_names(self) -> tuple[str, ...]:
-        return tuple(self.joints[r] for r in self.kinematics.joint_roles)
+        return tuple(self.joints[r] for r in self.params.joint_roles)
 
 
 def _table(doc: dict, name: str, required: bool = True) -> dict:
@@ -105,7 +105,7 @@ def parse_robot(doc: dict[str, Any]) -> RobotSpec:
     if not isinstance(robot_id, str) or not robot_id:
         raise RobotFileError("[robot] id must be a non-empty string")
     try:
-        model = get_model(str(robot.get("model", "")))
+        model = model_params(str(robot.get("model", "")))
     except ValueError as exc:
         raise RobotFileError(f"[robot] model: {exc}") from None
 
@@ -122,7 +122,7 @@ def parse_robot(doc: dict[str, Any]) -> RobotSpec:
         if role not in joints_table:
             raise RobotFileError(f"[joints] missing {role!r} for model {model.name}")
 
-    infos = {p.name: p for p in all_parameters(model)}
+    infos = {p.name: p for p in model.all_parameters()}
     is_angle = {n: p.angle for n, p in infos.items()}
     given = _values("initial", _table(doc, "initial"), is_angle)
     bounds = _values("bounds", _table(doc, "bounds", required=False), is_angle)

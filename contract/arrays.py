@@ -1,0 +1,52 @@
+"""The typed arrays the engine reads from a log: joints, scans, laser poses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class JointSamples:
+    """Joint positions over time: ``positions[k, j]`` is joint ``names[j]`` at ``stamps_ns[k]``."""
+
+    stamps_ns: np.ndarray
+    names: tuple[str, ...]
+    positions: np.ndarray
+
+
+@dataclass(frozen=True)
+class Scans:
+    """Laser scans of one fixed beam layout; ``ranges`` (M, B) in m, no return = inf."""
+
+    stamps_ns: np.ndarray
+    angle_min: float
+    angle_increment: float
+    time_increment: float
+    range_min: float
+    range_max: float
+    ranges: np.ndarray
+    frame_id: str = "laser"
+
+    @property
+    def angles(self) -> np.ndarray:
+        return self.angle_min + self.angle_increment * np.arange(self.ranges.shape[1])
+
+
+@dataclass(frozen=True)
+class PoseStream:
+    """The laser's own pose in a fixed frame: x, y (m), yaw (rad) at ``stamps_ns``."""
+
+    stamps_ns: np.ndarray
+    poses: np.ndarray  # (N, 3)
+
+
+@dataclass
+class LogData:
+    """What a calibration needs from a log, plus what was dropped while reading it."""
+
+    joints: JointSamples
+    scans: Scans | None = None
+    poses: PoseStream | None = None
+    warnings: list[str] = field(default_factory=list)

@@ -1,0 +1,83 @@
+"""The log contract's reading side: MCAP logs -> the arrays a calibration needs.
+
+Topics: ``sensor_msgs/msg/LaserScan`` scans, ``sensor_msgs/msg/JointState`` joints (wheels
+cumulative in rad, steering in rad), ``geometry_msgs/msg/PoseStamped`` laser poses. Data
+times are the messages' header stamps (int64 ns). Messages and their definitions are in
+``contract.messages``, writing in ``contract.writer``, file handling in
+``contract.mcap_source``, one reader per message type in ``contract.readers``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from contract.arrays import LogData
+from contract.mcap_source import LogError, iter_messages, log_files
+from contract.readers import JointReader, PoseReader, ScanReader
+
+if TYPE_CHECKING:
+    from contract.robotfile import RobotSpec
+
+__all__ = ["LogError", "load_log", "read_log", "topic_messages"]
+
+
+def read_log(
+    path: str | Path | Sequence[str | Path],
+    *,
+    joint_names: tuple[str, ...],
+    joints_topic: str = "/joint_states",
+    scan_topic: str | None = "/scan",
+    pose_topic: str | None = None,
+) -> LogData:
+    """Read the joints and the scans or laser poses a calibration needs.
+
+    ``path`` is an MCAP file, a ROS 2 bag directory (its split files read as one log), or a
+    list of files read in order (the agent's log segments).
+    """
+    if isinstance(path, str | Path):
+        files, source = log_files(path), str(path)
+    else:
+        files = [f for p in path for f in log_files(p)]
+        source = f"{len(files)} log files" if len(files) != 1 else str(files[0])
+    if not files:
+        raise LogError("no log files given")
+    warnings: list[str] = []
+    joints = JointReader(joints_topic, joint_names)
+    scans = ScanReader(scan_topic) if scan_topic else None
+    poses = PoseReader(pose_topic) if pose_topic else None
+    readers: dict[str, Any] = {joints_topic: joints}
+    if scans is not None:
+        readers[scans.topic] = scans
+    if poses is not None:
+        readers[poses.topic] = poses
+    for topic, msg in iter_messages(files, list(readers), warnings):
+        readers[topic].add(msg)
+    for topic, reader in readers.items():
+        if reader.seen == 0:
+            raise LogError(f"{source}: topic {topic} has no messages")
+    return LogData(
+        joints.finish(warnings, source),
+        scans=scans.finish(warnings) if scans else None,
+        poses=poses.finish(warnings) if poses else None,
+        warnings=warnings,
+    )
+
+
+def load_log(path: str | Path | Sequence[str | Path], spec: RobotSpec) -> LogData:
+    """Read the joints and scans (or laser poses) that the robot file ``spec`` names."""
+    return read_log(
+        path,
+        joint_names=spec.joint_names(),
+        joints_topic=spec.topics.joints,
+        scan_topic=spec.topics.scan,
+        pose_topic=spec.topics.laser_pose,
+    )
+
+
+def topic_messages(path: str | Path, topic: str) -> Iterator[Any]:
+    """The decoded messages of one topic (for example raw CAN frames), in log order."""
+    warnings: list[str] = []
+    for _, msg in iter_messages(log_files(path), [topic], warnings):
+        yield msg

@@ -1,0 +1,157 @@
+"""Decoded messages out of MCAP logs: one file, several, or a ROS 2 bag directory.
+
+A file whose writer died before finishing (no valid footer) is salvaged: every complete
+chunk is read in file order and a warning says how much was recovered. Errors are
+``LogError``s that say in words what is wrong with which file.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap_ros2.decoder import DecoderFactory
+
+MAGIC = b"\x89MCAP0\r\n"
+_DAMAGE = (McapError, EOFError, ValueError, OSError, struct.error, AssertionError)
+
+
+class LogError(ValueError):
+    """A log that cannot be used as asked: the message names file, topic or field."""
+
+
+def log_files(path: str | Path) -> list[Path]:
+    """The MCAP files of a log: the file itself, or a ROS 2 bag directory's split files."""
+    path = Path(path)
+    if path.is_dir():
+        if not (path / "metadata.yaml").is_file():
+            raise LogError(
+                f"{path}: is a directory but not a ROS 2 bag (no metadata.yaml); "
+                "give an .mcap file or a bag directory"
+            )
+        files = sorted(path.glob("*.mcap"), key=_split_index)
+        if not files:
+            raise LogError(f"{path}: ROS 2 bag directory without .mcap files")
+        return files
+    if not path.exists():
+        raise LogError(f"{path}: no such file")
+    return [path]
+
+
+def _split_index(path: Path) -> tuple[int, str]:
+    """rosbag2 names split files ``<bag>_<N>.mcap``: order by N, then by name."""
+    tail = path.stem.rsplit("_", 1)[-1]
+    return (int(tail) if tail.isdigit() else -1, path.name)
+
+
+def _check_header(path: Path) -> None:
+    """A clear error for files that are not MCAP at all (empty, too short, other magic)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MAGIC) + 1)
+    except IsADirectoryError:
+        raise LogError(f"{path}: is a directory, not an MCAP file") from None
+    except OSError as exc:
+        raise LogError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    if not head:
+        raise LogError(f"{path}: the file is empty, not an MCAP log")
+    if not head.startswith(MAGIC[: len(head)]) or len(head) < len(MAGIC):
+        raise LogError(f"{path}: not an MCAP file (it does not start with the MCAP magic)")
+    if len(head) == len(MAGIC):
+        raise LogError(f"{path}: holds only the MCAP magic: no records (the writer died at once)")
+
+
+def _decoded(path: Path, topics: list[str]) -> Iterator[tuple[str, Any]]:
+    """Messages in log-time order through the file's index (needs a complete file)."""
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
+            yield channel.topic, msg
+
+
+def _salvaged(path: Path, topics: list[str], counter: list[int]) -> Iterator[tuple[str, Any]]:
+    """Messages of every complete chunk in file order; stops quietly at the damage."""
+    factory = DecoderFactory()
+    decoders: dict[int, Any] = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None or channel.topic not in topics:
+                        continue
+                    decoder = decoders.get(channel.id)
+                    if decoder is None:
+                        decoder = factory.decoder_for(
+                            channel.message_encoding, schemas.get(channel.schema_id)
+                        )
+                        if decoder is None:
+                            raise LogError(f"{path}: topic {channel.topic}: cannot decode")
+                        decoders[channel.id] = decoder
+                    msg = decoder(record.data)
+                    counter[0] += 1
+                    yield channel.topic, msg
+        except LogError:
+            raise
+        except Exception:  # noqa: BLE001 - any damage ends the salvage
+            return
+
+
+def _indexed(path: Path) -> bool:
+    """Whether the file ends in a valid footer and summary (its writer finished)."""
+    try:
+        with open(path, "rb") as f:
+            return make_reader(f).get_summary() is not None
+    except Exception:  # noqa: BLE001 - a damaged footer fails in many ways
+        return False
+
+
+def iter_file(path: Path, topics: list[str], warnings: list[str]) -> Iterator[tuple[str, Any]]:
+    """Yield (topic, message) of one file: through its index, or salvaged when unfinished."""
+    _check_header(path)
+    if not _indexed(path):
+        reason = "no valid footer: the writer did not finish"
+        yield from salvage_file(path, topics, warnings, reason)
+        return
+    count = 0
+    try:
+        for item in _decoded(path, topics):
+            count += 1
+            yield item
+    except _DAMAGE as exc:
+        raise LogError(f"{path}: damaged after {count} messages: {exc}") from exc
+
+
+def salvage_file(
+    path: Path, topics: list[str], warnings: list[str], reason: str
+) -> Iterator[tuple[str, Any]]:
+    """Yield what the complete chunks of a damaged file hold, and say so in ``warnings``."""
+    counter = [0]
+    yield from _salvaged(path, topics, counter)
+    if not counter[0]:
+        raise LogError(
+            f"{path}: damaged MCAP file with no complete chunk to recover ({reason})"
+        )
+    warnings.append(
+        f"{path.name}: log is truncated or damaged ({reason}); salvaged {counter[0]} messages"
+    )
+
+
+def iter_messages(
+    paths: Iterable[Path], topics: list[str], warnings: list[str]
+) -> Iterator[tuple[str, Any]]:
+    """Yield (topic, message) of every file in turn (see :func:`iter_file`)."""
+    for path in paths:
+        yield from iter_file(path, topics, warnings)

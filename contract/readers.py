@@ -1,0 +1,157 @@
+"""One small reader per message type: decoded ROS 2 messages -> the engine's typed arrays.
+
+Each reader takes messages of its topic with ``add``, and ``finish`` builds its arrays,
+dropping and counting what cannot be used (NaN, stamps going backwards, other layouts).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from contract.arrays import JointSamples, PoseStream, Scans
+from contract.mcap_source import LogError
+from contract.messages import stamp_ns, yaw_of
+
+
+def monotonic_mask(stamps: np.ndarray) -> np.ndarray:
+    """True for samples whose stamp is later than every earlier kept one."""
+    if stamps.size == 0:
+        return np.zeros(0, dtype=bool)
+    running = np.maximum.accumulate(stamps)
+    keep = np.ones(stamps.size, dtype=bool)
+    keep[1:] = stamps[1:] > running[:-1]
+    return keep
+
+
+def drop_backwards(what: str, stamps: np.ndarray, warnings: list[str]) -> np.ndarray:
+    """The mask of :func:`monotonic_mask`, with a warning counting what it drops."""
+    keep = monotonic_mask(stamps)
+    dropped = int(np.count_nonzero(~keep))
+    if dropped:
+        warnings.append(f"{what}: dropped {dropped} samples whose stamp went backwards")
+    return keep
+
+
+class _Reader:
+    """Stamps and rows of one topic."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.seen = 0
+        self.stamps: list[int] = []
+        self.rows: list[Any] = []
+
+
+class JointReader(_Reader):
+    """``sensor_msgs/msg/JointState``: the named joints' positions in the given order."""
+
+    def __init__(self, topic: str, joint_names: tuple[str, ...]) -> None:
+        super().__init__(topic)
+        self.joint_names = tuple(joint_names)
+        self.names_seen: set[str] = set()
+
+    def add(self, msg: Any) -> None:
+        self.seen += 1
+        names = list(msg.name)
+        self.names_seen.update(names)
+        try:
+            idx = [names.index(n) for n in self.joint_names]
+            row = [float(msg.position[i]) for i in idx]
+        except (ValueError, IndexError):
+            return
+        self.rows.append(row)
+        self.stamps.append(stamp_ns(msg.header))
+
+    def finish(self, warnings: list[str], source: str) -> JointSamples:
+        if not self.stamps:
+            missing = [n for n in self.joint_names if n not in self.names_seen]
+            raise LogError(
+                f"{source}: joint(s) {missing} not found in {self.topic}; "
+                f"names in the log: {sorted(self.names_seen)}"
+            )
+        if len(self.stamps) < self.seen:
+            warnings.append(
+                f"{self.topic}: {self.seen - len(self.stamps)} messages lack the joints "
+                f"{list(self.joint_names)} and were skipped"
+            )
+        stamps = np.asarray(self.stamps, dtype=np.int64)
+        rows = np.asarray(self.rows, dtype=np.float64).reshape(len(stamps), -1)
+        finite = np.all(np.isfinite(rows), axis=1)
+        if not finite.all():
+            warnings.append(f"{self.topic}: dropped {int((~finite).sum())} samples with NaN/inf")
+            stamps, rows = stamps[finite], rows[finite]
+        keep = drop_backwards(self.topic, stamps, warnings)
+        return JointSamples(stamps[keep], self.joint_names, rows[keep])
+
+
+class ScanReader(_Reader):
+    """``sensor_msgs/msg/LaserScan`` of one beam layout (the first scan's); no return = inf."""
+
+    def __init__(self, topic: str) -> None:
+        super().__init__(topic)
+        self.layout: tuple[float, float, float, int] | None = None
+        self.first: Any = None
+        self.mismatched = 0
+
+    def add(self, msg: Any) -> None:
+        self.seen += 1
+        # Rounded: a key to compare later scans' layouts by.
+        layout = (
+            round(float(msg.angle_min), 7),
+            round(float(msg.angle_increment), 9),
+            float(msg.time_increment),
+            len(msg.ranges),
+        )
+        if self.layout is None:
+            self.layout, self.first = layout, msg
+        elif layout != self.layout:
+            self.mismatched += 1
+            return
+        self.stamps.append(stamp_ns(msg.header))
+        self.rows.append(np.asarray(msg.ranges, dtype=np.float32))
+
+    def finish(self, warnings: list[str]) -> Scans | None:
+        if self.first is None:
+            return None
+        if self.mismatched:
+            warnings.append(f"{self.topic}: skipped {self.mismatched} scans with another layout")
+        first = self.first
+        stamps = np.asarray(self.stamps, dtype=np.int64)
+        keep = drop_backwards(self.topic, stamps, warnings)
+        ranges = np.vstack(self.rows)[keep]
+        lo, hi = float(first.range_min), float(first.range_max)
+        bad = ~np.isfinite(ranges) | (ranges < lo) | (ranges > hi)
+        ranges[bad] = np.inf
+        return Scans(
+            stamps_ns=stamps[keep],
+            angle_min=float(first.angle_min),
+            angle_increment=float(first.angle_increment),
+            time_increment=float(first.time_increment),
+            range_min=lo,
+            range_max=hi if math.isfinite(hi) else math.inf,
+            ranges=ranges,
+            frame_id=first.header.frame_id or "laser",
+        )
+
+
+class PoseReader(_Reader):
+    """``geometry_msgs/msg/PoseStamped``: planar x, y, yaw of the laser in a fixed frame."""
+
+    def add(self, msg: Any) -> None:
+        self.seen += 1
+        p = msg.pose
+        self.stamps.append(stamp_ns(msg.header))
+        self.rows.append((float(p.position.x), float(p.position.y), yaw_of(p.orientation)))
+
+    def finish(self, warnings: list[str]) -> PoseStream:
+        stamps = np.asarray(self.stamps, dtype=np.int64)
+        poses = np.asarray(self.rows, dtype=np.float64).reshape(-1, 3)
+        finite = np.all(np.isfinite(poses), axis=1)
+        if not finite.all():
+            warnings.append(f"{self.topic}: dropped {int((~finite).sum())} poses with NaN/inf")
+            stamps, poses = stamps[finite], poses[finite]
+        keep = drop_backwards(self.topic, stamps, warnings)
+        return PoseStream(stamps[keep], poses[keep])

@@ -1,0 +1,71 @@
+"""Write log-contract messages to an MCAP file (zstd chunks, embedded ROS 2 definitions)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from mcap_ros2.writer import Writer
+
+from contract.messages import (
+    joint_state_message,
+    laser_scan_message,
+    pose_stamped_message,
+    schema_text,
+)
+
+
+class LogWriter:
+    """Write contract messages to an MCAP file (zstd chunks); use as a context manager."""
+
+    def __init__(self, target: str | Path | IO[bytes], chunk_size: int = 1 << 20) -> None:
+        self._own = not hasattr(target, "write")
+        self._file: IO[bytes] = open(target, "wb") if self._own else target  # type: ignore[arg-type]  # noqa: SIM115
+        self._writer = Writer(self._file, chunk_size=chunk_size)
+        self._schemas: dict[str, Any] = {}
+
+    def schema(self, name: str) -> Any:
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_msgdef(name, schema_text(name))
+        return self._schemas[name]
+
+    def write(self, topic: str, schema_name: str, message: dict, stamp: int) -> None:
+        """Write one message (a dict in the ROS 2 layout) logged at ``stamp`` ns."""
+        self._writer.write_message(
+            topic, self.schema(schema_name), message, log_time=stamp, publish_time=stamp
+        )
+
+    def joint_state(self, topic: str, stamp: int, names: list[str], positions: list[float]) -> None:
+        self.write(
+            topic, "sensor_msgs/msg/JointState", joint_state_message(stamp, names, positions), stamp
+        )
+
+    def laser_scan(self, topic: str, stamp: int, ranges: np.ndarray, **fields: Any) -> None:
+        """Write a LaserScan; ``fields`` are those of :func:`laser_scan_message`."""
+        message = laser_scan_message(stamp, ranges, **fields)
+        self.write(topic, "sensor_msgs/msg/LaserScan", message, stamp)
+
+    def pose_stamped(
+        self, topic: str, stamp: int, x: float, y: float, yaw: float, frame_id: str = "map"
+    ) -> None:
+        message = pose_stamped_message(stamp, x, y, yaw, frame_id)
+        self.write(topic, "geometry_msgs/msg/PoseStamped", message, stamp)
+
+    def flush(self) -> None:
+        """Close the open chunk so a crash loses at most what came after."""
+        flush = getattr(self._writer, "_writer", None)
+        if flush is not None and hasattr(flush, "flush"):
+            flush.flush()
+        self._file.flush()
+
+    def close(self) -> None:
+        self._writer.finish()
+        if self._own:
+            self._file.close()
+
+    def __enter__(self) -> LogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
