@@ -65,7 +65,6 @@ REQUIRED = {
     "Restart": "on-failure",
     "ExecStart": "/opt/selfcal/venv/bin/selfcal agent --robot /etc/selfcal/robot.toml"
     " --state-dir /var/lib/selfcal",
-    "Environment": "PYTHONUNBUFFERED=1",
     "User": "selfcal",
     "StateDirectory": "selfcal",
     "LogsDirectory": "selfcal",
@@ -90,6 +89,10 @@ REQUIRED = {
 @pytest.mark.parametrize("key", sorted(REQUIRED))
 def test_required_directive(service: list[tuple[str, str]], key: str) -> None:
     assert values(service, key) == [REQUIRED[key]]
+
+
+def test_python_unbuffered(service: list[tuple[str, str]]) -> None:
+    assert "PYTHONUNBUFFERED=1" in values(service, "Environment")
 
 
 def test_timeouts_and_watchdog(service: list[tuple[str, str]]) -> None:
