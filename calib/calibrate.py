@@ -93,6 +93,7 @@ class Result:
     observable: bool
     warnings: list[str]
     unobservable: tuple[str, ...] = ()
+    at_edge: tuple[str, ...] = ()  # parameters that ended at their search box's edge
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
     details: dict = field(default_factory=dict)  # arrays for plots, not serialised
 
@@ -111,6 +112,7 @@ class Result:
             "timing": self.timing,
             "observable": self.observable,
             "unobservable": list(self.unobservable),
+            "at_edge": list(self.at_edge),
             "warnings": self.warnings,
             "observability": {
                 "singular_values": [float(v) for v in self.details.get("singular_values", [])],
@@ -282,6 +284,7 @@ def calibrate(
         observable=unc.observable,
         warnings=warnings,
         unobservable=unc.unobservable,
+        at_edge=unc.at_edge,
         details=_details(cost, solution, unc, spec.initial, final, motions),
     )
     if not unc.observable:

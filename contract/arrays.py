@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -14,6 +14,10 @@ class JointSamples:
     stamps_ns: np.ndarray
     names: tuple[str, ...]
     positions: np.ndarray
+
+    def between(self, start_ns: int, end_ns: int) -> JointSamples:
+        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
+        return replace(self, stamps_ns=self.stamps_ns[keep], positions=self.positions[keep])
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,10 @@ class Scans:
     def angles(self) -> np.ndarray:
         return self.angle_min + self.angle_increment * np.arange(self.ranges.shape[1])
 
+    def between(self, start_ns: int, end_ns: int) -> Scans:
+        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
+        return replace(self, stamps_ns=self.stamps_ns[keep], ranges=self.ranges[keep])
+
 
 @dataclass(frozen=True)
 class PoseStream:
@@ -40,6 +48,10 @@ class PoseStream:
 
     stamps_ns: np.ndarray
     poses: np.ndarray  # (N, 3)
+
+    def between(self, start_ns: int, end_ns: int) -> PoseStream:
+        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
+        return replace(self, stamps_ns=self.stamps_ns[keep], poses=self.poses[keep])
 
 
 @dataclass
@@ -50,3 +62,12 @@ class LogData:
     scans: Scans | None = None
     poses: PoseStream | None = None
     warnings: list[str] = field(default_factory=list)
+
+    def between(self, start_ns: int, end_ns: int) -> LogData:
+        """The data stamped within [start_ns, end_ns] (a calibration window)."""
+        return LogData(
+            self.joints.between(start_ns, end_ns),
+            scans=self.scans.between(start_ns, end_ns) if self.scans is not None else None,
+            poses=self.poses.between(start_ns, end_ns) if self.poses is not None else None,
+            warnings=list(self.warnings),
+        )

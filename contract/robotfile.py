@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,11 @@ class RobotSpec:
     def estimated(self) -> tuple[str, ...]:
         """Parameters with a non-zero bound, in the model's order."""
         return tuple(n for n in self.initial if self.bounds.get(n, 0.0) > 0.0)
+
+    def with_initial(self, values: dict[str, float]) -> RobotSpec:
+        """The same robot starting from ``values`` (the calibration in force); same box."""
+        initial = {n: float(values.get(n, v)) for n, v in self.initial.items()}
+        return replace(self, initial=initial)
 
     def joint_names(self) -> tuple[str, ...]:
         return tuple(self.joints[r] for r in self.params.joint_roles)

@@ -1,0 +1,122 @@
+"""Quality gates: whether a calibration result may be applied, with a reason per failure.
+
+Each gate reads the result JSON of ``selfcal calibrate`` (SI units, radians) and, for the
+plausibility gate, the calibration in force. A result is applied only when every gate
+passes; the reasons go into the history entry either way.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from contract.params import human_unit
+
+
+@dataclass(frozen=True)
+class GateLimits:
+    """Limits of the gates (``[agent.gates]`` in the robot file)."""
+
+    max_rejected_fraction: float = 0.3  # of the pairs matched
+    max_sigma: Mapping[str, float] = field(default_factory=dict)  # per parameter, SI
+    min_cost_reduction: float = 0.0  # final cost <= (1 - this) * initial cost
+    max_jump_sigma: float = 6.0  # change from the calibration in force, in combined sigma
+    min_cost_gain_for_jump: float = 0.5  # a larger jump needs this relative cost gain
+
+
+def _show(name: str, value: float) -> str:
+    factor, unit = human_unit(name)
+    return f"{value * factor:.4g} {unit}".rstrip()
+
+
+def gate_observable(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+    bad = list(result.get("unobservable") or [])
+    if not result.get("observable", False) and not bad:
+        bad = ["(unspecified)"]
+    return [f"unobservable: {', '.join(bad)}"] if bad else []
+
+
+def gate_edge(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+    return [
+        f"{name} ended at the edge of its search box (initial guess or bounds wrong?)"
+        for name in result.get("at_edge") or []
+    ]
+
+
+def gate_sigma(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+    out = []
+    sigmas = result.get("uncertainty") or {}
+    for name, limit in limits.max_sigma.items():
+        sigma = sigmas.get(name)
+        if sigma is None:
+            continue  # not estimated
+        if not math.isfinite(sigma) or sigma > limit:
+            out.append(f"{name} sigma {_show(name, sigma)} exceeds its limit {_show(name, limit)}")
+    return out
+
+
+def gate_cost(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+    cost = result.get("cost") or {}
+    before, after = cost.get("initial"), cost.get("final")
+    if before is None or after is None or not (math.isfinite(before) and math.isfinite(after)):
+        return ["cost not available"]
+    if after > (1.0 - limits.min_cost_reduction) * before:
+        return [f"cost not reduced enough: {before:.4g} -> {after:.4g}"]
+    return []
+
+
+def gate_rejected(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+    used, rejected = int(result.get("pairs", 0)), int(result.get("rejected_pairs", 0))
+    total = used + rejected
+    if total == 0:
+        return ["no pairs"]
+    if rejected / total > limits.max_rejected_fraction:
+        return [
+            f"{rejected} of {total} pairs rejected "
+            f"(limit {limits.max_rejected_fraction:.0%}): people, slip or clock trouble"
+        ]
+    return []
+
+
+def gate_jump(
+    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GateLimits
+) -> list[str]:
+    """A change of many combined sigma from the calibration in force needs a clear cost gain."""
+    if current is None:
+        return []
+    cost = result.get("cost") or {}
+    before, after = cost.get("initial") or 0.0, cost.get("final") or 0.0
+    gain = 1.0 - after / before if before > 0 else 0.0
+    if gain >= limits.min_cost_gain_for_jump:
+        return []
+    out = []
+    new, old = result.get("parameters") or {}, current.get("parameters") or {}
+    sig_new, sig_old = result.get("uncertainty") or {}, current.get("uncertainty") or {}
+    for name, value in new.items():
+        s_new = sig_new.get(name)
+        if s_new is None or name not in old:
+            continue
+        s_old = sig_old.get(name) or 0.0
+        combined = math.hypot(s_new, s_old)
+        if combined <= 0:
+            continue
+        jump = abs(value - old[name]) / combined
+        if jump > limits.max_jump_sigma:
+            out.append(
+                f"{name} moved {_show(name, value - old[name])} ({jump:.1f} sigma) from the "
+                f"calibration in force with only {gain:.0%} cost gain"
+            )
+    return out
+
+
+def evaluate(
+    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GateLimits
+) -> list[str]:
+    """Every gate's reasons to refuse ``result``; empty when it may be applied."""
+    reasons: list[str] = []
+    for gate in (gate_observable, gate_edge, gate_sigma, gate_cost, gate_rejected):
+        reasons += gate(result, limits)
+    reasons += gate_jump(result, current, limits)
+    return reasons
