@@ -16,6 +16,7 @@ import numpy as np
 
 from calib.log import LogWriter
 from calib.models import is_angle
+from drivers.sim import drive as legs
 from drivers.sim.manoeuvre import Spiral, commands
 from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
@@ -74,6 +75,7 @@ class SimConfig:
     model: str = "tricycle"
     seed: int = 0
     spiral: Spiral = field(default_factory=Spiral)
+    drive: legs.Drive | None = None  # a drive made of legs instead of the spiral
     scanner: ScannerModel = field(default_factory=ScannerModel)
     people: int = 0
     time_offset: float = 0.0  # scan stamp minus true time of the first beam (s)
@@ -138,13 +140,68 @@ def _people(rng: np.random.Generator, segments: np.ndarray, count: int):
     return at
 
 
+def _commands(config: SimConfig, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if config.drive is not None:
+        c = legs.commands(config.drive, dt)
+        return c.t, c.speed, c.curvature
+    return commands(config.spiral, dt)
+
+
+def _measured_joints(
+    config: SimConfig,
+    true: dict[str, float],
+    rng: np.random.Generator,
+    times: np.ndarray,
+    joints: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sample times (s) and joints as the sensors report them, at the joint rate."""
+    jt = np.arange(0.0, times[-1], 1.0 / config.joint_rate_hz)
+    true_joints = np.column_stack([np.interp(jt, times, joints[:, k]) for k in range(2)])
+    measured = true_joints.copy()
+    tick = 2 * np.pi / config.ticks_per_rev
+    if config.model == "tricycle":
+        measured[:, 0] = np.floor(true_joints[:, 0] / tick) * tick
+        steer = (true_joints[:, 1] - true["steering_offset"]) / true.get("steering_scale", 1.0)
+        steer += rng.normal(0.0, math.radians(config.steering_sigma_deg), len(jt))
+        res = math.radians(config.steering_resolution_deg)
+        measured[:, 1] = np.round(steer / res) * res if res > 0 else steer
+    else:
+        measured = np.floor(true_joints / tick) * tick
+    return jt, measured
+
+
+@dataclass
+class SimJoints:
+    """Joint samples only (no world, no scans): stamps (ns), positions in the log
+    contract (model's joint order), the true and initial parameters."""
+
+    stamps: np.ndarray
+    positions: np.ndarray
+    true: dict[str, float]
+    initial: dict[str, float]
+
+
+def simulate_joints(config: SimConfig) -> SimJoints:
+    """The joint states of the config's drive, without rendering scans (cheap). The noise
+    draws differ from ``simulate`` with the same seed (no world is drawn)."""
+    rng = np.random.default_rng(config.seed)
+    true = draw_truth(config, rng)
+    dt = 1.0 / config.sim_rate_hz
+    times, speed, curvature = _commands(config, dt)
+    _, joints = drive(config.model, true, dt, speed, curvature)
+    jt, measured = _measured_joints(config, true, rng, times, joints)
+    start = START_NS + config.seed * 1_000_000_000
+    stamps = start + np.round(jt * 1e9).astype(np.int64)
+    return SimJoints(stamps, measured, true, dict(REFERENCE[config.model]["initial"]))
+
+
 def simulate(config: SimConfig) -> SimLog:
     """Simulate the calibration manoeuvre with the config's true robot and sensors."""
     rng = np.random.default_rng(config.seed)
     ref = REFERENCE[config.model]
     true = draw_truth(config, rng)
     dt = 1.0 / config.sim_rate_hz
-    times, speed, curvature = commands(config.spiral, dt)
+    times, speed, curvature = _commands(config, dt)
     poses, joints = drive(config.model, true, dt, speed, curvature)
     # Start somewhere in a world made around the path.
     segments = make_world(poses[:, :2], rng)
@@ -166,18 +223,7 @@ def simulate(config: SimConfig) -> SimLog:
         )
 
     # Joints at the joint rate, as the sensors report them.
-    jt = np.arange(0.0, times[-1], 1.0 / config.joint_rate_hz)
-    true_joints = np.column_stack([np.interp(jt, times, joints[:, k]) for k in range(2)])
-    measured = true_joints.copy()
-    tick = 2 * np.pi / config.ticks_per_rev
-    if config.model == "tricycle":
-        measured[:, 0] = np.floor(true_joints[:, 0] / tick) * tick
-        steer = (true_joints[:, 1] - true["steering_offset"]) / true.get("steering_scale", 1.0)
-        steer += rng.normal(0.0, math.radians(config.steering_sigma_deg), len(jt))
-        res = math.radians(config.steering_resolution_deg)
-        measured[:, 1] = np.round(steer / res) * res if res > 0 else steer
-    else:
-        measured = np.floor(true_joints / tick) * tick
+    jt, measured = _measured_joints(config, true, rng, times, joints)
 
     # Scans: the first beam at t, every 1/rate; the stamp carries the time offset.
     sc = config.scanner
@@ -293,7 +339,7 @@ def write(sim: SimLog, directory: str | Path, name: str) -> dict[str, Path]:
         },
         "seed": cfg.seed,
         "duration_s": float((sim.joint_stamps[-1] - sim.joint_stamps[0]) * 1e-9),
-        "manoeuvre": asdict(cfg.spiral),
+        "manoeuvre": asdict(cfg.spiral) if cfg.drive is None else cfg.drive.describe(),
     }
     paths["truth"].write_text(json.dumps(truth, indent=1), encoding="utf-8")
     np.savez_compressed(

@@ -1,0 +1,251 @@
+"""Drives made of legs (straights, arcs, spirals, stops) as speed and curvature commands.
+
+A ``Drive`` is a sequence of legs; ``commands(drive, dt)`` turns it into times, speed
+(m/s, negative = reverse) and curvature (1/m, positive = turning left when driving
+forward) at step ``dt``. Speed changes with a limited acceleration and curvature at a
+limited rate, as the actuators would do it; the drive starts and ends at rest. Builders
+below make the calibration manoeuvre and the drives the detector must not mistake for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+CW, CCW = "cw", "ccw"
+
+
+@dataclass(frozen=True)
+class Straight:
+    """Drive ``length`` m (> 0) straight; a negative speed drives in reverse."""
+
+    length: float
+    speed: float = 0.25
+
+
+@dataclass(frozen=True)
+class Arc:
+    """An arc of ``radius`` m through ``angle`` rad of path; the sign of angle is the
+    sign of the curvature (+ = left when driving forward)."""
+
+    radius: float
+    angle: float
+    speed: float = 0.25
+
+
+@dataclass(frozen=True)
+class Spiral:
+    """Radius from ``r_start`` to ``r_end`` linearly in the turned angle over ``turns``;
+    direction +1 = counter-clockwise (left), -1 = clockwise (when driving forward)."""
+
+    r_start: float
+    r_end: float
+    turns: float
+    direction: int = -1
+    speed: float = 0.25
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Brake to rest, then stand still ``seconds`` (the steering holds its angle)."""
+
+    seconds: float = 1.0
+
+
+Leg = Straight | Arc | Spiral | Stop
+
+
+def reverse(length: float, speed: float = 0.25) -> Straight:
+    """A straight in reverse."""
+    return Straight(length, -abs(speed))
+
+
+@dataclass(frozen=True)
+class Drive:
+    """Legs driven one after the other without stopping in between (unless a Stop)."""
+
+    legs: tuple[Leg, ...]
+    still_time: float = 1.0  # at rest before the first and after the last leg (s)
+    accel: float = 0.2  # m/s^2
+    max_curvature_rate: float = 0.8  # 1/m per s
+
+    def then(self, *others: Drive | Leg) -> Drive:
+        """This drive followed by other drives' legs or single legs."""
+        legs = list(self.legs)
+        for o in others:
+            legs.extend(o.legs if isinstance(o, Drive) else (o,))
+        return Drive(tuple(legs), self.still_time, self.accel, self.max_curvature_rate)
+
+    def describe(self) -> list[dict]:
+        """The legs as JSON-ready dicts with their kind."""
+        return [{"leg": type(leg).__name__, **asdict(leg)} for leg in self.legs]
+
+
+@dataclass(frozen=True)
+class Commands:
+    """Commands at a fixed step; ``leg_times`` [k] = (start, end) of leg k in s."""
+
+    t: np.ndarray
+    speed: np.ndarray
+    curvature: np.ndarray
+    leg_times: list[tuple[float, float]] = field(default_factory=list)
+
+    def poses(self) -> np.ndarray:
+        """The commanded path (N, 3): x, y, heading from the origin (midpoint steps)."""
+        dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+        omega = self.speed * self.curvature
+        theta = np.concatenate(([0.0], np.cumsum(0.5 * (omega[1:] + omega[:-1]) * dt)))
+        heading = 0.5 * (theta[1:] + theta[:-1])
+        step = 0.5 * (self.speed[1:] + self.speed[:-1]) * dt
+        x = np.concatenate(([0.0], np.cumsum(step * np.cos(heading))))
+        y = np.concatenate(([0.0], np.cumsum(step * np.sin(heading))))
+        return np.column_stack((x, y, theta))
+
+
+def _target(leg: Leg, s: float, psi: float) -> tuple[float, float, bool]:
+    """Target speed and curvature of a moving leg, and whether it is done, given the
+    signed travel ``s`` along the leg's direction and the path angle ``psi`` so far."""
+    if isinstance(leg, Straight):
+        return leg.speed, 0.0, s >= leg.length
+    if isinstance(leg, Arc):
+        return leg.speed, math.copysign(1.0 / leg.radius, leg.angle), psi >= abs(leg.angle)
+    if isinstance(leg, Spiral):
+        total = 2 * math.pi * leg.turns
+        frac = min(psi / total, 1.0)
+        r = leg.r_start + (leg.r_end - leg.r_start) * frac
+        return leg.speed, leg.direction / r, psi >= total
+    raise TypeError(f"not a moving leg: {leg!r}")
+
+
+def commands(drive: Drive, dt: float) -> Commands:
+    """Times (s, from 0), speed (m/s) and curvature (1/m) for the drive at step ``dt``."""
+    ts: list[float] = []
+    vs: list[float] = []
+    ks: list[float] = []
+    state = {"t": 0.0, "v": 0.0, "k": 0.0}
+    dv, dk = drive.accel * dt, drive.max_curvature_rate * dt
+
+    def step(v_target: float, k_target: float) -> tuple[float, float]:
+        """Record one step; the increments of travel and path angle over it."""
+        ts.append(state["t"])
+        vs.append(state["v"])
+        ks.append(state["k"])
+        ds, dpsi = state["v"] * dt, abs(state["v"] * state["k"]) * dt
+        state["v"] += float(np.clip(v_target - state["v"], -dv, dv))
+        state["k"] += float(np.clip(k_target - state["k"], -dk, dk))
+        state["t"] += dt
+        return ds, dpsi
+
+    def rest(seconds: float) -> None:
+        while abs(state["v"]) > 0.0:
+            step(0.0, state["k"])
+        end = state["t"] + seconds
+        while state["t"] < end - 1e-9:
+            step(0.0, state["k"])
+
+    leg_times = []
+    rest(drive.still_time)
+    for leg in drive.legs:
+        start = state["t"]
+        if isinstance(leg, Stop):
+            rest(leg.seconds)
+        else:
+            sign = 1.0 if leg.speed >= 0 else -1.0
+            s = psi = 0.0
+            while True:
+                v_target, k_target, done = _target(leg, s, psi)
+                if done:
+                    break
+                ds, dpsi = step(v_target, k_target)
+                s += sign * ds
+                psi += dpsi
+        leg_times.append((start, state["t"]))
+    rest(drive.still_time)
+    step(0.0, state["k"])
+    return Commands(np.array(ts), np.array(vs), np.array(ks), leg_times)
+
+
+# ----------------------------------------------------------------------------- builders
+
+
+def direction_of(handedness: str) -> int:
+    """+1 for counter-clockwise, -1 for clockwise."""
+    if handedness not in (CW, CCW):
+        raise ValueError(f"handedness must be {CW!r} or {CCW!r}, got {handedness!r}")
+    return 1 if handedness == CCW else -1
+
+
+def calibration_legs(
+    r_max: float = 3.0,
+    r_min: float = 0.8,
+    turns: float = 1.58,
+    speed: float = 0.25,
+    handedness: str = CW,
+) -> tuple[Spiral, Spiral]:
+    """The calibration pair: inwards one way, then at once outwards the other way."""
+    d = direction_of(handedness)
+    return (Spiral(r_max, r_min, turns, d, speed), Spiral(r_min, r_max, turns, -d, speed))
+
+
+def calibration_manoeuvre(
+    r_max: float = 3.0,
+    r_min: float = 0.8,
+    turns: float = 1.58,
+    speed: float = 0.25,
+    handedness: str = CW,
+) -> Drive:
+    """The calibration manoeuvre from rest to rest."""
+    return Drive(calibration_legs(r_max, r_min, turns, speed, handedness))
+
+
+def straight_drive(length: float = 30.0, speed: float = 0.25) -> Drive:
+    return Drive((Straight(length, speed),))
+
+
+def shunting(length: float = 2.0, times: int = 6, speed: float = 0.25) -> Drive:
+    """Back and forth along a line ``times`` times, turning the wheel a little each way."""
+    legs: list[Leg] = []
+    for k in range(times):
+        sign = 1.0 if k % 2 == 0 else -1.0
+        legs.append(Arc(2.0, sign * 0.3 * length / 2.0, speed * sign))
+        legs.append(Straight(length / 2, speed * sign))
+    return Drive(tuple(legs))
+
+
+def circles(radius: float = 1.5, turns: float = 3.0, speed: float = 0.25, direction: int = 1):
+    """Circles one way at a constant radius."""
+    return Drive((Arc(radius, direction * 2 * math.pi * turns, speed),))
+
+
+def figure_eight(radius: float = 1.5, loops: int = 2, speed: float = 0.25) -> Drive:
+    """Loops at a constant radius alternately left and right."""
+    legs = []
+    for _ in range(loops):
+        legs.append(Arc(radius, 2 * math.pi, speed))
+        legs.append(Arc(radius, -2 * math.pi, speed))
+    return Drive(tuple(legs))
+
+
+def ordinary_route(seed: int, legs: int = 16, max_speed: float = 0.8) -> Drive:
+    """A random route as in a building: straights between turns of at most ~135 deg,
+    with stops and short reverses; it begins and ends with a straight."""
+    rng = np.random.default_rng(seed)
+    out: list[Leg] = [Straight(float(rng.uniform(1.0, 4.0)), float(rng.uniform(0.15, max_speed)))]
+    for _ in range(legs):
+        speed = float(rng.uniform(0.15, max_speed))
+        kind = rng.choice(["turn", "straight", "stop", "reverse"], p=[0.4, 0.35, 0.15, 0.1])
+        if kind == "turn":
+            angle = float(rng.uniform(0.4, 2.4)) * float(rng.choice((-1.0, 1.0)))
+            out.append(Arc(float(rng.uniform(0.6, 4.0)), angle, speed))
+            out.append(Straight(float(rng.uniform(1.0, 6.0)), speed))
+        elif kind == "straight":
+            out.append(Straight(float(rng.uniform(1.0, 8.0)), speed))
+        elif kind == "stop":
+            out.append(Stop(float(rng.uniform(0.5, 5.0))))
+        else:
+            out.append(reverse(float(rng.uniform(0.5, 2.0)), min(speed, 0.3)))
+            out.append(Straight(float(rng.uniform(1.0, 3.0)), speed))
+    out.append(Straight(float(rng.uniform(1.0, 4.0)), float(rng.uniform(0.15, max_speed))))
+    return Drive(tuple(out))
