@@ -11,7 +11,7 @@ each giving a radius |travel / turn| and a turn sign. A run of chunks turning on
 radius never rises more than ``radius_tolerance`` above its running minimum is an inward
 candidate; when it breaks, it counts if (from its best start) it turned enough, its radius
 fell by ``min_radius_ratio`` from its first to its last eighth of turn, and fell in each
-quarter by ``min_steady_change`` (steadily: circles then a short spiral are not it). Within
+eighth by ``min_steady_change`` (steadily: circles then a short spiral are not it). Within
 ``max_reversal_travel`` m the robot must then turn the other way (the steering swings over);
 from the tightest chunk of that swing on, the radius must not fall more than the tolerance
 below its running maximum. When that run breaks (a straight, a stop of more than
@@ -36,6 +36,7 @@ _STILL_SPEED = 0.02  # m/s: slower than this is standing still
 # Each half must turn this share of min_turns, both together twice min_turns: parameters
 # still to calibrate bias the turn seen (a curvature offset), one half up, the other down.
 _HALF_SHARE = 0.75
+_SLICES = 8  # a half's turn in eighths: ratio from the first to the last, steady in each
 _STOP_TIME = 0.5  # s: a stop this long after a complete outward half ends the manoeuvre
 _MAX_CHUNKS = 4000  # a candidate keeps at most this many chunks (hours of circling)
 
@@ -48,7 +49,7 @@ class DetectorThresholds:
     min_turns: float = 1.0  # turns (of 2 pi) in each half
     min_travel: float = 10.0  # m over the whole manoeuvre
     min_radius_ratio: float = 2.0  # radius of the first / last eighth of a half's turn
-    min_steady_change: float = 0.05  # the radius changes by this fraction every quarter
+    min_steady_change: float = 0.03  # the radius changes by this fraction every eighth
     radius_tolerance: float = 0.2  # a chunk may go against the trend by this fraction
     max_radius: float = 8.0  # m; straighter than this is not turning
     min_radius: float = 0.2  # m; tighter than this is turning on the spot
@@ -371,8 +372,8 @@ def _best_start(chunks: list[_Chunk], sign: int, need: float, th: DetectorThresh
 
 
 def _inward_half(travel: np.ndarray, turn: np.ndarray, th: DetectorThresholds) -> bool:
-    """Whether the radius falls by the ratio from the first to the last eighth of the turn
-    and steadily, quarter by quarter."""
+    """Whether the radius falls by the ratio from the first to the last eighth of the turn,
+    and steadily: in every eighth."""
     cum = np.cumsum(turn)
     frac = (cum - 0.5 * turn) / cum[-1]
 
@@ -381,7 +382,7 @@ def _inward_half(travel: np.ndarray, turn: np.ndarray, th: DetectorThresholds) -
         rot = turn[sel].sum()
         return float(travel[sel].sum() / rot) if rot > 0 else math.nan
 
-    if not radius(0.0, 0.125) >= th.min_radius_ratio * radius(0.875, 1.0):
+    r = [radius(i / _SLICES, (i + 1) / _SLICES) for i in range(_SLICES)]
+    if not r[0] >= th.min_radius_ratio * r[-1]:
         return False
-    quarters = [radius(i / 4, (i + 1) / 4) for i in range(4)]
-    return all(quarters[i + 1] <= quarters[i] * (1.0 - th.min_steady_change) for i in range(3))
+    return all(r[i + 1] <= r[i] * (1.0 - th.min_steady_change) for i in range(_SLICES - 1))
