@@ -314,6 +314,8 @@ class ManoeuvreDetector:
         if c.direction != self._dir or c.speed > self.th.max_speed:
             return self._end(c)
         self._after.append(c)
+        if len(self._after) > _MAX_CHUNKS:  # circling outwards for hours: close it here
+            return self._end(c)
         in_swing = sum(a.travel for a in self._after) <= self.th.max_reversal_travel
         other_way = self._turning(c) and c.sign == -self._h
         swinging = other_way and in_swing and c.radius < self._after[self._m or 0].radius
