@@ -2,23 +2,25 @@
 
 The manoeuvre: a curve of steadily decreasing radius one way (the inward spiral), then,
 without stopping, a curve of steadily increasing radius the other way (the outward
-spiral), at low speed, each half turning at least ``min_turns``. Either handedness, driven
-forwards or (consistently) backwards.
+spiral), at low speed; the halves turn ``min_turns`` on average and each at least 3/4 of
+it (parameters still to be calibrated bias the turn seen, one half up, the other down).
+Either handedness, driven forwards or (consistently) backwards.
 
 How: the joint samples become body motion with the model's ``increments`` and the current
 calibration; the motion is cut into chunks of ``chunk_length`` m (or ``chunk_angle`` rad),
 each giving a radius |travel / turn| and a turn sign. A run of chunks turning one way whose
 radius never rises more than ``radius_tolerance`` above its running minimum is an inward
-candidate; when it breaks, it counts if (from its best start) it turned enough, its radius
-fell by ``min_radius_ratio`` from its first to its last eighth of turn, and fell in each
-eighth by ``min_steady_change`` (steadily: circles then a short spiral are not it). Within
-``max_reversal_travel`` m the robot must then turn the other way (the steering swings over);
-from the tightest chunk of that swing on, the radius must not fall more than the tolerance
-below its running maximum. When that run breaks (a straight, a stop of more than
-``max_pause`` s, a reversal of travel, the same way again), its longest start that passes
-the same tests mirrored completes the manoeuvre and ``feed`` returns a ``Detection`` once.
-Stops of up to ``max_pause`` anywhere in the manoeuvre are tolerated; the issue's "without
-stopping" is read as: no stop longer than that.
+candidate; when it breaks, it counts if (from its earliest good start) it turned enough,
+its radius fell by ``min_radius_ratio`` from the first to the last eighth of its turn, and
+fell in each eighth by ``min_steady_change`` (steadily: circles then a short spiral are not
+it). Within ``max_reversal_travel`` m the robot must then turn the other way (the steering
+swings over); from the tightest chunk of that swing on, the radius must not fall more than
+the tolerance below its running maximum. That run ends at a straight, a reversal of travel,
+a turn the same way again, or a stop: its longest part that passes the same tests mirrored
+completes the manoeuvre, and ``feed`` returns a ``Detection`` once. A stop of 0.5 s ends a
+complete outward half (the robot has finished); a stop of up to ``max_pause`` s elsewhere
+(at the reversal, say) is tolerated, a longer one ends the attempt: the issue's "without
+stopping" is read as "no stop longer than max_pause". ``finish()`` closes the stream.
 """
 
 from __future__ import annotations
