@@ -17,6 +17,9 @@ COMMANDS = (
     "agent.commands.record",
     "agent.commands.fake_can",
     "agent.commands.fake_nav350",
+    "agent.commands.trigger",
+    "agent.commands.watch",
+    "agent.commands.zenoh_acl",
 )
 
 
