@@ -21,6 +21,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES = ("peer", "client", "router")
 KEYS = ("mode", "listen", "connect", "config", "multicast_scouting")
 ENV = "ZENOH_CONFIG"
+DEFAULT_TIMEOUT = 5.0
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9+-]*/\S+$")
 
 
@@ -129,12 +130,13 @@ def client_config(
     connect: Sequence[str] | None = None,
     config_file: Path | None = None,
     env: Mapping[str, str] | None = None,
-    timeout: float = 5.0,
+    timeout: float | None = None,
 ):
     """A command-line tool's ``zenoh.Config``: ``config_file`` > ``ZENOH_CONFIG`` > a client.
 
     The default is a client connecting to ``connect`` (or ``tcp/127.0.0.1:7447``) that gives
-    up after ``timeout`` seconds; explicit ``connect`` endpoints replace a file's.
+    up after ``timeout`` seconds (default 5); explicit ``connect`` endpoints and ``timeout``
+    replace a file's.
     """
     env = os.environ if env is None else env
     for endpoint in connect or ():
@@ -149,8 +151,9 @@ def client_config(
             cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
     else:
         cfg = _from_keys("client", [], list(connect or [DEFAULT_ENDPOINT]))
-    if cfg.get_json("connect/timeout_ms") in ("null", ""):
-        cfg.insert_json5("connect/timeout_ms", str(max(1, round(timeout * 1000))))
+    if timeout is not None or cfg.get_json("connect/timeout_ms") in ("null", ""):
+        seconds = DEFAULT_TIMEOUT if timeout is None else timeout
+        cfg.insert_json5("connect/timeout_ms", str(max(1, round(seconds * 1000))))
     _scouting(cfg, None)
     return cfg
 
@@ -166,11 +169,17 @@ def add_client_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"zenoh JSON5 configuration (TLS, credentials); default ${ENV}",
     )
     parser.add_argument(
-        "--timeout", type=float, default=5.0, metavar="S",
-        help="seconds to wait for the connection and for an answer (default 5)",
+        "--timeout", type=float, metavar="S",
+        help=f"seconds to wait for the connection and for an answer (default {DEFAULT_TIMEOUT:g})",
     )
 
 
 def client_config_from_args(args: argparse.Namespace):
-    """``client_config`` from the arguments added by ``add_client_arguments``."""
-    return client_config(args.connect, args.config, timeout=args.timeout)
+    """``client_config`` from the arguments added by ``add_client_arguments``.
+
+    Also sets ``args.timeout`` to its effective value (the answer timeout).
+    """
+    cfg = client_config(args.connect, args.config, timeout=args.timeout)
+    if args.timeout is None:
+        args.timeout = DEFAULT_TIMEOUT
+    return cfg
