@@ -18,6 +18,10 @@ COMMANDS = (
     "agent.commands.fake_can",
     "agent.commands.fake_nav350",
     "agent.commands.manoeuvre",
+    "agent.commands.trigger",
+    "agent.commands.watch",
+    "agent.commands.zenoh_acl",
+    "agent.commands.agent",
 )
 
 
