@@ -17,11 +17,11 @@ FLUSH_EVERY_S = 1.0
 def sources_for(spec: RobotSpec) -> list[Source]:
     """One driver per configured section: [nav350] -> laser, [can] -> joints."""
     sources: list[Source] = []
-    if "nav350" in spec.sections:
+    if spec.nav350 is not None:
         from drivers.nav350.source import source_from_robot as nav350_source
 
         sources.append(nav350_source(spec))
-    if "can" in spec.sections:
+    if spec.can is not None:
         from drivers.can.source import source_from_robot as can_source
 
         sources.append(can_source(spec))

@@ -14,7 +14,7 @@ from calib.matching import MatchSettings
 from calib.models import get_model
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
-from calib.pairs import STRATEGIES, key_instants, make_pairs
+from calib.pairs import key_instants, make_pairs
 from calib.solve import Box, Optimiser, Solution, SolveSettings
 from calib.uncertainty import Uncertainty, assess
 from contract.arrays import LogData
@@ -40,33 +40,16 @@ class Settings:
 
 
 def settings_from_table(table: dict, base: Settings | None = None) -> Settings:
-    """Settings from a robot file's ``[calibration]`` table; errors name the key."""
-    from contract.robotfile import RobotFileError
+    """Settings from a ``[calibration]`` table (or command-line overrides in its keys),
+    checked by the robot file's model; RobotFileError names the key."""
+    from contract.robotcheck import calibration_overrides
 
-    base = base or Settings()
-    kinds = {
-        "segment_length": float,
-        "segment_angle": float,
-        "pairing": str,
-        "use_heading": bool,
-        "deskew": bool,
-        "refine_matches": bool,
-    }
-    values = {}
-    for key, value in table.items():
-        kind = kinds.get(key)
-        if kind is None:
-            raise RobotFileError(f"[calibration] unknown key {key!r}; known: {list(kinds)}")
-        if kind is float:
-            if isinstance(value, bool) or not isinstance(value, int | float) or value <= 0:
-                raise RobotFileError(f"[calibration] {key} must be a positive number")
-            value = float(value)
-        elif not isinstance(value, kind):
-            raise RobotFileError(f"[calibration] {key} must be a {kind.__name__}")
-        values[key] = value
-    if "pairing" in values and values["pairing"] not in STRATEGIES:
-        raise RobotFileError(f"[calibration] pairing must be one of {list(STRATEGIES)}")
-    return replace(base, **values)
+    return replace(base or Settings(), **calibration_overrides(table))
+
+
+def settings_from_spec(spec: RobotSpec, base: Settings | None = None) -> Settings:
+    """Settings with a loaded robot file's validated ``[calibration]`` overrides."""
+    return replace(base or Settings(), **spec.calibration)
 
 
 class InsufficientData(Exception):

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+_HERE = Path(__file__).resolve()
+# ../shared/data beside the checkout (or beside the folder of git worktrees)
+SHARED_DATA = next(
+    (p / "shared" / "data" for p in _HERE.parents[1:] if (p / "shared" / "data").is_dir()),
+    _HERE.parents[1].parent / "shared" / "data",
+)
 
 
 @pytest.fixture(scope="session")

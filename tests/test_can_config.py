@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -122,7 +123,7 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
     assert isinstance(src.config, CanConfig)
 
 
-def test_source_needs_wheel_and_steering_joints() -> None:
+def test_source_needs_a_can_section() -> None:
     spec = load_robot(SHARED_DATA / "sample_differential.robot.toml")
-    with pytest.raises(CanConfigError, match="wheel and a steering joint"):
+    with pytest.raises(CanConfigError, match=re.escape("[can] section is required")):
         source_from_robot(spec)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from contract.robotfile import RobotFileError, load_robot
@@ -22,18 +24,21 @@ def test_defaults_follow_the_framing():
     [
         ({}, "host is required"),
         ({"host": "h", "prot": 2111}, "unknown key 'prot'"),
-        ({"host": "h", "port": "2111"}, "port: must be an integer"),
-        ({"host": "h", "port": 70000}, "port: 70000 is outside"),
-        ({"host": "h", "port": True}, "port: must be an integer"),
-        ({"host": "h", "framing": "cola-c"}, "framing: 'cola-c' is not one of"),
-        ({"host": "h", "password": 0xF4724744}, "password: must be 8 hex digits"),
-        ({"host": "h", "reply_timeout": -1}, "reply_timeout: -1 is outside"),
-        ({"host": "h", "frame_id": ""}, "frame_id: must be a non-empty string"),
+        ({"host": "h", "port": "2111"}, "port must be an integer, got '2111'"),
+        ({"host": "h", "port": 70000}, "port must be in 1..65535, got 70000"),
+        ({"host": "h", "port": True}, "port must be an integer, got True"),
+        (
+            {"host": "h", "framing": "cola-c"},
+            "framing must be one of ['cola-a', 'cola-b'], got 'cola-c'",
+        ),
+        ({"host": "h", "password": 0xF4724744}, "password must be 8 hex digits in a string"),
+        ({"host": "h", "reply_timeout": -1}, "reply_timeout must be in 0.01..120, got -1"),
+        ({"host": "h", "frame_id": ""}, "frame_id must be a non-empty string, got ''"),
         ({"host": "h", "range_min": 5.0, "range_max": 1.0}, "range_max"),
     ],
 )
 def test_bad_tables_name_the_key(table, message):
-    with pytest.raises(Nav350ConfigError, match=message) as info:
+    with pytest.raises(Nav350ConfigError, match=re.escape(message)) as info:
         config_from_table(table)
     assert isinstance(info.value, RobotFileError)
     assert str(info.value).startswith("[nav350]")

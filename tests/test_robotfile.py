@@ -69,7 +69,11 @@ def test_sample_robot_files_parse(shared_data):
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
-        ("wheel_diameter = 0.1522", "wheel_diameter = -0.15", "wheel_diameter must be positive"),
+        (
+            "wheel_diameter = 0.1522",
+            "wheel_diameter = -0.15",
+            "[initial] wheel_diameter must be > 0, got -0.15",
+        ),
         ("wheel_diameter = 0.1522", "wheel_diamter = 0.15", "unknown key 'wheel_diamter'"),
         ('model = "tricycle"', 'model = "hovercraft"', "unknown model 'hovercraft'"),
         ('wheel = "front_wheel"', 'left = "front_wheel"', "unknown key 'left'"),
@@ -80,7 +84,7 @@ def test_sample_robot_files_parse(shared_data):
         ("[topics]", "[topic]", "unknown section [topic]"),
         ('scan = "/scan"', 'scan = "scan"', "scan must be a topic name"),
         ('id = "jarvis-01"', "id = 3", "id must be a non-empty string"),
-        ("laser_y = 0.0\n", "", "missing 'laser_y'"),
+        ("laser_y = 0.0\n", "", "[initial] laser_y is required for model tricycle"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, old, new, message):
@@ -115,10 +119,10 @@ def test_driver_sections_are_kept_for_their_owners(tmp_path):
     ("table", "message"),
     [
         ({"segment_lenght": 0.5}, "unknown key 'segment_lenght'"),
-        ({"segment_length": -1}, "segment_length must be a positive number"),
-        ({"segment_length": "far"}, "segment_length must be a positive number"),
+        ({"segment_length": -1}, "[calibration] segment_length must be > 0, got -1"),
+        ({"segment_length": "far"}, "[calibration] segment_length must be a number, got 'far'"),
         ({"pairing": "random"}, "pairing must be one of"),
-        ({"deskew": "yes"}, "deskew must be a bool"),
+        ({"deskew": "yes"}, "[calibration] deskew must be true or false, got 'yes'"),
     ],
 )
 def test_calibration_table_errors_name_the_key(table, message):

@@ -9,7 +9,14 @@ import time
 from pathlib import Path
 
 from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, Result, Settings, calibrate, settings_from_table
+from calib.calibrate import (
+    InsufficientData,
+    Result,
+    Settings,
+    calibrate,
+    settings_from_spec,
+    settings_from_table,
+)
 from calib.pairs import STRATEGIES
 from calib.report import summary, write_plots
 from contract.log import load_log
@@ -33,12 +40,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
-    table = dict(spec.sections.get("calibration", {}))
+    table: dict = {}
     if args.pairing:
         table["pairing"] = args.pairing
     if args.segment_length:
         table["segment_length"] = args.segment_length
-    return settings_from_table(table)
+    return settings_from_table(table, settings_from_spec(spec))
+
+
+def warn(spec: RobotSpec) -> None:
+    """Print the robot file's warnings (suspicious values) to stderr."""
+    for text in spec.warnings:
+        print(f"selfcal: warning: {spec.path or 'robot file'}: {text}", file=sys.stderr)
 
 
 def write_result(result: Result, path: Path) -> None:
@@ -50,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         spec = load_robot(args.robot)
+        warn(spec)
         settings = settings_for(args, spec)
         log = load_log(args.log, spec)
         read_s = time.perf_counter() - started

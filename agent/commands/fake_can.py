@@ -17,7 +17,7 @@ from typing import Any
 
 from contract.mcap_source import LogError
 from contract.robotfile import RobotFileError, load_robot
-from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section
+from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section, with_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.replay import ReplayError, read_frames, replay
 from drivers.can.socketcand import SocketcandServer
@@ -47,15 +47,17 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, str]]:
+def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, ...]]:
     names = tuple(args.joints.split(","))
-    if len(names) != 2 or not all(names):
-        raise CanConfigError(f"--joints must be two names, wheel,steering; got {args.joints!r}")
     if args.robot is None:
-        return parse_can_section({}), (names[0], names[1])
+        if len(names) != 2 or not all(names):
+            raise CanConfigError(f"--joints must be two names, wheel,steering; got {args.joints!r}")
+        return parse_can_section({}), names
     spec = load_robot(args.robot)
-    config = parse_can_section(spec.sections.get("can", {}), args.robot.parent)
-    return config, (spec.joints.get("wheel", names[0]), spec.joints.get("steering", names[1]))
+    for text in spec.warnings:
+        print(f"fake-can: warning: {args.robot}: {text}", file=sys.stderr)
+    config = with_dbc(spec.can or parse_can_section({}, model=spec.model))
+    return config, tuple(spec.joints[role] for role in config.roles)
 
 
 def _publish_log(

@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         spec = load_robot(args.robot)
+        for text in spec.warnings:
+            print(f"selfcal: warning: {args.robot}: {text}", file=sys.stderr)
         sources = sources_for(spec)
     except (RobotFileError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)

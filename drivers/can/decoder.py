@@ -1,5 +1,8 @@
 """Decode CAN frames into joint readings (rad) through the DBC; count what is wrong.
 
+Each configured joint is a counter (unwrapped per joint) or an angle (scaled, with an
+optional status signal); several joints may share one message.
+
 Unknown identifiers are ignored and counted; a known identifier with the wrong length or
 data the DBC cannot decode is counted and logged once per identifier; error frames are
 counted, bus-off is reported. Nothing a frame holds makes ``decode`` raise.
@@ -16,6 +19,7 @@ from typing import Any
 import can
 from cantools.database import Database
 
+from contract.sections import AngleSignal, CounterSignal, JointSignal
 from drivers.can.config import CanConfig
 from drivers.can.unwrap import CounterUnwrapper
 
@@ -39,19 +43,29 @@ COUNTERS = (
 
 @dataclass(frozen=True)
 class Reading:
-    role: str  # "wheel" or "steering"
-    value: float  # rad (wheel cumulative)
+    role: str  # the joint role: "wheel", "steering", "left", ...
+    value: float  # rad (wheels cumulative)
     stamp_ns: int
+
+
+@dataclass
+class _Joint:
+    role: str
+    signal: JointSignal
+    unwrap: CounterUnwrapper | None = None  # counters
+    scale: float = 1.0  # angles: rad per raw unit
+    offset: float = 0.0  # angles: rad
+    status_bad: bool = False
 
 
 @dataclass
 class _Target:
     message: Any  # cantools Message
-    roles: list[str]
+    joints: list[_Joint]
 
 
 class FrameDecoder:
-    """Stateful decoder: unwraps the wheel counter across frames."""
+    """Stateful decoder: unwraps each wheel counter across frames."""
 
     def __init__(self, config: CanConfig, db: Database) -> None:
         self.config = config
@@ -60,26 +74,32 @@ class FrameDecoder:
         self._logged: set[tuple[str, int]] = set()
         self._bus_off = False
         self._bus_off_logged = -math.inf
-        self._status_bad = False
         self._targets: dict[tuple[int, bool], _Target] = {}
-        w, s = config.wheel, config.steering
-        for role, name in (("wheel", w.message), ("steering", s.message)):
-            m = db.get_message_by_name(name)
+        self.joints: list[_Joint] = []
+        for role, sig_cfg in config.joints.items():
+            m = db.get_message_by_name(sig_cfg.message)
+            sig = m.get_signal_by_name(sig_cfg.signal)
+            if isinstance(sig_cfg, CounterSignal):
+                joint = _Joint(role, sig_cfg, CounterUnwrapper(sig_cfg.counter_bits or sig.length))
+            else:
+                k = sig_cfg.rad_per_unit
+                joint = _Joint(role, sig_cfg, None, float(sig.scale) * k, float(sig.offset) * k)
+            self.joints.append(joint)
             key = (m.frame_id, bool(m.is_extended_frame))
-            self._targets.setdefault(key, _Target(m, [])).roles.append(role)
-        wheel_sig = db.get_message_by_name(w.message).get_signal_by_name(w.signal)
-        self._unwrap = CounterUnwrapper(w.counter_bits or wheel_sig.length)
-        steer_sig = db.get_message_by_name(s.message).get_signal_by_name(s.signal)
-        self._steer_scale = float(steer_sig.scale) * s.rad_per_unit
-        self._steer_offset = float(steer_sig.offset) * s.rad_per_unit
+            self._targets.setdefault(key, _Target(m, [])).joints.append(joint)
 
     @property
     def wraps(self) -> int:
-        return self._unwrap.wraps
+        return sum(j.unwrap.wraps for j in self.joints if j.unwrap is not None)
+
+    def wraps_by_role(self) -> dict[str, int]:
+        return {j.role: j.unwrap.wraps for j in self.joints if j.unwrap is not None}
 
     def reset(self) -> None:
-        """Forget the wheel counter (after a reconnect the counter may have moved far)."""
-        self._unwrap.reset()
+        """Forget the wheel counters (after a reconnect the counters may have moved far)."""
+        for j in self.joints:
+            if j.unwrap is not None:
+                j.unwrap.reset()
 
     def _once(self, what: str, can_id: int, text: str) -> None:
         if (what, can_id) not in self._logged and len(self._logged) < 256:
@@ -142,35 +162,42 @@ class FrameDecoder:
             return []
         stamp_ns = round(float(msg.timestamp) * 1e9)
         out = []
-        for role in target.roles:
-            value = self._wheel(raw) if role == "wheel" else self._steering(raw, msg)
+        for joint in target.joints:
+            if joint.unwrap is not None:
+                value = self._counter(joint, raw)
+            else:
+                value = self._angle(joint, raw, msg)
             if value is not None:
-                out.append(Reading(role, value, stamp_ns))
+                out.append(Reading(joint.role, value, stamp_ns))
         self.counts["readings"] += len(out)
         return out
 
-    def _wheel(self, raw: dict) -> float | None:
-        count = raw[self.config.wheel.signal]
-        if isinstance(count, float):
+    def _counter(self, joint: _Joint, raw: dict) -> float | None:
+        count = raw[joint.signal.signal]
+        if isinstance(count, float) or joint.unwrap is None:
             return None
-        return self._unwrap.update(count) * self.config.wheel.rad_per_count
+        return joint.unwrap.update(count) * joint.signal.rad_per_count  # type: ignore[union-attr]
 
-    def _steering(self, raw: dict, msg: can.Message) -> float | None:
-        s = self.config.steering
+    def _angle(self, joint: _Joint, raw: dict, msg: can.Message) -> float | None:
+        s = joint.signal
+        assert isinstance(s, AngleSignal)
         if s.status_signal is not None:
             status = raw[s.status_signal]
             if status != s.status_ok:
                 self.counts["status_fault"] += 1
-                if not self._status_bad:
+                if not joint.status_bad:
                     log.warning(
-                        "CAN steering status %s (ok is %s): reading dropped", status, s.status_ok
+                        "CAN %s status %s (ok is %s): reading dropped", joint.role, status,
+                        s.status_ok,
                     )
-                self._status_bad = True
+                joint.status_bad = True
                 return None
-            self._status_bad = False
-        value = float(raw[s.signal]) * self._steer_scale + self._steer_offset
+            joint.status_bad = False
+        value = float(raw[s.signal]) * joint.scale + joint.offset
         if not math.isfinite(value):
             self.counts["undecodable"] += 1
-            self._once("nan", msg.arbitration_id, f"CAN 0x{msg.arbitration_id:X}: steering {value}")
+            self._once(
+                "nan", msg.arbitration_id, f"CAN 0x{msg.arbitration_id:X}: {joint.role} {value}"
+            )
             return None
         return value

@@ -1,9 +1,9 @@
 """Fake robot: joint angles (from a log or the simulator) encoded into CAN frames at 25 Hz.
 
 The encoder is the driver's inverse, through the same DBC and ``[can]`` configuration:
-wheel angle -> encoder counter (offset by ``counter_start``, wrapped to the signal's
-width), steering angle -> raw sensor reading. ``publish`` sends the frames of each sample on
-any python-can bus (or anything with a ``send``), paced by the samples' stamps.
+each wheel angle -> its encoder counter (offset by ``counter_start``, wrapped to the
+signal's width), each angle (steering) -> raw sensor reading. ``publish`` sends the frames
+of each sample on any python-can bus (or anything with a ``send``), paced by the stamps.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 from cantools.database import Database
 
 from contract.log import read_log
+from contract.sections import AngleSignal, CounterSignal
 from drivers.can.config import CanConfig
 
 VELOCITY_SIGNAL = "VelocityActual"
@@ -35,102 +36,131 @@ def _raw_range(signal: Any) -> tuple[int, int]:
 
 
 class JointFrameEncoder:
-    """Encode (wheel rad, steering rad) into the frames the driver decodes."""
+    """Encode joint positions (rad, in ``config.roles`` order) into the frames the driver
+    decodes. ``counter_start``: the counters' offset (one for all, or per role)."""
 
-    def __init__(self, config: CanConfig, db: Database, counter_start: int = 0) -> None:
+    def __init__(
+        self, config: CanConfig, db: Database, counter_start: int | dict[str, int] = 0
+    ) -> None:
         self.config = config
-        self.counter_start = int(counter_start)
-        w, s = config.wheel, config.steering
-        self._wheel_msg = db.get_message_by_name(w.message)
-        self._steer_msg = db.get_message_by_name(s.message)
-        self._wheel_sig = self._wheel_msg.get_signal_by_name(w.signal)
-        self._steer_sig = self._steer_msg.get_signal_by_name(s.signal)
-        self._bits = w.counter_bits or self._wheel_sig.length
-        self._last: tuple[int, float] | None = None  # counts, stamp s
+        self.counter_start = counter_start
+        self._messages: dict[str, Any] = {}  # name -> cantools Message, in joint order
+        self._signals: dict[str, Any] = {}  # role -> cantools Signal
+        self._bits: dict[str, int] = {}
+        for role, joint in config.joints.items():
+            m = self._messages.setdefault(joint.message, db.get_message_by_name(joint.message))
+            self._signals[role] = m.get_signal_by_name(joint.signal)
+            if isinstance(joint, CounterSignal):
+                self._bits[role] = joint.counter_bits or self._signals[role].length
+        self._last: dict[str, tuple[int, float]] = {}  # role -> counts, stamp s
 
-    def wheel_raw(self, wheel_rad: float) -> tuple[int, int]:
-        """Unwrapped counts and the counter value the wheel signal carries."""
-        counts = round(wheel_rad / self.config.wheel.rad_per_count) + self.counter_start
-        raw = counts % (1 << self._bits)
-        signed = self._wheel_sig.is_signed and self._bits == self._wheel_sig.length
-        if signed and raw >= 1 << (self._bits - 1):
-            raw -= 1 << self._bits
+    def _start(self, role: str) -> int:
+        if isinstance(self.counter_start, dict):
+            return int(self.counter_start.get(role, 0))
+        return int(self.counter_start)
+
+    def _counter_role(self, role: str | None) -> str:
+        if role is not None:
+            return role
+        return next(r for r, j in self.config.joints.items() if isinstance(j, CounterSignal))
+
+    def wheel_raw(self, wheel_rad: float, role: str | None = None) -> tuple[int, int]:
+        """Unwrapped counts and the counter value a wheel signal carries (default: the
+        first counter)."""
+        role = self._counter_role(role)
+        joint = self.config.joints[role]
+        assert isinstance(joint, CounterSignal)
+        counts = round(wheel_rad / joint.rad_per_count) + self._start(role)
+        bits, sig = self._bits[role], self._signals[role]
+        raw = counts % (1 << bits)
+        signed = sig.is_signed and bits == sig.length
+        if signed and raw >= 1 << (bits - 1):
+            raw -= 1 << bits
         return counts, raw
 
-    def steering_raw(self, steering_rad: float) -> int:
-        sig = self._steer_sig
-        value = steering_rad / self.config.steering.rad_per_unit
+    def angle_raw(self, angle_rad: float, role: str = "steering") -> int:
+        sig, joint = self._signals[role], self.config.joints[role]
+        assert isinstance(joint, AngleSignal)
+        value = angle_rad / joint.rad_per_unit
         raw = round((value - float(sig.offset)) / float(sig.scale))
         lo, hi = _raw_range(sig)
         return min(max(raw, lo), hi)
 
-    def frames(
-        self, wheel_rad: float, steering_rad: float, stamp_s: float = 0.0
-    ) -> list[can.Message]:
-        """The frames of one sample, stamped ``stamp_s`` (wheel message first)."""
-        counts, wheel_raw = self.wheel_raw(wheel_rad)
-        values: dict[str, dict[str, int]] = {self._wheel_msg.name: {}, self._steer_msg.name: {}}
-        values[self._wheel_msg.name][self.config.wheel.signal] = wheel_raw
-        if any(sig.name == VELOCITY_SIGNAL for sig in self._wheel_msg.signals):
-            velocity = 0
-            if self._last is not None and stamp_s > self._last[1]:
-                velocity = round((counts - self._last[0]) / (stamp_s - self._last[1]))
-            lo, hi = _raw_range(self._wheel_msg.get_signal_by_name(VELOCITY_SIGNAL))
-            values[self._wheel_msg.name][VELOCITY_SIGNAL] = min(max(velocity, lo), hi)
-        self._last = (counts, stamp_s)
-        s = self.config.steering
-        values[self._steer_msg.name][s.signal] = self.steering_raw(steering_rad)
-        if s.status_signal is not None:
-            values[self._steer_msg.name][s.status_signal] = s.status_ok
+    def steering_raw(self, steering_rad: float) -> int:
+        return self.angle_raw(steering_rad, "steering")
+
+    def sample_frames(self, positions: Sequence[float], stamp_s: float = 0.0) -> list[can.Message]:
+        """The frames of one sample (one position per joint role), stamped ``stamp_s``."""
+        if len(positions) != len(self.config.joints):
+            raise ValueError(f"{len(positions)} positions for joints {list(self.config.joints)}")
+        values: dict[str, dict[str, int]] = {name: {} for name in self._messages}
+        for (role, joint), position in zip(self.config.joints.items(), positions, strict=True):
+            given = values[joint.message]
+            if isinstance(joint, CounterSignal):
+                counts, given[joint.signal] = self.wheel_raw(float(position), role)
+                m = self._messages[joint.message]
+                if any(sig.name == VELOCITY_SIGNAL for sig in m.signals):
+                    velocity = 0
+                    last = self._last.get(role)
+                    if last is not None and stamp_s > last[1]:
+                        velocity = round((counts - last[0]) / (stamp_s - last[1]))
+                    lo, hi = _raw_range(m.get_signal_by_name(VELOCITY_SIGNAL))
+                    given[VELOCITY_SIGNAL] = min(max(velocity, lo), hi)
+                self._last[role] = (counts, stamp_s)
+            else:
+                given[joint.signal] = self.angle_raw(float(position), role)
+                if joint.status_signal is not None:
+                    given[joint.status_signal] = joint.status_ok
         out = []
-        for m in (self._wheel_msg, self._steer_msg):
-            if m.name not in values:
-                continue
-            given = values.pop(m.name)
-            full = {sig.name: given.get(sig.name, 0) for sig in m.signals}
-            data = m.encode(full, scaling=False, strict=False)
+        for name, m in self._messages.items():
+            full = {sig.name: values[name].get(sig.name, 0) for sig in m.signals}
             out.append(
                 can.Message(
                     timestamp=stamp_s,
                     arbitration_id=m.frame_id,
                     is_extended_id=bool(m.is_extended_frame),
-                    data=data,
+                    data=m.encode(full, scaling=False, strict=False),
                 )
             )
         return out
+
+    def frames(self, first: float, second: float, stamp_s: float = 0.0) -> list[can.Message]:
+        """The frames of a two-joint sample (tricycle: wheel, steering; differential: left,
+        right), stamped ``stamp_s``, in joint order (the wheel message first)."""
+        return self.sample_frames([first, second], stamp_s)
 
 
 def publish(
     bus: Sender,
     encoder: JointFrameEncoder,
     stamps_ns: Sequence[int] | np.ndarray,
-    wheel: Sequence[float] | np.ndarray,
-    steering: Sequence[float] | np.ndarray,
-    *,
+    *positions: Sequence[float] | np.ndarray,
     speed: float = 1.0,
     stop: threading.Event | None = None,
 ) -> int:
     """Send each sample's frames at its stamp's pace (``speed`` x real time; inf: at once).
 
+    ``positions``: one sequence per joint, in the encoder's role order (wheel, steering).
+
     Frames carry the sample stamps (a virtual bus with ``preserve_timestamps`` keeps them).
     Returns the number of samples sent; stops early when ``stop`` is set.
     """
-    if not len(stamps_ns) == len(wheel) == len(steering):
-        raise ValueError("stamps, wheel and steering must have the same length")
+    if any(len(p) != len(stamps_ns) for p in positions):
+        raise ValueError("stamps and every joint's positions must have the same length")
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     stop = stop or threading.Event()
     t0_wall = time.monotonic()
     t0 = int(stamps_ns[0]) if len(stamps_ns) else 0
     sent = 0
-    for stamp, w, s in zip(stamps_ns, wheel, steering, strict=True):
+    for stamp, *sample in zip(stamps_ns, *positions, strict=True):
         if not math.isinf(speed):
             delay = t0_wall + (int(stamp) - t0) * 1e-9 / speed - time.monotonic()
             if delay > 0 and stop.wait(delay):
                 break
         if stop.is_set():
             break
-        for msg in encoder.frames(float(w), float(s), int(stamp) * 1e-9):
+        for msg in encoder.sample_frames([float(v) for v in sample], int(stamp) * 1e-9):
             bus.send(msg)
         sent += 1
     return sent

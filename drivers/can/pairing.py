@@ -1,10 +1,11 @@
-"""Freshness policy: when a wheel and a steering reading make one joint sample.
+"""Freshness policy: when the joints' readings make one joint sample (any number of joints).
 
-``pair`` (default): a sample when both joints have a reading not used before and their
-stamps lie within ``max_skew``; the sample takes the later stamp. ``wheel`` / ``steering``:
-a sample on each reading of that joint, with the other joint's latest reading if it is no
-older than ``max_age``. A joint whose latest reading is older than ``max_age`` when the
-other reports is stale: flagged and counted, and no value is invented for it.
+``pair`` (default): a sample when every joint has a reading not used before and all their
+stamps lie within ``max_skew``; the sample takes the latest stamp. A joint role as policy
+(``wheel``, ``left``, ...): a sample on each reading of that joint, with the other joints'
+latest readings if none is older than ``max_age``. A joint whose latest reading is older
+than ``max_age`` when another reports is stale: flagged and counted, and no value is
+invented for it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 
 log = logging.getLogger(__name__)
 
-ROLES = ("wheel", "steering")
+ROLES = ("wheel", "steering")  # the reference tricycle's
 
 
 @dataclass
@@ -25,17 +26,26 @@ class _Latest:
 
 
 class Pairing:
-    """Turn per-joint readings into (stamp_ns, wheel, steering) samples."""
+    """Turn per-joint readings into (stamp_ns, value per role in ``roles`` order) samples."""
 
-    def __init__(self, policy: str = "pair", max_skew: float = 0.02, max_age: float = 0.2) -> None:
-        if policy not in ("pair", *ROLES):
+    def __init__(
+        self,
+        policy: str = "pair",
+        max_skew: float = 0.02,
+        max_age: float = 0.2,
+        roles: tuple[str, ...] = ROLES,
+    ) -> None:
+        if policy not in ("pair", *roles):
             raise ValueError(f"unknown freshness policy {policy!r}")
+        if len(set(roles)) != len(roles) or not roles:
+            raise ValueError(f"joint roles must be distinct and not none, got {roles}")
         self.policy = policy
+        self.roles = tuple(roles)
         self.max_skew_ns = int(max_skew * 1e9)
         self.max_age_ns = int(max_age * 1e9)
         self._latest: dict[str, _Latest] = {}
         self._first_ns: int | None = None
-        self.stale = {r: False for r in ROLES}
+        self.stale = {r: False for r in self.roles}
         self.counts = {"samples": 0, "unpaired": 0, "stale_episodes": 0, "stale_drops": 0}
 
     def _flag(self, role: str, stale: bool, now_ns: int) -> None:
@@ -50,40 +60,44 @@ class Pairing:
             log.info("CAN %s data is fresh again", role)
         self.stale[role] = stale
 
-    def offer(self, role: str, value: float, stamp_ns: int) -> tuple[int, float, float] | None:
-        """Take one reading; return a sample (stamp_ns, wheel, steering) when one is due."""
-        other = "steering" if role == "wheel" else "wheel"
+    def offer(self, role: str, value: float, stamp_ns: int) -> tuple[int, ...] | None:
+        """Take one reading; return a sample (stamp_ns, *values in role order) when one is due."""
         mine = self._latest.get(role)
         if mine is not None and not mine.used and self.policy == "pair":
             self.counts["unpaired"] += 1
         self._latest[role] = mine = _Latest(value, stamp_ns)
         self._flag(role, False, stamp_ns)
-        theirs = self._latest.get(other)
         if self._first_ns is None:
             self._first_ns = stamp_ns
-        if theirs is None:  # not seen yet: stale only once max_age has passed
-            too_old = stamp_ns - self._first_ns > self.max_age_ns
-        else:
-            too_old = abs(stamp_ns - theirs.stamp_ns) > self.max_age_ns
-        self._flag(other, too_old, stamp_ns)
+        others = [r for r in self.roles if r != role]
+        too_old = False
+        for other in others:
+            theirs = self._latest.get(other)
+            if theirs is None:  # not seen yet: stale only once max_age has passed
+                old = stamp_ns - self._first_ns > self.max_age_ns
+            else:
+                old = abs(stamp_ns - theirs.stamp_ns) > self.max_age_ns
+            self._flag(other, old, stamp_ns)
+            too_old = too_old or old
+        latest = [self._latest.get(r) for r in self.roles]
         if self.policy == "pair":
-            if theirs is None or theirs.used:
+            if any(x is None or (x.used and x is not mine) for x in latest):
                 return None
-            if abs(stamp_ns - theirs.stamp_ns) > self.max_skew_ns:
+            stamps = [x.stamp_ns for x in latest]  # type: ignore[union-attr]
+            if max(stamps) - min(stamps) > self.max_skew_ns:
                 return None
-            stamp = max(stamp_ns, theirs.stamp_ns)
+            stamp = max(stamps)
         elif role == self.policy:
-            if theirs is None or too_old:
+            if any(x is None for x in latest) or too_old:
                 self.counts["stale_drops"] += 1
                 return None
             stamp = stamp_ns
         else:
             return None
-        mine.used = True
-        theirs.used = True
+        for x in latest:
+            x.used = True  # type: ignore[union-attr]
         self.counts["samples"] += 1
-        values = {role: value, other: theirs.value}
-        return stamp, values["wheel"], values["steering"]
+        return (stamp, *(x.value for x in latest))  # type: ignore[union-attr]
 
     def reset(self) -> None:
         """Forget the latest readings (after a bus reconnect)."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import can
@@ -50,7 +50,7 @@ def read_frames(path: str | Path, frames_topic: str = "/can/frames") -> Iterator
 def decode_frames(
     frames: Iterable[can.Message],
     config: CanConfig,
-    names: tuple[str, str],
+    names: Sequence[str],
     db: Database | None = None,
 ) -> tuple[JointSamples, dict[str, int]]:
     """Run frames through the driver's decoding; the joint samples and the counters."""
@@ -65,7 +65,7 @@ def decode_frames(
     samples = JointSamples(
         np.asarray(stamps, dtype=np.int64),
         tuple(names),
-        np.asarray(positions, dtype=np.float64).reshape(-1, 2),
+        np.asarray(positions, dtype=np.float64).reshape(-1, len(names)),
     )
     return samples, stream.stats()
 

@@ -12,15 +12,15 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import can
 from cantools.database import Database
 
 from contract.robotfile import RobotSpec
 from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
-from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section
+from drivers.can.config import CanConfig, CanConfigError, load_dbc, with_dbc
 from drivers.can.joints import JointStream
 from drivers.source import LogMessage
 
@@ -35,14 +35,14 @@ SPIN_SHARE = 0.1  # CPU s per wall s of an empty receive that counts as burning 
 
 
 class CanJointSource:
-    """The CAN driver as a ``drivers.source.Source`` (names: wheel joint, steering joint)."""
+    """The CAN driver as a ``drivers.source.Source`` (names: one per joint, in role order)."""
 
     name = "can"
 
     def __init__(
         self,
         config: CanConfig,
-        names: tuple[str, str],
+        names: Sequence[str],
         *,
         joints_topic: str = "/joint_states",
         db: Database | None = None,
@@ -181,15 +181,11 @@ class CanJointSource:
 
 
 def source_from_robot(spec: RobotSpec, base_dir: str | Path | None = None) -> CanJointSource:
-    """The CAN driver a robot file describes (``[can]``, joints wheel and steering)."""
-    missing = [r for r in ("wheel", "steering") if r not in spec.joints]
-    if missing:
-        raise CanConfigError(
-            f"[can] the CAN driver reads a wheel and a steering joint; model {spec.model} "
-            f"has joints {sorted(spec.joints)}"
-        )
-    table: dict[str, Any] = spec.sections.get("can", {})
-    config = parse_can_section(table, base_dir)
-    return CanJointSource(
-        config, (spec.joints["wheel"], spec.joints["steering"]), joints_topic=spec.topics.joints
-    )
+    """The CAN driver a robot file describes: its validated ``[can]`` and every joint of
+    its model, in role order. ``base_dir`` is ignored: the loader resolved the paths."""
+    del base_dir
+    if spec.can is None:
+        raise CanConfigError("[can] section is required to record over CAN")
+    config = with_dbc(spec.can)
+    names = tuple(spec.joints[role] for role in config.roles)
+    return CanJointSource(config, names, joints_topic=spec.topics.joints)

@@ -7,9 +7,9 @@ import threading
 import time
 from collections import deque
 
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFileError, RobotSpec
 from drivers.nav350.client import Nav350Client
-from drivers.nav350.config import Nav350Config, config_from_table
+from drivers.nav350.config import Nav350Config
 from drivers.nav350.convert import Nav350Scan, log_messages
 from drivers.source import LogMessage
 
@@ -99,10 +99,11 @@ class Nav350Source:
 
 
 def source_from_robot(spec: RobotSpec) -> Nav350Source:
-    """The NAV350 source of a robot file's ``[nav350]`` section and ``[topics]``."""
-    cfg = config_from_table(spec.sections.get("nav350", {}))
+    """The NAV350 source of a robot file's validated ``[nav350]`` section and ``[topics]``."""
+    if spec.nav350 is None:
+        raise RobotFileError("[nav350] section is required to record the NAV350")
     return Nav350Source(
-        cfg,
+        spec.nav350,
         scan_topic=spec.topics.scan or "/scan",
         pose_topic=spec.topics.laser_pose or "/laser_pose",
     )
