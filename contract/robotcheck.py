@@ -244,9 +244,9 @@ def _can_joints(problems: Problems, can: dict, model: ModelParams) -> dict[str, 
     for role in legacy:
         if role not in roles:
             problems.add(
-                ("can",),
-                f"[can.{role}] is the tricycle's; model {model.name} "
-                f"reads [can.joints.<role>] for roles {list(roles)}",
+                ("can", role),
+                f"is the tricycle's {role}; model {model.name} reads "
+                f"[can.joints.<role>] for roles {list(roles)}",
             )
     for role in general:
         if role not in roles:
@@ -540,9 +540,10 @@ def check_robot(doc: dict[str, Any], base_dir: Path, path: Path | None = None) -
     if model is not None:
         if "joints" not in doc:
             problems.add(("joints",), "section is required")
-        jt = table(problems, ("joints",), doc.get("joints")) or {}
-        keys = {r: Key("string", hint=f" for model {model.name}") for r in model.joint_roles}
-        joints = read(problems, ("joints",), jt, keys)
+        else:
+            jt = table(problems, ("joints",), doc.get("joints")) or {}
+            keys = {r: Key("string", hint=f" for model {model.name}") for r in model.joint_roles}
+            joints = read(problems, ("joints",), jt, keys)
         initial, bounds = _initial_and_bounds(problems, warnings, doc, model)
     topics = _topics(problems, doc)
     calibration: dict[str, Any] = {}
