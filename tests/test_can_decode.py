@@ -238,3 +238,16 @@ def test_counter_start_zero_reproduces_absolute_wheel_angle(sample: tuple) -> No
     got, _ = decode_frames(frames, config, NAMES)
     assert np.abs(got.positions[:, 0] - wheel[:50]).max() < TICK / 2
 
+
+
+def test_pair_policy_with_three_joints_waits_for_all_of_them() -> None:
+    p = Pairing("pair", max_skew=0.02, max_age=0.2, roles=("a", "b", "c"))
+    assert p.offer("a", 1.0, 0) is None
+    assert p.offer("c", 3.0, 5_000_000) is None
+    assert p.offer("b", 2.0, 10_000_000) == (10_000_000, 1.0, 2.0, 3.0)
+    assert p.offer("a", 1.5, 40_000_000) is None and p.offer("b", 2.5, 41_000_000) is None
+    assert p.offer("c", 3.5, 70_000_000) is None  # 30 ms from a: beyond max_skew
+    p2 = Pairing("b", max_skew=0.02, max_age=0.2, roles=("a", "b", "c"))
+    assert p2.offer("a", 1.0, 0) is None and p2.offer("b", 2.0, 1) is None  # c never seen
+    assert p2.counts["stale_drops"] == 1
+    assert p2.offer("c", 3.0, 2) is None and p2.offer("b", 2.1, 3) == (3, 1.0, 2.1, 3.0)

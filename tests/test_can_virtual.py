@@ -162,3 +162,66 @@ def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
     assert sum(m.topic == "/joint_states" for m in got) == 5  # no sample invented
     assert stats["steering_stale"] == 1 and stats["stale_episodes"] == 1
     assert stats["unpaired"] == 14
+
+
+DIFF_ROBOT = (SHARED_DATA / "sample_differential.robot.toml").read_text() + """
+[can]
+interface = "virtual"
+channel = "{channel}"
+dbc = "{dbc}"
+[can.joints.left]
+kind = "counter"
+message = "LeftTPDO1"
+signal = "PositionActual"
+counts_per_rev = 8192
+gear_ratio = 20
+[can.joints.right]
+kind = "counter"
+message = "RightTPDO1"
+signal = "PositionActual"
+counts_per_rev = 8192
+gear_ratio = 20
+"""
+
+
+def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path) -> None:
+    from contract.robotfile import load_robot
+    from drivers.can.config import DIFFERENTIAL_DBC
+    from drivers.can.source import source_from_robot
+
+    robot = tmp_path / "robot.toml"
+    channel = f"selfcal-{uuid.uuid4().hex}"
+    robot.write_text(DIFF_ROBOT.format(channel=channel, dbc=DIFFERENTIAL_DBC.name))
+    (tmp_path / DIFFERENTIAL_DBC.name).write_text(DIFFERENTIAL_DBC.read_text())
+    spec = load_robot(robot)
+    stamps, left, right = joint_arrays(
+        str(SHARED_DATA / "sample_differential.mcap"), ("left_wheel", "right_wheel")
+    )
+    stamps, left, right = stamps[PART], left[PART], right[PART]
+    assert abs(left[-1] - left[0]) > 10 * TICK and abs(right[-1] - right[0]) > 10 * TICK
+    mid = len(stamps) // 2  # each counter passes its int32 end half way (left), later (right)
+    start = {
+        "left": 2**31 - round(left[mid] / TICK),
+        "right": 2**31 - round(right[mid + 50] / TICK),
+    }
+    src = source_from_robot(spec)
+    src.start()
+    try:
+        _wait_connected(src)
+        with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
+            enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=start)
+            assert publish(bus, enc, stamps, left, right, speed=math.inf) == len(stamps)
+            got = _collect(src, "/joint_states", len(stamps))
+        stats = src.stats()
+    finally:
+        src.stop()
+    joints = [m for m in got if m.topic == "/joint_states"]
+    frames = [m for m in got if m.topic == "/can/frames"]
+    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    assert {m.message["id"] for m in frames} == {0x181, 0x183}
+    assert stats["left_wraps"] == 1 and stats["right_wraps"] == 1 and stats["wraps"] == 2
+    assert stats["samples"] == len(stamps) and stats["unpaired"] == 0
+    assert joints[0].message["name"] == ["left_wheel", "right_wheel"]
+    pos = np.array([m.message["position"] for m in joints])
+    for k, truth in enumerate((left, right)):
+        assert np.abs((pos[:, k] - pos[0, k]) - (truth - truth[0])).max() < TICK
