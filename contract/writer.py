@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from mcap.writer import CompressionType
 from mcap_ros2.writer import Writer
 
 from contract.messages import (
@@ -19,10 +20,15 @@ from contract.messages import (
 class LogWriter:
     """Write contract messages to an MCAP file (zstd chunks); use as a context manager."""
 
-    def __init__(self, target: str | Path | IO[bytes], chunk_size: int = 1 << 20) -> None:
+    def __init__(
+        self,
+        target: str | Path | IO[bytes],
+        chunk_size: int = 1 << 20,
+        compression: CompressionType = CompressionType.ZSTD,
+    ) -> None:
         self._own = not hasattr(target, "write")
         self._file: IO[bytes] = open(target, "wb") if self._own else target  # type: ignore[arg-type]  # noqa: SIM115
-        self._writer = Writer(self._file, chunk_size=chunk_size)
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
         self._schemas: dict[str, Any] = {}
 
     def schema(self, name: str) -> Any:
@@ -53,10 +59,13 @@ class LogWriter:
         self.write(topic, "geometry_msgs/msg/PoseStamped", message, stamp)
 
     def flush(self) -> None:
-        """Close the open chunk so a crash loses at most what came after."""
-        flush = getattr(self._writer, "_writer", None)
-        if flush is not None and hasattr(flush, "flush"):
-            flush.flush()
+        """Close the open chunk and hand it to the OS: a crash loses at most what came after.
+
+        mcap >= 1.6's ``Writer.flush`` closes the chunk; mcap_ros2's Writer does not expose
+        it, so its inner writer is called (an AttributeError on an older mcap, never a
+        silent no-op). This does not fsync: the caller who owns the file does.
+        """
+        self._writer._writer.flush()
         self._file.flush()
 
     def close(self) -> None:
