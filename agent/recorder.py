@@ -57,6 +57,11 @@ def _percentiles(samples: deque[int]) -> dict[str, float | int | None]:
     return {"n": len(values), "p50": float(p50), "p99": float(p99), "max": float(values.max())}
 
 
+def open_file(path: Path) -> IO[bytes]:
+    """Create a segment file (never overwriting); tests replace it to simulate a full disk."""
+    return open(path, "xb")  # noqa: SIM115 - closed by the recorder
+
+
 def _data_range(path: Path) -> tuple[int | None, int | None]:
     """First and last log time of a finished file from its summary (None, None if none)."""
     try:
@@ -77,7 +82,7 @@ class _Open:
         self.path = path
         self.opened_ns = opened_ns
         self.seq = seq
-        self.file: IO[bytes] = open(path, "xb")  # noqa: SIM115 - closed by the recorder
+        self.file: IO[bytes] = open_file(path)
         self.log = LogWriter(self.file, chunk_size=chunk_size)
         self.start_ns: int | None = None
         self.end_ns: int | None = None
@@ -445,7 +450,8 @@ class SegmentRecorder:
         segment = self._open
         self._open = None
         if segment is not None:
-            for topic in segment.chunk_topics:
+            for topic in segment.chunk_topics:  # accepted, but never reached the file
+                self._counts[topic] -= 1
                 self._dropped[topic] = self._dropped.get(topic, 0) + 1
             with contextlib.suppress(OSError):
                 segment.file.close()
