@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from mcap.stream_reader import StreamReader
 
 import agent.recorder as recorder_module
 from agent.recorder import EVENTS_TOPIC, TF_STATIC_TOPIC, SegmentRecorder
+from agent.recording import record
 from agent.salvage import salvage_active
 from contract.log import read_log, topic_messages
 from contract.messages import joint_state_message, laser_scan_message, yaw_of
@@ -383,3 +385,36 @@ def test_kill_9_while_recording_loses_at_most_the_last_second(tmp_path):
         assert all(s > killed_ns - 500_000_000 for s in missing), f"{topic}: lost > 0.5 s"
         assert len(got[topic]) >= 0.8 * len(stamps)
     assert len(list(log_dir.glob("*.active"))) == 0
+
+
+class TickSource:
+    """A driver that yields one joint sample per read, or raises after ``fail_after`` reads."""
+
+    def __init__(self, name: str, fail_after: int | None = None) -> None:
+        self.name, self.fail_after, self.reads = name, fail_after, 0
+
+    def start(self) -> None:
+        pass
+
+    def read(self, timeout: float) -> list[LogMessage]:
+        self.reads += 1
+        if self.fail_after is not None and self.reads > self.fail_after:
+            raise OSError("bus-off for good")
+        time.sleep(0.005)
+        return [joint(time.time_ns(), self.reads)]
+
+    def stop(self) -> None:
+        pass
+
+    def stats(self) -> dict[str, int]:
+        return {"reads": self.reads}
+
+
+def test_record_goes_on_when_one_driver_fails(tmp_path, capsys):
+    good, bad = TickSource("good"), TickSource("bad", fail_after=3)
+    out = tmp_path / "drive.mcap"
+    counts = record([bad, good], out, threading.Event(), seconds=0.5)
+    assert counts["/joint_states"] > 3 + 10 and good.reads > 10
+    assert "driver bad failed in read: OSError: bus-off for good" in capsys.readouterr().err
+    (event,) = [json.loads(m.data) for m in topic_messages(out, EVENTS_TOPIC)]
+    assert event["kind"] == "fault" and event["source"] == "bad"
