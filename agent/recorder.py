@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import re
 import shutil
@@ -55,6 +56,17 @@ def _percentiles(samples: deque[int]) -> dict[str, float | int | None]:
     values = np.fromiter(samples, dtype=np.int64, count=len(samples)) / 1e6
     p50, p99 = np.percentile(values, [50, 99])
     return {"n": len(values), "p50": float(p50), "p99": float(p99), "max": float(values.max())}
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN or infinity: they become null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value
 
 
 def open_file(path: Path) -> IO[bytes]:
@@ -181,7 +193,9 @@ class SegmentRecorder:
         """
         with self._lock:
             now = self.clock()
-            body = json.loads(json.dumps({**fields, "kind": kind, "t_ns": now}, default=str))
+            body = _finite(
+                json.loads(json.dumps({**fields, "kind": kind, "t_ns": now}, default=str))
+            )
             if self._open is None:
                 self._backlog.append(body)
                 return False

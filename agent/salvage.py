@@ -136,4 +136,14 @@ def salvage_active(log_dir: Path, skip: Path | None = None) -> list[SalvageRepor
     log_dir = Path(log_dir)
     for tmp in sorted(log_dir.glob("*" + TMP)):
         tmp.unlink(missing_ok=True)
-    return [salvage_file(p) for p in sorted(log_dir.glob("*" + ACTIVE)) if p != skip]
+    reports = []
+    for path in sorted(log_dir.glob("*" + ACTIVE)):
+        if path == skip:
+            continue
+        try:
+            reports.append(salvage_file(path))
+        except OSError as exc:  # no room for the copy: keep the .active for the next try
+            tmp = path.with_name(final_name(path).name[: -len(".mcap")] + TMP)
+            tmp.unlink(missing_ok=True)
+            reports.append(SalvageReport(path, None, 0, None, None, f"not salvaged yet: {exc}"))
+    return reports

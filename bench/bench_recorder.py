@@ -13,6 +13,11 @@ disk latency (produced -> its chunk written to the OS, what a kill -9 cannot los
 p99, max in ms), the latency to fsync (what a power loss cannot lose; about ``flush_s``
 by design) and the bytes per second written. Exit 1 when anything was dropped or the p99
 driver-to-disk latency reaches 100 ms. Writes bench/results/recorder.json.
+
+Measured on the 2-core development machine (20 s per run, 1660 messages each):
+alone p50 28.6 / p99 61.5 / max 64.4 ms; with the calibration p50 33.5 / p99 61.1 /
+max 76.6 ms; nothing dropped; fsync p99 about 1000 ms (flush_s); 50 kB/s written. With
+``--chunk-s 1.0`` the files are 11 % smaller (44.8 kB/s) but p99 is 1000 ms.
 """
 
 from __future__ import annotations

@@ -112,7 +112,7 @@ def test_every_segment_has_the_static_transform_and_the_events(tmp_path):
     rec.set_static_transform(0.194, -0.01, math.radians(1.5))
     for k in range(3):
         rec.tick()  # rotates when due, as the daemon's loop does before writing
-        rec.event("state", state=f"s{k}", path=tmp_path)  # a Path goes as text
+        rec.event("state", state=f"s{k}", path=tmp_path, x=math.nan)  # Path as text, NaN null
         drive(rec, clock, 1.0)
     rec.close()
     files = finished(tmp_path)
@@ -127,6 +127,7 @@ def test_every_segment_has_the_static_transform_and_the_events(tmp_path):
         events = [json.loads(m.data) for m in topic_messages(f, EVENTS_TOPIC)]
         assert [e["kind"] for e in events] == ["state"]
         assert events[0]["state"] == f"s{k}" and events[0]["path"] == str(tmp_path)
+        assert events[0]["x"] is None
         assert isinstance(events[0]["t_ns"], int)
 
 
