@@ -27,11 +27,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from calib.models import KinematicModel, get_model
+from contract.sections import DetectorSpec as DetectorThresholds
 
 IDLE, SPIRAL_IN, SPIRAL_OUT = "idle", "spiral_in", "spiral_out"
 _STILL_SPEED = 0.02  # m/s: slower than this is standing still
@@ -41,54 +42,6 @@ _HALF_SHARE = 0.75
 _SLICES = 8  # a half's turn in eighths: ratio from the first to the last, steady in each
 _STOP_TIME = 0.5  # s: a stop this long after a complete outward half ends the manoeuvre
 _MAX_CHUNKS = 4000  # a candidate keeps at most this many chunks (hours of circling)
-
-
-@dataclass(frozen=True)
-class DetectorThresholds:
-    """What counts as the calibration manoeuvre; ``[agent] detector_<name>`` keys."""
-
-    max_speed: float = 0.4  # m/s, mean speed of any chunk
-    min_turns: float = 1.0  # turns (of 2 pi) in each half
-    min_travel: float = 10.0  # m over the whole manoeuvre
-    min_radius_ratio: float = 2.0  # radius of the first / last eighth of a half's turn
-    min_steady_change: float = 0.03  # the radius changes by this fraction every eighth
-    radius_tolerance: float = 0.2  # a chunk may go against the trend by this fraction
-    max_radius: float = 8.0  # m; straighter than this is not turning
-    min_radius: float = 0.2  # m; tighter than this is turning on the spot
-    max_pause: float = 2.0  # s standing still (or without samples) inside the manoeuvre
-    max_reversal_travel: float = 2.0  # m between the halves while the steering swings over
-    chunk_length: float = 0.2  # m of travel per radius estimate
-    chunk_angle: float = 0.5  # rad of turn per radius estimate at most
-
-
-DETECTOR_KEYS = tuple(f"detector_{f.name}" for f in fields(DetectorThresholds))
-
-
-def thresholds_from_table(table: Mapping[str, object]) -> DetectorThresholds:
-    """Thresholds from an ``[agent]`` table's ``detector_*`` keys (other keys are ignored:
-    they belong to the agent's other parts); ValueError names the key."""
-    values: dict[str, float] = {}
-    for key, raw in table.items():
-        if not key.startswith("detector_"):
-            continue
-        if key not in DETECTOR_KEYS:
-            raise ValueError(f"[agent] unknown key {key!r}; known: {list(DETECTOR_KEYS)}")
-        if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
-            raise ValueError(f"[agent] {key} must be a finite number, got {raw!r}")
-        values[key.removeprefix("detector_")] = float(raw)
-    th = DetectorThresholds(**values)
-    for f in fields(th):
-        value = getattr(th, f.name)
-        at_least_zero = f.name in ("min_steady_change", "radius_tolerance")
-        if value < 0 if at_least_zero else value <= 0:
-            raise ValueError(
-                f"[agent] detector_{f.name} must be {'>=' if at_least_zero else '>'} 0"
-            )
-    if th.min_radius_ratio <= 1.0:
-        raise ValueError("[agent] detector_min_radius_ratio must be > 1")
-    if th.min_radius >= th.max_radius:
-        raise ValueError("[agent] detector_min_radius must be < detector_max_radius")
-    return th
 
 
 @dataclass(frozen=True)

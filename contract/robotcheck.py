@@ -430,11 +430,18 @@ AGENT_KEYS = {
     "worker_timeout_s": Key("number", 600.0, gt=0.0),
 }
 DETECTOR_KEYS = {
-    "max_speed": Key("number", 0.6, gt=0.0),
+    "max_speed": Key("number", 0.4, gt=0.0),
     "min_turns": Key("number", 1.0, gt=0.0),
-    "min_travel": Key("number", 10.0, ge=0.0),
-    "min_radius_ratio": Key("number", 2.0, ge=1.0),
-    "max_pause_s": Key("number", 2.0, ge=0.0),
+    "min_travel": Key("number", 10.0, gt=0.0),
+    "min_radius_ratio": Key("number", 2.0, gt=1.0),
+    "min_steady_change": Key("number", 0.03, ge=0.0),
+    "radius_tolerance": Key("number", 0.2, ge=0.0),
+    "max_radius": Key("number", 8.0, gt=0.0),
+    "min_radius": Key("number", 0.2, gt=0.0),
+    "max_pause": Key("number", 2.0, gt=0.0),
+    "max_reversal_travel": Key("number", 2.0, gt=0.0),
+    "chunk_length": Key("number", 0.2, gt=0.0),
+    "chunk_angle": Key("number", 0.5, gt=0.0),
 }
 GATES_KEYS = {
     "max_rejected_fraction": Key("number", 0.3, ge=0.0, le=1.0),
@@ -452,6 +459,8 @@ def check_agent(
     values = read(problems, ("agent",), agent, AGENT_KEYS, extra=("detector", "gates"))
     detector = table(problems, ("agent", "detector"), agent.get("detector")) or {}
     det = DetectorSpec(**read(problems, ("agent", "detector"), detector, DETECTOR_KEYS))
+    if det.min_radius >= det.max_radius:
+        problems.add(("agent", "detector"), "min_radius must be < max_radius")
     gates_t = table(problems, ("agent", "gates"), agent.get("gates")) or {}
     gates = read(problems, ("agent", "gates"), gates_t, GATES_KEYS, extra=("max_sigma",))
     sigma_t = table(problems, ("agent", "gates", "max_sigma"), gates_t.get("max_sigma")) or {}

@@ -119,13 +119,20 @@ class Nav350Config:
 
 @dataclass(frozen=True)
 class DetectorSpec:
-    """``[agent.detector]``: when a drive counts as a calibration manoeuvre."""
+    """``[agent.detector]``: when a drive counts as the calibration manoeuvre."""
 
-    max_speed: float = 0.6  # m/s
-    min_turns: float = 1.0  # turns per spiral half
-    min_travel: float = 10.0  # m
-    min_radius_ratio: float = 2.0  # outer / inner radius of a spiral half
-    max_pause_s: float = 2.0
+    max_speed: float = 0.4  # m/s, mean speed of any chunk
+    min_turns: float = 1.0  # turns (of 2 pi) per half, on average over the two halves
+    min_travel: float = 10.0  # m over the whole manoeuvre
+    min_radius_ratio: float = 2.0  # radius of the first / last eighth of a half's turn
+    min_steady_change: float = 0.03  # the radius changes by this fraction every eighth
+    radius_tolerance: float = 0.2  # a chunk may go against the trend by this fraction
+    max_radius: float = 8.0  # m; straighter than this is not turning
+    min_radius: float = 0.2  # m; tighter than this is turning on the spot
+    max_pause: float = 2.0  # s standing still (or without samples) inside the manoeuvre
+    max_reversal_travel: float = 2.0  # m between the halves while the steering swings over
+    chunk_length: float = 0.2  # m of travel per radius estimate
+    chunk_angle: float = 0.5  # rad of turn per radius estimate at most
 
 
 @dataclass(frozen=True)

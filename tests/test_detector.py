@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 
 from agent.detector import (
-    DETECTOR_KEYS,
     DetectorThresholds,
     ManoeuvreDetector,
-    thresholds_from_table,
 )
 from drivers.sim import drive as dv
 from drivers.sim.simulate import SimConfig, simulate_joints
@@ -137,24 +135,6 @@ def test_progress_grows_through_the_manoeuvre():
     assert f[0] == 0.0 and f[-1] > 0.95
     assert np.diff(f).min() > -0.02  # the start of the outward half may move a little
     assert det.progress["phase"] == "idle"  # fired and reset
-
-
-def test_thresholds_from_table():
-    assert thresholds_from_table({}) == DetectorThresholds()
-    th = thresholds_from_table({"detector_min_turns": 1.5, "recording_dir": "/var/x"})
-    assert th.min_turns == 1.5 and th.max_speed == DetectorThresholds().max_speed
-    assert "detector_max_pause" in DETECTOR_KEYS
-    bad = [
-        ({"detector_min_turns": 0}, "detector_min_turns must be > 0"),
-        ({"detector_min_turns": "a"}, "detector_min_turns must be a finite number"),
-        ({"detector_max_speed": True}, "detector_max_speed must be a finite number"),
-        ({"detector_foo": 1.0}, "unknown key 'detector_foo'"),
-        ({"detector_min_radius_ratio": 1.0}, "detector_min_radius_ratio must be > 1"),
-        ({"detector_min_radius": 9.0}, "detector_min_radius must be < detector_max_radius"),
-    ]
-    for table, message in bad:
-        with pytest.raises(ValueError, match=message):
-            thresholds_from_table(table)
 
 
 def test_stricter_thresholds_refuse_the_reference_manoeuvre():

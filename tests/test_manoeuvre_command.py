@@ -72,8 +72,8 @@ def test_plan_is_recognised_by_the_detector(shared_data, tmp_path, robot, option
         (("--r-min", "3.0"), "--r-min (3.0) must be smaller than --r-max"),
         (("--speed", "-0.1"), "--speed must be a positive number"),
         (("--speed", "0.9"), "above the detector's limit"),
-        (("--turns", "0.5"), "detector_min_turns"),
-        (("--r-min", "2.0"), "detector_min_radius_ratio"),
+        (("--turns", "0.5"), "[agent.detector] min_turns"),
+        (("--r-min", "2.0"), "[agent.detector] min_radius_ratio"),
         (("--r-max", "20"), "radii must lie within"),
         (("--dt", "nan"), "--dt must be a positive number"),
     ],
@@ -89,6 +89,6 @@ def test_bad_robot_file_exits_2(shared_data, tmp_path, capsys):
     assert "no such robot file" in capsys.readouterr().err
     robot = tmp_path / "r.robot.toml"
     text = (shared_data / "sample_tricycle.robot.toml").read_text()
-    robot.write_text(text + "[agent]\ndetector_min_turns = 0\n")
+    robot.write_text(text + "[agent.detector]\nmin_turns = 0\n")
     assert _plan(tmp_path, robot)[0] == 2
-    assert "[agent] detector_min_turns must be > 0" in capsys.readouterr().err
+    assert "[agent.detector] min_turns must be > 0" in capsys.readouterr().err

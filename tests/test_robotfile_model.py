@@ -74,7 +74,9 @@ BAD = [
         "[agent.detector]\nmax_sped = 1\n",
         [
             "[agent.detector] unknown key 'max_sped'; known: "
-            "['max_pause_s', 'max_speed', 'min_radius_ratio', 'min_travel', 'min_turns']"
+            "['chunk_angle', 'chunk_length', 'max_pause', 'max_radius', 'max_reversal_travel', "
+            "'max_speed', 'min_radius', 'min_radius_ratio', 'min_steady_change', 'min_travel', "
+            "'min_turns', 'radius_tolerance']"
         ],
     ),
     (
@@ -306,15 +308,15 @@ def test_agent_defaults_and_paths_relative_to_the_robot_file(tmp_path):
     assert a.state_dir == Path("/var/lib/selfcal") and a.log_dir == Path("/var/lib/selfcal/logs")
     assert (a.disk_budget_mb, a.segment_s, a.flush_s, a.max_request_s) == (2000, 60, 1.0, 1800)
     assert (a.worker_nice, a.worker_timeout_s, a.calibrate_on_startup) == (10, 600, False)
-    assert a.detector.max_speed == 0.6 and a.detector.min_radius_ratio == 2.0
+    assert a.detector.max_speed == 0.4 and a.detector.min_radius_ratio == 2.0
     assert a.gates.max_rejected_fraction == 0.3 and a.gates.max_sigma == {}
     text = TRI + (
-        '[agent]\nstate_dir = "state"\nlog_dir = "/tmp/l"\n[agent.detector]\nmax_speed = 0.4\n'
+        '[agent]\nstate_dir = "state"\nlog_dir = "/tmp/l"\n[agent.detector]\nmax_speed = 0.3\n'
         "[agent.gates.max_sigma]\nwheel_diameter = 0.001\nsteering_offset_deg = 0.2\n"
     )
     spec = load_robot(_write(tmp_path, text))
     assert spec.agent.state_dir == tmp_path.resolve() / "state"
-    assert spec.agent.log_dir == Path("/tmp/l") and spec.agent.detector.max_speed == 0.4
+    assert spec.agent.log_dir == Path("/tmp/l") and spec.agent.detector.max_speed == 0.3
     sigma = spec.agent.gates.max_sigma
     assert sigma == {"wheel_diameter": 0.001, "steering_offset": pytest.approx(math.radians(0.2))}
     spec = load_robot(_write(tmp_path, TRI + '[agent]\nstate_dir = "s"\n'))

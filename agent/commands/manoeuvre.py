@@ -37,22 +37,22 @@ def _check_options(args: argparse.Namespace, th) -> str | None:
     if args.r_max / args.r_min < th.min_radius_ratio:
         return (
             f"--r-max / --r-min is {args.r_max / args.r_min:.2f}; the detector needs at least "
-            f"{th.min_radius_ratio} ([agent] detector_min_radius_ratio)"
+            f"{th.min_radius_ratio} ([agent.detector] min_radius_ratio)"
         )
     if args.r_max > th.max_radius or args.r_min < th.min_radius:
         return (
             f"radii must lie within [{th.min_radius}, {th.max_radius}] m "
-            "([agent] detector_min_radius, detector_max_radius)"
+            "([agent.detector] min_radius, max_radius)"
         )
     if args.speed > th.max_speed:
         return (
             f"--speed {args.speed} m/s is above the detector's limit of {th.max_speed} m/s "
-            "([agent] detector_max_speed)"
+            "([agent.detector] max_speed)"
         )
     if args.turns < th.min_turns:
         return (
             f"--turns {args.turns} is below the detector's {th.min_turns} per half "
-            "([agent] detector_min_turns)"
+            "([agent.detector] min_turns)"
         )
     if args.dt > 1.0:
         return f"--dt must be at most 1 s, got {args.dt}"
@@ -66,14 +66,14 @@ def _rounded(values) -> list[float]:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from agent.detector import ManoeuvreDetector, thresholds_from_table
+    from agent.detector import ManoeuvreDetector
     from contract.robotfile import RobotFileError, load_robot
     from drivers.sim.drive import calibration_manoeuvre, commands
     from drivers.sim.simulate import SimConfig, simulate_joints
 
     try:
         spec = load_robot(args.robot)
-        th = thresholds_from_table(spec.sections.get("agent", {}))
+        th = spec.agent.detector
     except (RobotFileError, ValueError) as exc:
         print(f"bad robot file: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
