@@ -9,21 +9,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 from contract.params import human_unit
+from contract.sections import GatesSpec as GateLimits  # [agent.gates], validated at load
 
-
-@dataclass(frozen=True)
-class GateLimits:
-    """Limits of the gates (``[agent.gates]`` in the robot file)."""
-
-    max_rejected_fraction: float = 0.3  # of the pairs matched
-    max_sigma: Mapping[str, float] = field(default_factory=dict)  # per parameter, SI
-    min_cost_reduction: float = 0.0  # final cost <= (1 - this) * initial cost
-    max_jump_sigma: float = 6.0  # change from the calibration in force, in combined sigma
-    min_cost_gain_for_jump: float = 0.5  # a larger jump needs this relative cost gain
+__all__ = ["GateLimits", "evaluate"]
 
 
 def _show(name: str, value: float) -> str:
