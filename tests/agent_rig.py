@@ -51,7 +51,8 @@ def log_messages(path: Path, spec: RobotSpec) -> list[LogMessage]:
             range_min=sc.range_min,
             range_max=sc.range_max,
         )
-        out.append(LogMessage(spec.topics.scan or "/scan", "sensor_msgs/msg/LaserScan", msg, int(t)))
+        topic = spec.topics.scan or "/scan"
+        out.append(LogMessage(topic, "sensor_msgs/msg/LaserScan", msg, int(t)))
     out.sort(key=lambda m: m.stamp_ns)
     return out
 
