@@ -51,6 +51,10 @@ class Job:
         return self.dir / f"{self.id}.progress.json"
 
     @property
+    def report_dir(self) -> Path:
+        return self.dir / f"{self.id}.report"
+
+    @property
     def output_file(self) -> Path:
         return self.dir / f"{self.id}.log"
 
@@ -175,12 +179,28 @@ def run_job(job: Job) -> int:
         result = calibrate(log, spec, settings, progress)
     except InsufficientData as exc:
         payload = exc.result.to_json() if exc.result is not None else {}
+        if exc.result is not None:
+            payload["report"] = _plots(exc.result, job)
         write({**payload, "exit": 3, "error": str(exc)})
         return 3
     payload = result.to_json()
     payload["elapsed_s"] = time.perf_counter() - started
+    payload["report"] = _plots(result, job)
     write({**payload, "exit": 0, "error": None})
     return 0
+
+
+def _plots(result: Any, job: Job) -> str | None:
+    """Before/after plots for people (trajectories, residuals, cost); None if they fail."""
+    from calib.report import write_plots
+
+    try:
+        job.report_dir.mkdir(parents=True, exist_ok=True)
+        write_plots(result, job.report_dir)
+    except Exception as exc:  # noqa: BLE001 - a plot never costs the calibration
+        print(f"plots failed: {exc}", file=sys.stderr)
+        return None
+    return str(job.report_dir)
 
 
 def main(argv: list[str] | None = None) -> int:
