@@ -40,7 +40,7 @@ def chunk_pattern(pattern: str) -> str:
 
 def format_parameters(params: dict[str, Any], sigma: dict[str, Any] | None = None) -> str:
     """``name=value unit`` (mm, deg, ms) for each parameter, with ``±sigma`` when known."""
-    from calib.models import human_unit
+    from contract.params import human_unit
 
     parts = []
     for name, value in params.items():
