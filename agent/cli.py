@@ -22,6 +22,7 @@ COMMANDS = (
     "agent.commands.watch",
     "agent.commands.zenoh_acl",
     "agent.commands.agent",
+    "agent.commands.demo",
 )
 
 

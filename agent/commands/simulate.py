@@ -1,19 +1,12 @@
-"""`selfcal simulate` (a calibration drive into a log) and `selfcal demo` (simulate + calibrate)."""
+"""`selfcal simulate`: a simulated calibration drive into a log, its robot file and truth."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, calibrate
-from calib.report import summary, write_plots
-from contract.log import load_log
-from contract.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.simulate import SimConfig, simulate, write
-from drivers.sim.truth import errors, load_truth, table, within_tolerance
 
 
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
@@ -33,11 +26,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--output-dir", type=Path, required=True)
     p.add_argument("--name", default="sim")
     p.set_defaults(func=run_simulate)
-
-    d = sub.add_parser("demo", help="simulate a calibration drive, calibrate it, compare")
-    _add_sim_options(d)
-    d.add_argument("--output-dir", type=Path, default=Path("out/demo"))
-    d.set_defaults(func=run_demo)
 
 
 def _config(args: argparse.Namespace) -> SimConfig:
@@ -59,26 +47,3 @@ def run_simulate(args: argparse.Namespace) -> int:
     for kind, path in paths.items():
         print(f"{kind:10s} {path}")
     return 0
-
-
-def run_demo(args: argparse.Namespace) -> int:
-    print(f"simulating a {args.model} calibration drive (seed {args.seed}) ...", flush=True)
-    paths = write(simulate(_config(args)), args.output_dir, "demo")
-    spec = load_robot(paths["robot"])
-    log = load_log(paths["log"], spec)
-    print(f"log: {paths['log']}; calibrating ...", flush=True)
-    progress = TerminalProgress()
-    try:
-        result = calibrate(log, spec, progress=progress)
-    except InsufficientData as exc:
-        print(f"data not sufficient to calibrate: {exc}", file=sys.stderr)
-        return 3
-    finally:
-        progress.close()
-    print(summary(result))
-    errs = errors(result.parameters, load_truth(paths["truth"]), list(spec.estimated))
-    print("\nagainst the simulator's ground truth:")
-    print(table(errs))
-    plots = write_plots(result, args.output_dir / "report")
-    print("\nplots: " + ", ".join(str(p) for p in plots))
-    return 0 if all(within_tolerance(errs).values()) else 1
