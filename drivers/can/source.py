@@ -9,9 +9,7 @@ pairing restarts after such a gap, the wheel counter keeps unwrapping.
 from __future__ import annotations
 
 import logging
-import threading
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +20,7 @@ from contract.robotfile import RobotSpec
 from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
 from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section
 from drivers.can.joints import JointStream
-from drivers.source import LogMessage
+from drivers.source import Backoff, ThreadedSource
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +32,7 @@ SPIN_SHARE = 0.1  # CPU s per wall s of an empty receive that counts as burning 
 # receive uses well under 1 %; a spinning one gets its share of a loaded machine's cores)
 
 
-class CanJointSource:
+class CanJointSource(ThreadedSource):
     """The CAN driver as a ``drivers.source.Source`` (names: wheel joint, steering joint)."""
 
     name = "can"
@@ -48,6 +46,7 @@ class CanJointSource:
         db: Database | None = None,
         max_queue: int = 100_000,
     ) -> None:
+        super().__init__(max_queue=max_queue, thread_name="can-reader")
         self.config = config
         self.stream = JointStream(
             config,
@@ -56,49 +55,18 @@ class CanJointSource:
             joints_topic,
             frame_id=str(config.bus.get("channel", "")),
         )
-        self._queue: deque[LogMessage] = deque()
-        self._max_queue = max_queue
-        self._cond = threading.Condition()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._backoff = Backoff(*BACKOFF, stable=STABLE)
         self._connected = False
         self._last_frame = 0.0
         self._last_error = ""
-        self._counts = dict.fromkeys(
-            ("opens", "open_failures", "bus_lost", "queue_dropped", "internal_errors"), 0
-        )
+        self._counts = dict.fromkeys(("opens", "open_failures", "bus_lost"), 0)
 
-    # ---------------------------------------------------------------- Source protocol
-
-    def start(self) -> None:
-        if self._thread is not None:
-            return
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="can-reader", daemon=True)
-        self._thread.start()
-
-    def read(self, timeout: float) -> list[LogMessage]:
-        with self._cond:
-            if not self._queue:
-                self._cond.wait(timeout)
-            out = list(self._queue)
-            self._queue.clear()
-        return out
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
-
-    def stats(self) -> dict[str, int]:
+    def source_stats(self) -> dict[str, int]:
         s = self.stream.stats()
         s.update(self._counts)
         s["connected"] = int(self._connected)
         silent = time.monotonic() - self._last_frame > self.config.max_age
         s["silent"] = int(self._connected and silent)
-        with self._cond:
-            s["queued"] = len(self._queue)
         return s
 
     @property
@@ -107,42 +75,37 @@ class CanJointSource:
 
     # ---------------------------------------------------------------- reader thread
 
-    def _run(self) -> None:
-        wait = BACKOFF[0]
-        while not self._stop.is_set():
-            try:
-                bus = open_bus(self.config.bus)
-            except BusOpenError as exc:
-                self._counts["open_failures"] += 1
-                if str(exc) != self._last_error:
-                    log.error("%s; retrying", exc)
-                self._last_error = str(exc)
-                self._stop.wait(wait)
-                wait = min(2 * wait, BACKOFF[1])
-                continue
-            self._counts["opens"] += 1
-            self._connected = True
-            self._last_frame = time.monotonic()
-            log.info("CAN bus open: %s", describe(self.config.bus))
-            opened = time.monotonic()
-            try:
-                self._pump(bus)
-            finally:
-                self._connected = False
-                close_bus(bus)
-            if self._stop.is_set():
-                break
-            self._counts["bus_lost"] += 1
-            self.stream.reset()
-            if time.monotonic() - opened > STABLE:
-                wait = BACKOFF[0]  # it worked for a while: retry soon
-            self._stop.wait(wait)
-            wait = min(2 * wait, BACKOFF[1])
+    def run_once(self) -> None:
+        """Open the bus, receive until it fails, close it; back off before the next try."""
+        try:
+            bus = open_bus(self.config.bus)
+        except BusOpenError as exc:
+            self._counts["open_failures"] += 1
+            if str(exc) != self._last_error:
+                log.error("%s; retrying", exc)
+            self._last_error = str(exc)
+            self.wait(self._backoff.failed())
+            return
+        self._counts["opens"] += 1
+        self._connected = True
+        self._last_frame = time.monotonic()
+        log.info("CAN bus open: %s", describe(self.config.bus))
+        self._backoff.up()
+        try:
+            self._pump(bus)
+        finally:
+            self._connected = False
+            close_bus(bus)
+        if self.stopping:
+            return
+        self._counts["bus_lost"] += 1
+        self.stream.reset()
+        self.wait(self._backoff.failed())
 
     def _pump(self, bus: can.BusABC) -> None:
         """Receive until stopped or the bus fails; return to have it reopened."""
         spins = 0
-        while not self._stop.is_set():
+        while not self.stopping:
             wall, cpu = time.monotonic(), time.thread_time()
             try:
                 msg = bus.recv(timeout=RECV_TIMEOUT)
@@ -163,21 +126,11 @@ class CanJointSource:
             self._last_frame = time.monotonic()
             try:
                 out = self.stream.feed(msg)
-            except Exception as exc:  # noqa: BLE001 - the driver never dies on a frame
-                self._counts["internal_errors"] += 1
-                log.exception("CAN frame 0x%X not handled: %s", msg.arbitration_id, exc)
+            except Exception:  # noqa: BLE001 - the driver never dies on a frame
+                self.internal_error(f"CAN frame 0x{msg.arbitration_id:X} not handled")
                 continue
             if out:
-                self._push(out)
-
-    def _push(self, out: list[LogMessage]) -> None:
-        with self._cond:
-            self._queue.extend(out)
-            excess = len(self._queue) - self._max_queue
-            for _ in range(max(excess, 0)):
-                self._queue.popleft()
-                self._counts["queue_dropped"] += 1
-            self._cond.notify_all()
+                self.push(out)
 
 
 def source_from_robot(spec: RobotSpec, base_dir: str | Path | None = None) -> CanJointSource:

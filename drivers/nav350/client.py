@@ -40,6 +40,7 @@ from drivers.nav350.telegrams import (
     parse,
     read_pose_data,
 )
+from drivers.source import Backoff
 
 log = logging.getLogger("drivers.nav350")
 
@@ -176,10 +177,11 @@ class Nav350Client:
 
     def scans(self) -> Iterator[Nav350Scan]:
         """Scans as they come, across reconnects, until ``stop()``."""
-        backoff = self.cfg.backoff_initial
+        backoff = Backoff(self.cfg.backoff_initial, self.cfg.backoff_max)
         failures = 0
         while not self.stopping:
             link = None
+            wait = 0.0
             try:
                 self.state = "connecting"
                 link = self._connect()
@@ -190,23 +192,23 @@ class Nav350Client:
                     self._count("reconnects")
                     log.warning("NAV350 %s: back after %d failed attempts", self._addr, failures)
                 failures = 0
-                backoff = self.cfg.backoff_initial
+                backoff.up()
                 self.state = "polling"
                 yield from self._poll(link)
             except _Stopped:
                 pass
             except Nav350Error as exc:
                 failures += 1
+                wait = backoff.failed()
                 self._count(exc.counter)
-                self._warn("session", f"NAV350 {self._addr}: {exc}; retry in {backoff:.2f} s")
+                self._warn("session", f"NAV350 {self._addr}: {exc}; retry in {wait:.2f} s")
             finally:
                 if link is not None:
                     self._close(link, clean=self.stopping)
             if self.stopping:
                 break
             self.state = "backoff"
-            self._stop.wait(backoff)
-            backoff = min(backoff * 2.0, self.cfg.backoff_max)
+            self._stop.wait(wait or backoff.failed())
         self.state = "stopped"
 
     # ------------------------------------------------------------------ internals

@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import logging
-import threading
-import time
-from collections import deque
-
 from contract.robotfile import RobotSpec
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config, config_from_table
 from drivers.nav350.convert import Nav350Scan, log_messages
-from drivers.source import LogMessage
+from drivers.source import ThreadedSource
 
 MAX_QUEUED = 2000  # messages kept for a reader that is late; the oldest go first
-log = logging.getLogger("drivers.nav350")
 
 
-class Nav350Source:
+class Nav350Source(ThreadedSource):
     """LaserScan on ``scan_topic`` and, when valid, PoseStamped on ``pose_topic``."""
 
     name = "nav350"
@@ -30,72 +24,27 @@ class Nav350Source:
         pose_topic: str | None = "/laser_pose",
         max_queued: int = MAX_QUEUED,
     ) -> None:
+        super().__init__(max_queue=max_queued)
         self.config = config
         self.scan_topic = scan_topic
         self.pose_topic = pose_topic
         self.client = Nav350Client(config)
-        self._queue: deque[LogMessage] = deque()
-        self._max = max_queued
-        self._dropped = 0
-        self._internal_errors = 0
-        self._cond = threading.Condition()
-        self._thread: threading.Thread | None = None
         self.last_scan: Nav350Scan | None = None
 
-    def start(self) -> None:
-        if self._thread is not None:
-            raise RuntimeError("Nav350Source already started")
-        self._thread = threading.Thread(target=self._run, name="nav350", daemon=True)
-        self._thread.start()
+    def run_once(self) -> None:
+        """The client's scans into the queue until it stops (it reconnects by itself)."""
+        for scan in self.client.scans():
+            self.push(log_messages(scan, self.config, self.scan_topic, self.pose_topic))
+            self.last_scan = scan
+        if self.client.stopping:  # stopped from outside stop(): end the thread too
+            self._stop.set()
 
-    def _run(self) -> None:
-        """The client's scans into the queue; a bug in the driver restarts it, never kills it."""
-        while not self.client.stopping:
-            try:
-                for scan in self.client.scans():
-                    self._put(log_messages(scan, self.config, self.scan_topic, self.pose_topic))
-                    with self._cond:
-                        self.last_scan = scan
-            except Exception:  # noqa: BLE001 - a source never dies on bad data
-                self._internal_errors += 1
-                log.exception("NAV350 driver failed; restarting it in 1 s")
-                time.sleep(1.0)
-
-    def _put(self, msgs: list[LogMessage]) -> None:
-        with self._cond:
-            self._queue.extend(msgs)
-            while len(self._queue) > self._max:
-                self._queue.popleft()
-                self._dropped += 1
-            self._cond.notify_all()
-
-    def read(self, timeout: float) -> list[LogMessage]:
-        """Messages since the last call; waits up to ``timeout`` s for the first one."""
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while not self._queue:
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    return []
-                self._cond.wait(remaining)
-            out = list(self._queue)
-            self._queue.clear()
-            return out
-
-    def stop(self) -> None:
-        """Standby, close, join the thread (at most a few seconds)."""
+    def on_stop(self) -> None:
+        """Standby and close (the client does it as its scans end)."""
         self.client.stop()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
 
-    def stats(self) -> dict[str, int]:
-        out = self.client.stats()
-        with self._cond:
-            out["queue_dropped"] = self._dropped
-            out["queued"] = len(self._queue)
-        if self._internal_errors:
-            out["internal_errors"] = self._internal_errors
-        return out
+    def source_stats(self) -> dict[str, int]:
+        return self.client.stats()
 
 
 def source_from_robot(spec: RobotSpec) -> Nav350Source:
