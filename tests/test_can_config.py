@@ -16,7 +16,6 @@ from drivers.can.config import (
     parse_can_section,
 )
 from drivers.can.source import source_from_robot
-from tests.conftest import SHARED_DATA
 
 ROBOT = """
 [robot]
@@ -122,7 +121,7 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
     assert isinstance(src.config, CanConfig)
 
 
-def test_source_needs_wheel_and_steering_joints() -> None:
-    spec = load_robot(SHARED_DATA / "sample_differential.robot.toml")
+def test_source_needs_wheel_and_steering_joints(shared_data: Path) -> None:
+    spec = load_robot(shared_data / "sample_differential.robot.toml")
     with pytest.raises(CanConfigError, match="wheel and a steering joint"):
         source_from_robot(spec)

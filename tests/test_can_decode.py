@@ -19,9 +19,7 @@ from drivers.can.joints import JointStream
 from drivers.can.pairing import Pairing
 from drivers.can.replay import decode_frames
 from drivers.can.unwrap import CounterUnwrapper
-from tests.conftest import SHARED_DATA
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12  # half a 0.01 deg step
@@ -189,8 +187,8 @@ def _variant_dbc(tmp_path: Path, signal: str) -> Path:
 
 
 @pytest.fixture(scope="module")
-def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return joint_arrays(SAMPLE)
+def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return joint_arrays(sample_tricycle)
 
 
 @pytest.mark.parametrize(

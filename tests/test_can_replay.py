@@ -18,9 +18,7 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream
 from drivers.can.replay import ReplayError, decode_frames, read_frames, replay
 from drivers.can.source import CanJointSource
-from tests.conftest import SHARED_DATA
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12
@@ -39,8 +37,10 @@ CANDUMP = """\
 
 
 @pytest.fixture(scope="module")
-def frames() -> tuple[list[can.Message], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    stamps, wheel, steering = (a[500:800] for a in joint_arrays(SAMPLE))
+def frames(
+    sample_tricycle: str,
+) -> tuple[list[can.Message], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    stamps, wheel, steering = (a[500:800] for a in joint_arrays(sample_tricycle))
     config = CanConfig()
     start = 2**31 - 500_000 - round(wheel[0] / TICK)
     enc = JointFrameEncoder(config, load_dbc(config), counter_start=start)

@@ -19,9 +19,7 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer, parse_send
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
-from tests.conftest import SHARED_DATA
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12
@@ -54,8 +52,8 @@ def _until(cond, timeout: float = 5.0) -> None:  # noqa: ANN001
 
 
 @pytest.fixture(scope="module")
-def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    stamps, wheel, steering = joint_arrays(SAMPLE)
+def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    stamps, wheel, steering = joint_arrays(sample_tricycle)
     part = slice(2000, 2250)
     return stamps[part], wheel[part], steering[part]
 
@@ -169,8 +167,8 @@ def test_garbage_and_a_dead_server_reconnect_without_spinning(sample: tuple) -> 
     assert np.abs((pos[:, 0] - pos[0, 0]) - (wheel[:30] - wheel[0])).max() < TICK  # continuous
 
 
-def test_fake_can_command_in_its_own_process(sample: tuple) -> None:
-    stamps, wheel, steering = joint_arrays(SAMPLE)
+def test_fake_can_command_in_its_own_process(sample_tricycle: str) -> None:
+    stamps, wheel, steering = joint_arrays(sample_tricycle)
     first, count = 1500, 60
     start = 2**31 - 100_000 - round(wheel[first] / TICK)
     cmd = [
@@ -178,7 +176,7 @@ def test_fake_can_command_in_its_own_process(sample: tuple) -> None:
         "-m",
         "agent.commands.fake_can",
         "--log",
-        SAMPLE,
+        sample_tricycle,
         "--port",
         "0",
         "--start",

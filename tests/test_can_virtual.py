@@ -14,9 +14,7 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
-from tests.conftest import SHARED_DATA
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12
@@ -43,8 +41,8 @@ def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
 
 
 @pytest.fixture(scope="module")
-def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    stamps, wheel, steering = joint_arrays(SAMPLE)
+def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    stamps, wheel, steering = joint_arrays(sample_tricycle)
     return stamps[PART], wheel[PART], steering[PART]
 
 
