@@ -8,9 +8,7 @@ any python-can bus (or anything with a ``send``), paced by the samples' stamps.
 
 from __future__ import annotations
 
-import math
 import threading
-import time
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -20,6 +18,7 @@ from cantools.database import Database
 
 from contract.log import read_log
 from drivers.can.config import CanConfig
+from drivers.pacing import paced
 
 VELOCITY_SIGNAL = "VelocityActual"
 
@@ -117,19 +116,9 @@ def publish(
     """
     if not len(stamps_ns) == len(wheel) == len(steering):
         raise ValueError("stamps, wheel and steering must have the same length")
-    if not speed > 0:
-        raise ValueError(f"speed must be positive, got {speed}")
-    stop = stop or threading.Event()
-    t0_wall = time.monotonic()
-    t0 = int(stamps_ns[0]) if len(stamps_ns) else 0
     sent = 0
-    for stamp, w, s in zip(stamps_ns, wheel, steering, strict=True):
-        if not math.isinf(speed):
-            delay = t0_wall + (int(stamp) - t0) * 1e-9 / speed - time.monotonic()
-            if delay > 0 and stop.wait(delay):
-                break
-        if stop.is_set():
-            break
+    samples = zip(stamps_ns, wheel, steering, strict=True)
+    for stamp, w, s in paced(samples, lambda x: int(x[0]) * 1e-9, speed=speed, stop=stop):
         for msg in encoder.frames(float(w), float(s), int(stamp) * 1e-9):
             bus.send(msg)
         sent += 1

@@ -3,9 +3,7 @@ the raw frames of an MCAP log, decode them to joint samples, or put them back on
 
 from __future__ import annotations
 
-import math
 import threading
-import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -19,6 +17,7 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import Sender
 from drivers.can.frames import message_from_frame
 from drivers.can.joints import JointStream
+from drivers.pacing import paced
 
 
 class ReplayError(ValueError):
@@ -78,21 +77,8 @@ def replay(
     stop: threading.Event | None = None,
 ) -> int:
     """Send recorded frames at their recorded pace (``speed`` x real time; inf: at once)."""
-    if not speed > 0:
-        raise ValueError(f"speed must be positive, got {speed}")
-    stop = stop or threading.Event()
-    t0_wall: float | None = None
-    t0 = 0.0
     sent = 0
-    for msg in frames:
-        if t0_wall is None:
-            t0_wall, t0 = time.monotonic(), msg.timestamp
-        elif not math.isinf(speed):
-            delay = t0_wall + (msg.timestamp - t0) / speed - time.monotonic()
-            if delay > 0 and stop.wait(delay):
-                break
-        if stop.is_set():
-            break
+    for msg in paced(frames, lambda m: float(m.timestamp), speed=speed, stop=stop):
         bus.send(msg)
         sent += 1
     return sent
