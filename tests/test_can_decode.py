@@ -18,7 +18,7 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream
 from drivers.can.pairing import Pairing
 from drivers.can.replay import decode_frames
-from drivers.can.unwrap import CounterUnwrapper
+from drivers.unwrap import CounterUnwrapper
 
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
@@ -236,3 +236,11 @@ def test_counter_start_zero_reproduces_absolute_wheel_angle(sample: tuple) -> No
     got, _ = decode_frames(frames, config, NAMES)
     assert np.abs(got.positions[:, 0] - wheel[:50]).max() < TICK / 2
 
+
+
+def test_unwrap_peek_does_not_take_the_reading() -> None:
+    u = CounterUnwrapper(32)
+    assert u.peek(7) == 7 and u.total is None
+    u.update(2**32 - 10)
+    assert u.peek(5) == 2**32 + 5 and u.peek(2**32 - 20) == 2**32 - 20
+    assert u.total == 2**32 - 10 and u.wraps == 0

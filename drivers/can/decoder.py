@@ -17,7 +17,7 @@ import can
 from cantools.database import Database
 
 from drivers.can.config import CanConfig
-from drivers.can.unwrap import CounterUnwrapper
+from drivers.unwrap import CounterUnwrapper
 
 log = logging.getLogger(__name__)
 

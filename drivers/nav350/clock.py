@@ -15,7 +15,10 @@ from collections import deque
 
 import numpy as np
 
-WRAP = 1 << 32
+from drivers.unwrap import CounterUnwrapper
+
+CLOCK_BITS = 32
+WRAP = 1 << CLOCK_BITS
 
 
 class SensorClock:
@@ -42,48 +45,41 @@ class SensorClock:
         self.resets = 0  # restarts of the filter after a jump (not counting the first)
         self.drift = 0.0
         self._offset = 0.0
-        self._last_u: int | None = None
+        self._counter = CounterUnwrapper(CLOCK_BITS)
         self._s_ref = 0  # unwrapped ms at the first sample
         self._h_ref = 0  # host ns at the first sample
         self._since_fit = 0
 
     @property
     def started(self) -> bool:
-        return self._last_u is not None
+        return self._counter.total is not None
 
     def unwrap(self, sensor_ms: int) -> int:
         """Unwrapped ms of ``sensor_ms``, taken as the nearest to the last accepted sample."""
-        if self._last_u is None:
-            return sensor_ms
-        delta = (sensor_ms - self._last_u) % WRAP
-        if delta >= WRAP // 2:
-            delta -= WRAP
-        return self._last_u + delta
+        return self._counter.peek(sensor_ms)
 
     def reset(self) -> None:
         """Forget everything (a new sensor session); counters are kept."""
         self._samples.clear()
-        self._last_u = None
+        self._counter.reset()
         self.drift = 0.0
         self._offset = 0.0
 
     def update(self, sensor_ms: int, host_ns: int) -> bool:
         """Add a sample; False (and counted) if the sensor time did not advance."""
-        if self._last_u is not None:
-            u = self.unwrap(sensor_ms)
-            step_s = (u - self._last_u) / 1000.0
+        last = self._counter.total
+        if last is not None:
+            step_s = (self.unwrap(sensor_ms) - last) / 1000.0
             if step_s <= 0.0 and -step_s <= self.reset_after_s:
                 self.backwards += 1
                 return False
             if step_s <= 0.0 or step_s > self.max_gap_s:
                 self.resets += 1
                 self.reset()
-        if self._last_u is None:
-            self._last_u = sensor_ms
+        if self._counter.total is None:
             self._s_ref = sensor_ms
             self._h_ref = host_ns
-        u = self.unwrap(sensor_ms)
-        self._last_u = u
+        u = self._counter.update(sensor_ms)
         s = (u - self._s_ref) / 1000.0
         o = (host_ns - self._h_ref) / 1e9 - s
         self._samples.append((s, o))
@@ -113,7 +109,7 @@ class SensorClock:
 
     def to_host_ns(self, sensor_ms: int) -> int:
         """Host ns of a sensor time near the latest sample (call after one ``update``)."""
-        if self._last_u is None:
+        if self._counter.total is None:
             raise RuntimeError("SensorClock.to_host_ns before any update")
         s = (self.unwrap(sensor_ms) - self._s_ref) / 1000.0
         return self._h_ref + round((s + self._offset + self.drift * s) * 1e9)

@@ -1,4 +1,5 @@
-"""Continuous count from an encoder counter that wraps (int32, uint32, 16-bit, ...)."""
+"""Continuous count from a counter that wraps: encoder counts (int32, uint32, 16-bit, ...)
+and sensor clocks (the NAV350's uint32 milliseconds)."""
 
 from __future__ import annotations
 
@@ -21,17 +22,27 @@ class CounterUnwrapper:
 
     @property
     def total(self) -> int | None:
+        """The count after the last reading; None before the first."""
         return None if self._last is None else self._total
 
+    def _delta(self, raw: int, last: int) -> int:
+        delta = (raw - last) % self._modulus
+        return delta - self._modulus if delta >= self._half else delta
+
+    def peek(self, raw: int) -> int:
+        """The count ``raw`` would give as the next reading, without taking it."""
+        raw = int(raw)
+        if self._last is None:
+            return raw
+        return self._total + self._delta(raw, self._last)
+
     def update(self, raw: int) -> int:
-        """The cumulative count after the reading ``raw``."""
+        """Take the reading ``raw``; the cumulative count after it."""
         raw = int(raw)
         if self._last is None:
             self._total = raw
         else:
-            delta = (raw - self._last) % self._modulus
-            if delta >= self._half:
-                delta -= self._modulus
+            delta = self._delta(raw, self._last)
             if delta != raw - self._last:
                 self.wraps += 1  # the counter went round its end (signed or unsigned)
             self._total += delta
