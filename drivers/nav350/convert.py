@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contract.messages import laser_scan_message, pose_stamped_message
+from contract.se2 import wrap
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.telegrams import Channel, PoseData
 from drivers.source import LogMessage
@@ -21,11 +22,6 @@ from drivers.source import LogMessage
 SCAN_SCHEMA = "sensor_msgs/msg/LaserScan"
 POSE_SCHEMA = "geometry_msgs/msg/PoseStamped"
 ROS_SHIFT = -math.pi  # ROS angle = NAV350 angle + ROS_SHIFT
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def ros_angle(mdeg: int | float) -> float:
@@ -120,7 +116,7 @@ def reflectors(data: PoseData) -> list[ReflectorObs]:
                 x=r.cart[0] / 1000.0 if r.cart else None,
                 y=r.cart[1] / 1000.0 if r.cart else None,
                 range=r.polar[0] / 1000.0 if r.polar else None,
-                bearing=wrap_angle(ros_angle(r.polar[1])) if r.polar else None,
+                bearing=float(wrap(ros_angle(r.polar[1]))) if r.polar else None,
                 global_id=r.opt.global_id if r.opt else None,
                 quality=r.opt.quality if r.opt else None,
             )
@@ -137,7 +133,7 @@ def sensor_pose(data: PoseData, stamp_ns: int) -> SensorPose | None:
     return SensorPose(
         x=p.x_mm / 1000.0,
         y=p.y_mm / 1000.0,
-        yaw=wrap_angle(ros_angle(p.phi_mdeg)),
+        yaw=float(wrap(ros_angle(p.phi_mdeg))),
         nav_mode=opt.nav_mode if opt else None,
         n_reflectors=opt.n_used_reflectors if opt else None,
         mean_dev=opt.mean_dev if opt else None,

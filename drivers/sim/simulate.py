@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from contract.params import is_angle
+from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim.manoeuvre import Spiral, commands
 from drivers.sim.robot import drive
@@ -155,15 +156,7 @@ def simulate(config: SimConfig) -> SimLog:
         return np.column_stack([np.interp(t, times, poses[:, k]) for k in range(3)])
 
     def laser_at(t: np.ndarray) -> np.ndarray:
-        r = robot_at(t)
-        c, s = np.cos(r[:, 2]), np.sin(r[:, 2])
-        return np.column_stack(
-            (
-                r[:, 0] + c * extrinsic[0] - s * extrinsic[1],
-                r[:, 1] + s * extrinsic[0] + c * extrinsic[1],
-                r[:, 2] + extrinsic[2],
-            )
-        )
+        return compose(robot_at(t), extrinsic)
 
     # Joints at the joint rate, as the sensors report them.
     jt = np.arange(0.0, times[-1], 1.0 / config.joint_rate_hz)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from contract.se2 import transform_points
+
 
 def box_segments(cx: float, cy: float, w: float, h: float, yaw: float = 0.0) -> np.ndarray:
     """The four sides (4, 4) of a w x h rectangle centred at (cx, cy)."""
-    c, s = np.cos(yaw), np.sin(yaw)
     corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) * 0.5
-    pts = corners @ np.array([[c, s], [-s, c]]) + (cx, cy)
+    pts = transform_points(np.array([cx, cy, yaw]), corners)
     return np.hstack((pts, np.roll(pts, -1, axis=0)))
 
 
