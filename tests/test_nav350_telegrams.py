@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 import pytest
 
@@ -126,3 +128,29 @@ def test_binary_answer_cut_short_names_the_field():
     payload = write_pose_data("cola-b", sample_data())
     with pytest.raises(TelegramError, match="DIST1 values"):
         read_pose_data(parse(payload[:200], "cola-b"))
+
+
+SHORT = b"sAN mNPOSGetData 1 0 1 2 0 0 1 DIST1 %s %s 0 FA 64 2 3E8 7D0 0"
+
+
+@pytest.mark.parametrize(
+    ("scale", "offset", "want"),
+    [
+        (b"3F800000", b"00000000", (1.0, 0.0)),
+        (b"3F800000", b"0", (1.0, 0.0)),  # the usual short zero
+        (b"3F8", b"0", (struct.unpack(">f", bytes.fromhex("000003F8"))[0], 0.0)),
+        (b"40000000", b"BF800000", (2.0, -1.0)),
+    ],
+)
+def test_cola_a_floats_of_one_to_eight_hex_digits_are_bit_patterns(scale, offset, want):
+    """As SICK's drivers (strtoul): the hex digits are the IEEE bits, however few."""
+    data = read_pose_data(parse(SHORT % (scale, offset), "cola-a"))
+    ch = data.channel("DIST1")
+    assert ch is not None and (ch.scale, ch.offset) == want
+    assert ch.values.tolist() == [1000, 2000] and ch.timestamp_ms == 100
+
+
+@pytest.mark.parametrize("scale", [b"13F800000", b"3F80000G", b"+1"])
+def test_cola_a_float_of_more_than_eight_digits_or_not_hex_is_refused(scale):
+    with pytest.raises(TelegramError, match="DIST1 scaleFactor"):
+        read_pose_data(parse(SHORT % (scale, b"0"), "cola-a"))

@@ -56,7 +56,6 @@ class FrameDecoder:
     def __init__(self, config: CanConfig, db: Database) -> None:
         self.config = config
         self.counts = dict.fromkeys(COUNTERS, 0)
-        self.unknown_ids: set[int] = set()
         self._logged: set[tuple[str, int]] = set()
         self._bus_off = False
         self._bus_off_logged = -math.inf
@@ -114,8 +113,6 @@ class FrameDecoder:
         target = self._targets.get(key)
         if target is None:
             self.counts["unknown_id"] += 1
-            if len(self.unknown_ids) < 1024:
-                self.unknown_ids.add(msg.arbitration_id)
             return []
         if msg.is_remote_frame:
             self.counts["rtr"] += 1

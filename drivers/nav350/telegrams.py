@@ -48,15 +48,8 @@ ERROR_CODES = {
     6: "method already active",
     7: "general error",
 }
-NAV_MODES = {
-    0: "initial positioning",
-    1: "continuous",
-    2: "virtual",
-    3: "stopped",
-    4: "position invalid",
-    5: "external",
-}
-MODE_POWER_DOWN, MODE_STANDBY, MODE_MAPPING, MODE_LANDMARK, MODE_NAVIGATION = range(5)
+MODE_STANDBY = 1  # mNEVAChangeState modes used (0 power down, 2 mapping, 3 landmark)
+MODE_NAVIGATION = 4
 
 # Argument types of the fixed-layout telegrams, by (kind, name).
 FIELDS: dict[tuple[str, str], tuple[str, ...]] = {
@@ -137,10 +130,12 @@ class AsciiReader:
         return value - (1 << 32) if value >= 1 << 31 else value
 
     def f32(self, what: str) -> float:
+        """IEEE-754 bits in hex; devices send 8 digits but, as SICK's drivers (strtoul), any
+        width up to 8 is read as the bit pattern: ``3F800000`` is 1.0, ``0`` is 0.0."""
         tok = self._next(what)
-        if len(tok) != 8 or not _HEX.match(tok):
-            raise TelegramError(f"{what}: {tok[:20]!r} is not 8 hex digits of a float")
-        return struct.unpack(">f", bytes.fromhex(tok))[0]
+        if not _HEX.match(tok):
+            raise TelegramError(f"{what}: {tok[:20]!r} is not 1 to 8 hex digits of a float")
+        return struct.unpack(">f", int(tok, 16).to_bytes(4, "big"))[0]
 
     def tag(self, size: int, what: str) -> str:
         tok = self._next(what)
