@@ -8,6 +8,9 @@ valid answers in both framings (about 4900).
 
 from __future__ import annotations
 
+import random
+from typing import Protocol
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -35,9 +38,6 @@ def fuzz(n: int) -> settings:
     )
 
 
-COUNTER = {"parsed": 0, "errors": 0}
-
-
 def _valid(framing: str, n: int) -> bytes:
     vals = np.arange(n, dtype=np.uint32) * 37
     d = PoseData(
@@ -53,39 +53,83 @@ def _valid(framing: str, n: int) -> bytes:
 VALID = {(f, n): _valid(f, n) for f in ("cola-a", "cola-b") for n in (0, 3, 40, 200)}
 
 
-def check_parser(payload: bytes, framing: str) -> None:
+def check_parser(payload: bytes, framing: str) -> bool:
+    """True if the payload parsed, False if it raised TelegramError (anything else fails)."""
     try:
         tel = parse(payload, framing)
         if (tel.kind, tel.name) == ("sAN", "mNPOSGetData"):
             read_pose_data(tel)
         else:
             tel.values()
-        COUNTER["parsed"] += 1
     except TelegramError:
-        COUNTER["errors"] += 1
+        return False
+    return True
+
+
+class Choices(Protocol):
+    def op(self) -> str: ...
+    def integer(self, lo: int, hi: int) -> int: ...
+    def data(self, lo: int, hi: int) -> bytes: ...
+
+
+def mutate(base: bytes, c: Choices) -> bytes:
+    """1 to 6 flips, cuts, insertions, deletions or duplications of a valid payload."""
+    out = bytearray(base)
+    for _ in range(c.integer(1, 6)):
+        op = c.op()
+        if not out:
+            break
+        i = c.integer(0, len(out) - 1)
+        if op == "flip":
+            out[i] = c.integer(0, 255)
+        elif op == "cut":
+            del out[i:]
+        elif op == "insert":
+            out[i:i] = c.data(1, 8)
+        elif op == "delete":
+            del out[i : i + c.integer(1, 16)]
+        else:
+            j = c.integer(i, min(len(out), i + 32))
+            out[i:i] = out[i:j]
+    return bytes(out)
+
+
+OPS = ["flip", "cut", "insert", "delete", "dup"]
+
+
+class Drawn:
+    def __init__(self, draw) -> None:  # noqa: ANN001
+        self.draw = draw
+
+    def op(self) -> str:
+        return self.draw(st.sampled_from(OPS))
+
+    def integer(self, lo: int, hi: int) -> int:
+        return self.draw(st.integers(lo, hi))
+
+    def data(self, lo: int, hi: int) -> bytes:
+        return self.draw(st.binary(min_size=lo, max_size=hi))
+
+
+class Seeded:
+    def __init__(self, seed: int) -> None:
+        self.rng = random.Random(seed)
+
+    def op(self) -> str:
+        return self.rng.choice(OPS)
+
+    def integer(self, lo: int, hi: int) -> int:
+        return self.rng.randint(lo, hi)
+
+    def data(self, lo: int, hi: int) -> bytes:
+        return self.rng.randbytes(self.rng.randint(lo, hi))
 
 
 @st.composite
 def mutated(draw):
     framing = draw(FRAMINGS)
-    base = bytearray(VALID[(framing, draw(st.sampled_from([0, 3, 40])))])
-    for _ in range(draw(st.integers(1, 6))):
-        op = draw(st.sampled_from(["flip", "cut", "insert", "delete", "dup"]))
-        if not base:
-            break
-        i = draw(st.integers(0, len(base) - 1))
-        if op == "flip":
-            base[i] = draw(st.integers(0, 255))
-        elif op == "cut":
-            del base[i:]
-        elif op == "insert":
-            base[i:i] = draw(st.binary(min_size=1, max_size=8))
-        elif op == "delete":
-            del base[i : i + draw(st.integers(1, 16))]
-        else:
-            j = draw(st.integers(i, min(len(base), i + 32)))
-            base[i:i] = base[i:j]
-    return framing, bytes(base)
+    base = VALID[(framing, draw(st.sampled_from([0, 3, 40])))]
+    return framing, mutate(base, Drawn(draw))
 
 
 @fuzz(1500)
@@ -179,7 +223,13 @@ def test_framer_never_raises_and_keeps_whole_frames(framing, junk, steps):
     assert framer.feed(good) == [VALID[(framing, 3)]]
 
 
-def test_fuzz_exercised_both_outcomes():
-    """The mutations were not all rejected (or all accepted): the fuzz reached the parser."""
-    assert COUNTER["errors"] > 1000
-    assert COUNTER["parsed"] > 0
+def test_mutations_reach_both_outcomes():
+    """The mutations (seeded, as the fuzz draws them) are neither all rejected nor all
+    accepted: they reach the parser's checks, not only its first token."""
+    outcomes = {True: 0, False: 0}
+    c = Seeded(0)
+    for k in range(600):
+        framing = ("cola-a", "cola-b")[k % 2]
+        base = VALID[(framing, (0, 3, 40)[k % 3])]
+        outcomes[check_parser(mutate(base, c), framing)] += 1
+    assert outcomes[False] > 300 and outcomes[True] > 5, outcomes

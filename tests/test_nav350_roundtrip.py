@@ -147,4 +147,16 @@ def test_scan_fields_in_si_units():
     r = ranges_m(ch)
     assert np.isinf(r[0]) and r[1] == pytest.approx(0.001) and r[3] == pytest.approx(250.0)
     assert ros_angle(90000) == pytest.approx(-math.pi / 2)
-    assert Nav350Scan.__dataclass_fields__["stamp_ns"]
+    scan = Nav350Scan(
+        stamp_ns=5_000_000_000,
+        host_ns=5_200_000_000,
+        sensor_ms=0,
+        ranges=r,
+        angle_min=ros_angle(ch.start_angle_mdeg),
+        angle_increment=math.radians(ch.angle_res_mdeg / 1000.0),
+        time_increment=0.125 * ch.angle_res_mdeg / 360000.0,
+        scan_time=0.125,
+    )
+    np.testing.assert_allclose(scan.angles, np.radians([-90.0, -89.0, -88.0, -87.0]))
+    step_ns = 125_000_000 / 360  # one degree of a 125 ms revolution
+    assert scan.beam_times_ns.tolist() == [5_000_000_000 + round(i * step_ns) for i in range(4)]

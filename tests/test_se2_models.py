@@ -104,8 +104,17 @@ def test_every_model_partial_steps_compose_to_the_full_step(name):
     odo = Odometry(m, t, q)
     samples = odo.sample_poses(p)
     np.testing.assert_allclose(odo.poses_at(t[5:50], p), samples[5:50], atol=1e-12)
+    # Half a step, then the model's increment over the other half, lands on the next sample
+    # (up to the arc's third-order term, d * dth^2 / 8 < 1e-6 m here: a wrong interpolation
+    # or composition order is off by about a step, 1e-2 m); the half step is about half the way.
     mid = odo.poses_at(t[:-1] + 0.02, p)
-    assert np.all(np.hypot(*(mid[:, :2] - samples[:-1, :2]).T) > 0)
+    q_mid = 0.5 * (q[:-1] + q[1:])
+    second = np.stack(m.increments(q_mid, q[1:], p), axis=-1)
+    np.testing.assert_allclose(compose(mid, second)[:, :2], samples[1:, :2], atol=1e-6)
+    np.testing.assert_allclose(wrap(compose(mid, second)[:, 2] - samples[1:, 2]), 0, atol=1e-6)
+    half = np.hypot(*(mid[:, :2] - samples[:-1, :2]).T)
+    full = np.hypot(*(samples[1:, :2] - samples[:-1, :2]).T)
+    np.testing.assert_allclose(half, 0.5 * full, rtol=0.02)  # tricycle: steering moves
     assert len(m.joint_roles) == q.shape[1]
 
 
