@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from agent.cli import main
+from drivers.sim.truth import load_truth
 
 
 def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys):
@@ -37,7 +38,9 @@ def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys
     timing = result["timing"]
     assert set(timing) == {"read_s", "match_s", "optimise_s"}
     assert result["elapsed_s"] >= sum(timing.values()) > 0
-    assert abs(result["parameters"]["steering_offset"] - (-0.98279)) < 1e-3  # radians in file
+    truth = load_truth(shared_data / "sample_tricycle.truth.json")
+    # radians in the file (the robot file and the summary speak degrees)
+    assert abs(result["parameters"]["steering_offset"] - truth["steering_offset"]) < 1e-3
     for png in ("trajectories.png", "residuals.png", "cost.png"):
         assert (tmp_path / "report" / png).stat().st_size > 10_000
     text = capsys.readouterr().out

@@ -97,7 +97,18 @@ def test_optimiser_finds_the_known_minimum_without_noise():
     got = box.params(solution.x)
     for name in box.names:
         assert got[name] == pytest.approx(TRUE[name], abs=2e-6), name
-    assert solution.evaluations > 1500
+    # Every evaluation is counted once and recorded in the best-so-far history.
+    history = np.asarray(solution.history)
+    assert solution.evaluations == len(history) and np.all(np.diff(history) <= 0)
+    assert history[-1] < 1e-12 < history[0]
+
+
+def test_direct_stops_at_its_budget():
+    optimiser = Optimiser(
+        synthetic_cost(noise=0.0), Box.from_spec(INITIAL, BOUNDS), SolveSettings(400)
+    )
+    optimiser.direct()
+    assert optimiser.evaluations == 400
 
 
 def test_optimiser_rejects_outliers_and_reports_honest_uncertainty():
@@ -120,7 +131,42 @@ def test_box_maps_the_unit_cube_onto_the_bounds():
     assert hi["time_offset"] == 0.0
 
 
-def test_cost_is_zero_at_truth_and_position_cost_positive_elsewhere():
-    cost = synthetic_cost(noise=0.0)
-    assert cost.position_cost(TRUE) < 1e-20
+def _matrix(x: float, y: float, th: float) -> np.ndarray:
+    c, s = np.cos(th), np.sin(th)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def independent_cost() -> PairCost:
+    """Laser motions of the same drive computed apart from the cost's code: the exact arc of
+    each joint step (constant wheel rates), chained as 3x3 matrices, the laser at R @ X."""
+    t = np.arange(0, 60, 0.04)
+    left = np.cumsum(np.full(t.size, 0.12) + 0.08 * np.sin(t / 5))
+    right = np.cumsum(np.full(t.size, 0.12) - 0.08 * np.sin(t / 5 + 1))
+    odo = Odometry(get_model("differential"), t, np.column_stack((left, right)))
+    dl = TRUE["wheel_radius_left"] * np.diff(left)
+    dr = TRUE["wheel_radius_right"] * np.diff(right)
+    robot = [np.eye(3)]
+    for ds, dth in zip(0.5 * (dl + dr), (dr - dl) / TRUE["wheel_separation"], strict=True):
+        step = _matrix(ds * np.sin(dth) / dth, ds * (1 - np.cos(dth)) / dth, dth)
+        robot.append(robot[-1] @ step)
+    keys = np.arange(12, t.size - 1, 50)  # key instants on joint samples
+    x = _matrix(TRUE["laser_x"], TRUE["laser_y"], TRUE["laser_yaw"])
+    laser = [robot[k] @ x for k in keys]
+    pairs = make_pairs(len(keys))
+    motion = []
+    for i, j in pairs:
+        m = np.linalg.inv(laser[i]) @ laser[j]
+        motion.append((m[0, 2], m[1, 2], np.arctan2(m[1, 0], m[0, 0])))
+    return PairCost(odo, t[keys], pairs, np.array(motion))
+
+
+def test_cost_is_zero_at_truth_against_independent_laser_motions():
+    """At the truth only the model's step approximation is left (chord taken as the arc
+    length: about 1e-5 m a pair here); a wrong conjugation, sign or frame in the cost
+    leaves decimetres (X^-1 T X instead of X T X^-1: 0.29 m)."""
+    cost = independent_cost()
+    err = cost.pair_errors(TRUE)
+    assert np.abs(err[:, :2]).max() < 3e-5 and np.abs(err[:, 2]).max() < 1e-9
     assert cost.position_cost(INITIAL) > 1e-4
+    wrong_yaw = dict(TRUE, laser_yaw=TRUE["laser_yaw"] + 0.01)
+    assert np.abs(cost.pair_errors(wrong_yaw)[:, :2]).max() > 1e-4
