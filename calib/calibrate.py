@@ -180,6 +180,8 @@ def laser_motions(
             settings.deskew,
             progress,
         )
+    if log.poses is None:
+        raise InsufficientData("the log has neither scans nor laser poses")
     return pose_stream_motions(log.poses, keys, key_times, pairs)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import IO, Any
 
@@ -20,8 +21,11 @@ class LogWriter:
     """Write contract messages to an MCAP file (zstd chunks); use as a context manager."""
 
     def __init__(self, target: str | Path | IO[bytes], chunk_size: int = 1 << 20) -> None:
-        self._own = not hasattr(target, "write")
-        self._file: IO[bytes] = open(target, "wb") if self._own else target  # type: ignore[arg-type]  # noqa: SIM115
+        self._own = isinstance(target, str | os.PathLike)
+        if isinstance(target, str | os.PathLike):
+            self._file: IO[bytes] = open(target, "wb")  # noqa: SIM115 - closed by close()
+        else:
+            self._file = target
         self._writer = Writer(self._file, chunk_size=chunk_size)
         self._schemas: dict[str, Any] = {}
 

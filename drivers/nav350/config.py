@@ -96,11 +96,11 @@ def config_from_table(table: dict[str, Any]) -> Nav350Config:
                 raise _err(key, f"{raw} is outside {lo}..{hi}")
             values[key] = raw
         elif key in _FLOATS:
-            lo, hi = _FLOATS[key]
+            flo, fhi = _FLOATS[key]
             if isinstance(raw, bool) or not isinstance(raw, int | float):
                 raise _err(key, f"must be a number, got {raw!r}")
-            if not (math.isfinite(raw) and lo <= raw <= hi):
-                raise _err(key, f"{raw} is outside {lo}..{hi}")
+            if not (math.isfinite(raw) and flo <= raw <= fhi):
+                raise _err(key, f"{raw} is outside {flo}..{fhi}")
             values[key] = float(raw)
         elif key == "password":
             if not isinstance(raw, str) or not _HEX8.match(raw):

@@ -321,8 +321,8 @@ class FakeNav350:
         if wait > 1 or mask > 2:
             self._refuse(conn, 5)
             return
-        fault = self.faults.pop()
-        kind = fault.kind if fault else ""
+        fault = self.faults.pop() or Fault("")  # kind "": no fault
+        kind, params = fault.kind, fault.params
         if kind != "coalesce":
             self._send(conn, build(f, "sMA", "mNPOSGetData"))
         if self.device.mode != MODE_NAVIGATION:
@@ -331,15 +331,15 @@ class FakeNav350:
             return
         now = time.monotonic()
         k = int((now - self._t0) * self.rate / self.period)  # the revolution in progress
-        if wait and not (fault and fault.params.get("instant")):
+        if wait and not params.get("instant"):
             k = max(k, session["last_k"] + 1)
             send_at = self.scan_start(k + 1) + self.processing_s
         else:
             k = max(k - 1, 0)
             send_at = now
         session["last_k"] = k
-        code = int(fault.params.get("code", 4)) if kind == "error" else 0
-        shift = int(fault.params.get("ms", 500)) if kind == "backwards" else 0
+        code = int(params.get("code", 4)) if kind == "error" else 0
+        shift = int(params.get("ms", 500)) if kind == "backwards" else 0
         data = self._pose_data(k, self.source.scan(k), wait, mask, code, shift)
         payload = write_pose_data(f, data)
         frame = make_framer(f).encode(payload)
@@ -347,24 +347,24 @@ class FakeNav350:
         if kind == "drop":
             raise _Closed
         if kind == "delay":
-            self._sleep(float(fault.params.get("seconds", 6.0)))
+            self._sleep(float(params.get("seconds", 6.0)))
         if kind == "sfa":
-            self._refuse(conn, int(fault.params.get("code", 5)))
+            self._refuse(conn, int(params.get("code", 5)))
             return
         wall_start = time.time_ns() - round((time.monotonic() - self.scan_start(k)) * 1e9)
         self.served.append((k, self.scan_ms(k), wall_start))
         self.stats["answers"] += 1
         if kind == "garbage":
-            conn.sendall(fault.params.get("data") or _garbage(f))
+            conn.sendall(params.get("data") or _garbage(f))
         elif kind == "oversize":
-            size = int(fault.params.get("size", self.max_frame + 1000))
+            size = int(params.get("size", self.max_frame + 1000))
             conn.sendall(make_framer(f).encode(b"sAN mNPOSGetData " + b"0" * size))
         if kind == "split":
-            pieces = max(2, int(fault.params.get("pieces", 5)))
+            pieces = max(2, int(params.get("pieces", 5)))
             step = -(-len(frame) // pieces)
             for i in range(0, len(frame), step):
                 conn.sendall(frame[i : i + step])
-                self._sleep(float(fault.params.get("pause", 0.01)))
+                self._sleep(float(params.get("pause", 0.01)))
         elif kind == "coalesce":
             conn.sendall(make_framer(f).encode(build(f, "sMA", "mNPOSGetData")) + frame)
         elif kind == "corrupt":
@@ -399,11 +399,13 @@ class FakeNav350:
             lm_format, lm_opt, lm_filter = fmt["NLMDLandmarkDataFormat"]
             d.reflector_filter = lm_filter
             for i, (x, y, dist, phi) in enumerate(fs.reflectors):
-                opt = ReflectorOpt(i, i + 1, 1, 0, 100, ms, 80, 4, 60000, 0, 0) if lm_opt else None
+                r_opt = None
+                if lm_opt:
+                    r_opt = ReflectorOpt(i, i + 1, 1, 0, 100, ms, 80, 4, 60000, 0, 0)
                 if lm_format == 0:
-                    d.reflectors.append(Reflector(cart=(x, y), polar=(dist, phi), opt=opt))
+                    d.reflectors.append(Reflector(cart=(x, y), polar=(dist, phi), opt=r_opt))
                 else:
-                    d.reflectors.append(Reflector(polar=(dist, phi), opt=opt))
+                    d.reflectors.append(Reflector(polar=(dist, phi), opt=r_opt))
         scan_on, rem_on = fmt["NAVScanDataFormat"]
         if mask >= 2 and scan_on:
             src = self.source

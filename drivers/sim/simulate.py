@@ -11,6 +11,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -22,8 +23,17 @@ from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
 from drivers.sim.world import circle_segments, make_world
 
+
+class Reference(TypedDict):
+    """A reference robot: joint roles -> names, initial guess and box half-widths (SI, rad)."""
+
+    joints: dict[str, str]
+    initial: dict[str, float]
+    bounds: dict[str, float]
+
+
 # The reference robots' initial guess and box (METHOD.md for the tricycle).
-REFERENCE = {
+REFERENCE: dict[str, Reference] = {
     "tricycle": {
         "joints": {"wheel": "front_wheel", "steering": "steering"},
         "initial": {

@@ -37,7 +37,8 @@ def make_world(path_xy: np.ndarray, rng: np.random.Generator, margin: float = 2.
         if np.min(np.hypot(*(path_xy - c).T)) < 0.9:
             continue
         if rng.random() < 0.5:
-            parts.append(box_segments(c[0], c[1], *rng.uniform(0.2, 0.6, 2), rng.uniform(0, np.pi)))
+            w, h = rng.uniform(0.2, 0.6, 2)
+            parts.append(box_segments(c[0], c[1], w, h, rng.uniform(0, np.pi)))
         else:
             parts.append(circle_segments(c[0], c[1], rng.uniform(0.1, 0.25)))
         placed += 1
