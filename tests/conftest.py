@@ -67,7 +67,9 @@ def pytest_make_collect_report(collector: pytest.Collector):  # noqa: ANN201
     outcome = yield
     report = outcome.get_result()
     if in_ci() and report.skipped:
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
         report.outcome = "failed"
+        report.longrepr = f"module skipped under CI (a skip is a failure): {reason}"
 
 
 @pytest.fixture(scope="session")
