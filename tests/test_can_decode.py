@@ -18,10 +18,8 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream
 from drivers.can.pairing import Pairing
 from drivers.can.replay import decode_frames
-from drivers.can.unwrap import CounterUnwrapper
-from tests.conftest import SHARED_DATA
+from drivers.unwrap import CounterUnwrapper
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12  # half a 0.01 deg step
@@ -189,8 +187,8 @@ def _variant_dbc(tmp_path: Path, signal: str) -> Path:
 
 
 @pytest.fixture(scope="module")
-def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    return joint_arrays(SAMPLE)
+def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return joint_arrays(sample_tricycle)
 
 
 @pytest.mark.parametrize(
@@ -251,3 +249,11 @@ def test_pair_policy_with_three_joints_waits_for_all_of_them() -> None:
     assert p2.offer("a", 1.0, 0) is None and p2.offer("b", 2.0, 1) is None  # c never seen
     assert p2.counts["stale_drops"] == 1
     assert p2.offer("c", 3.0, 2) is None and p2.offer("b", 2.1, 3) == (3, 1.0, 2.1, 3.0)
+
+
+def test_unwrap_peek_does_not_take_the_reading() -> None:
+    u = CounterUnwrapper(32)
+    assert u.peek(7) == 7 and u.total is None
+    u.update(2**32 - 10)
+    assert u.peek(5) == 2**32 + 5 and u.peek(2**32 - 20) == 2**32 - 20
+    assert u.total == 2**32 - 10 and u.wraps == 0

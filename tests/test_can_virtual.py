@@ -14,9 +14,7 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
-from tests.conftest import SHARED_DATA
 
-SAMPLE = str(SHARED_DATA / "sample_tricycle.mcap")
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
 STEER_Q = math.radians(0.01) / 2 + 1e-12
@@ -43,8 +41,8 @@ def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
 
 
 @pytest.fixture(scope="module")
-def sample() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    stamps, wheel, steering = joint_arrays(SAMPLE)
+def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    stamps, wheel, steering = joint_arrays(sample_tricycle)
     return stamps[PART], wheel[PART], steering[PART]
 
 
@@ -164,7 +162,7 @@ def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
     assert stats["unpaired"] == 14
 
 
-DIFF_ROBOT = (SHARED_DATA / "sample_differential.robot.toml").read_text() + """
+DIFF_CAN = """
 [can]
 interface = "virtual"
 channel = "{channel}"
@@ -184,18 +182,19 @@ gear_ratio = 20
 """
 
 
-def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path) -> None:
+def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, shared_data) -> None:
     from contract.robotfile import load_robot
     from drivers.can.config import DIFFERENTIAL_DBC
     from drivers.can.source import source_from_robot
 
     robot = tmp_path / "robot.toml"
     channel = f"selfcal-{uuid.uuid4().hex}"
-    robot.write_text(DIFF_ROBOT.format(channel=channel, dbc=DIFFERENTIAL_DBC.name))
+    text = (shared_data / "sample_differential.robot.toml").read_text()
+    robot.write_text(text + DIFF_CAN.format(channel=channel, dbc=DIFFERENTIAL_DBC.name))
     (tmp_path / DIFFERENTIAL_DBC.name).write_text(DIFFERENTIAL_DBC.read_text())
     spec = load_robot(robot)
     stamps, left, right = joint_arrays(
-        str(SHARED_DATA / "sample_differential.mcap"), ("left_wheel", "right_wheel")
+        str(shared_data / "sample_differential.mcap"), ("left_wheel", "right_wheel")
     )
     stamps, left, right = stamps[PART], left[PART], right[PART]
     assert abs(left[-1] - left[0]) > 10 * TICK and abs(right[-1] - right[0]) > 10 * TICK

@@ -21,7 +21,7 @@ from cantools.database import Database
 
 from contract.sections import AngleSignal, CounterSignal, JointSignal
 from drivers.can.config import CanConfig
-from drivers.can.unwrap import CounterUnwrapper
+from drivers.unwrap import CounterUnwrapper
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +70,6 @@ class FrameDecoder:
     def __init__(self, config: CanConfig, db: Database) -> None:
         self.config = config
         self.counts = dict.fromkeys(COUNTERS, 0)
-        self.unknown_ids: set[int] = set()
         self._logged: set[tuple[str, int]] = set()
         self._bus_off = False
         self._bus_off_logged = -math.inf
@@ -134,8 +133,6 @@ class FrameDecoder:
         target = self._targets.get(key)
         if target is None:
             self.counts["unknown_id"] += 1
-            if len(self.unknown_ids) < 1024:
-                self.unknown_ids.add(msg.arbitration_id)
             return []
         if msg.is_remote_frame:
             self.counts["rtr"] += 1

@@ -8,9 +8,7 @@ of each sample on any python-can bus (or anything with a ``send``), paced by the
 
 from __future__ import annotations
 
-import math
 import threading
-import time
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -21,6 +19,7 @@ from cantools.database import Database
 from contract.log import read_log
 from contract.sections import AngleSignal, CounterSignal
 from drivers.can.config import CanConfig
+from drivers.pacing import paced
 
 VELOCITY_SIGNAL = "VelocityActual"
 
@@ -147,19 +146,9 @@ def publish(
     """
     if any(len(p) != len(stamps_ns) for p in positions):
         raise ValueError("stamps and every joint's positions must have the same length")
-    if not speed > 0:
-        raise ValueError(f"speed must be positive, got {speed}")
-    stop = stop or threading.Event()
-    t0_wall = time.monotonic()
-    t0 = int(stamps_ns[0]) if len(stamps_ns) else 0
     sent = 0
-    for stamp, *sample in zip(stamps_ns, *positions, strict=True):
-        if not math.isinf(speed):
-            delay = t0_wall + (int(stamp) - t0) * 1e-9 / speed - time.monotonic()
-            if delay > 0 and stop.wait(delay):
-                break
-        if stop.is_set():
-            break
+    samples = zip(stamps_ns, *positions, strict=True)
+    for stamp, *sample in paced(samples, lambda x: int(x[0]) * 1e-9, speed=speed, stop=stop):
         for msg in encoder.sample_frames([float(v) for v in sample], int(stamp) * 1e-9):
             bus.send(msg)
         sent += 1

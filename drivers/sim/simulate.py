@@ -11,10 +11,12 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
 from contract.params import is_angle
+from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim import drive as legs
 from drivers.sim.manoeuvre import Spiral, commands
@@ -22,8 +24,17 @@ from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
 from drivers.sim.world import circle_segments, make_world
 
+
+class Reference(TypedDict):
+    """A reference robot: joint roles -> names, initial guess and box half-widths (SI, rad)."""
+
+    joints: dict[str, str]
+    initial: dict[str, float]
+    bounds: dict[str, float]
+
+
 # The reference robots' initial guess and box (METHOD.md for the tricycle).
-REFERENCE = {
+REFERENCE: dict[str, Reference] = {
     "tricycle": {
         "joints": {"wheel": "front_wheel", "steering": "steering"},
         "initial": {
@@ -212,15 +223,7 @@ def simulate(config: SimConfig) -> SimLog:
         return np.column_stack([np.interp(t, times, poses[:, k]) for k in range(3)])
 
     def laser_at(t: np.ndarray) -> np.ndarray:
-        r = robot_at(t)
-        c, s = np.cos(r[:, 2]), np.sin(r[:, 2])
-        return np.column_stack(
-            (
-                r[:, 0] + c * extrinsic[0] - s * extrinsic[1],
-                r[:, 1] + s * extrinsic[0] + c * extrinsic[1],
-                r[:, 2] + extrinsic[2],
-            )
-        )
+        return compose(robot_at(t), extrinsic)
 
     # Joints at the joint rate, as the sensors report them.
     jt, measured = _measured_joints(config, true, rng, times, joints)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from contract.se2 import transform_points
+
 
 def box_segments(cx: float, cy: float, w: float, h: float, yaw: float = 0.0) -> np.ndarray:
     """The four sides (4, 4) of a w x h rectangle centred at (cx, cy)."""
-    c, s = np.cos(yaw), np.sin(yaw)
     corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) * 0.5
-    pts = corners @ np.array([[c, s], [-s, c]]) + (cx, cy)
+    pts = transform_points(np.array([cx, cy, yaw]), corners)
     return np.hstack((pts, np.roll(pts, -1, axis=0)))
 
 
@@ -36,7 +37,8 @@ def make_world(path_xy: np.ndarray, rng: np.random.Generator, margin: float = 2.
         if np.min(np.hypot(*(path_xy - c).T)) < 0.9:
             continue
         if rng.random() < 0.5:
-            parts.append(box_segments(c[0], c[1], *rng.uniform(0.2, 0.6, 2), rng.uniform(0, np.pi)))
+            w, h = rng.uniform(0.2, 0.6, 2)
+            parts.append(box_segments(c[0], c[1], w, h, rng.uniform(0, np.pi)))
         else:
             parts.append(circle_segments(c[0], c[1], rng.uniform(0.1, 0.25)))
         placed += 1
