@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import tempfile
 
 COMMANDS = (
     "agent.commands.calibrate",
@@ -20,23 +22,70 @@ COMMANDS = (
 )
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every optional argument's help ends with its default, unless it already names one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        help_text = action.help or ""
+        if "default" in help_text.lower() or action.default is argparse.SUPPRESS:
+            return help_text
+        if action.required or not action.option_strings:
+            return help_text
+        if action.default is None:
+            return f"{help_text} (default: none)".strip()
+        return super()._get_help_string(action) or ""
+
+
+def _describe_all(parser: argparse.ArgumentParser) -> None:
+    """The defaults formatter for ``parser``; options without help get one to carry it."""
+    parser.formatter_class = DefaultsHelpFormatter
+    for action in parser._actions:
+        if action.help is None and action.option_strings:
+            action.help = "(default: %(default)s)"
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _describe_all(child)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from agent.provenance import selfcal_version
+
     parser = argparse.ArgumentParser(
         prog="selfcal", description="Self-calibration of wheel odometry and 2D laser pose."
+    )
+    parser.add_argument(
+        "--version", action="version", version=f"selfcal {selfcal_version()}"
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(name).register(sub)
+    _describe_all(parser)
     return parser
+
+
+def _private_matplotlib_cache() -> None:
+    """Keep matplotlib's font cache out of ~/.cache: a temporary MPLCONFIGDIR when unset."""
+    if "MPLCONFIGDIR" not in os.environ:
+        os.environ["MPLCONFIGDIR"] = tempfile.mkdtemp(prefix="selfcal-mpl-")
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _private_matplotlib_cache()
     try:
         return int(args.func(args))
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - a user sees one line, a developer the rest
+        if os.environ.get("SELFCAL_DEBUG"):
+            raise
+        print(
+            f"selfcal: internal error: {type(exc).__name__}: {exc} "
+            "(a bug: set SELFCAL_DEBUG=1 for the traceback and report it)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

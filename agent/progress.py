@@ -1,21 +1,69 @@
-"""Progress bars for long steps on a terminal (tqdm); silent when stderr is not a tty."""
+"""Progress of long steps: tqdm bars on a terminal, plain lines elsewhere.
+
+Under systemd, in a pipe or a log file, bars are unreadable; there the same
+``progress(stage, done, total)`` calls print lines such as ``match 40/71 (3.2 s)`` to
+stderr, at most one every ``interval`` seconds, plus one when a stage completes.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
+from collections.abc import Callable
+from typing import TextIO
 
 from tqdm import tqdm
 
 
-class TerminalProgress:
-    """A ``progress(stage, done, total)`` callable with one bar per stage."""
+class LineProgress:
+    """A ``progress(stage, done, total)`` callable printing rate-limited lines to a stream."""
 
-    def __init__(self, enabled: bool | None = None) -> None:
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+    def __init__(
+        self,
+        stream: TextIO | None = None,
+        interval: float = 2.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.stream = stream
+        self.interval = interval
+        self.clock = clock
+        self._started: dict[str, float] = {}
+        self._completed: set[str] = set()
+        self._last = -float("inf")
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = self.clock()
+        started = self._started.setdefault(stage, now)
+        complete = total > 0 and done >= total
+        if complete and stage in self._completed:
+            return
+        if not complete and now - self._last < self.interval:
+            return
+        if complete:
+            self._completed.add(stage)
+        else:
+            self._completed.discard(stage)  # a stage run again (second pass)
+        self._last = now
+        stream = self.stream or sys.stderr
+        print(f"{stage} {min(done, total)}/{total} ({now - started:.1f} s)", file=stream)
+        stream.flush()
+
+    def close(self) -> None:
+        self._started.clear()
+        self._completed.clear()
+
+
+class TerminalProgress:
+    """One tqdm bar per stage on a terminal; ``LineProgress`` lines when stderr is not one."""
+
+    def __init__(self, tty: bool | None = None, interval: float = 2.0) -> None:
+        self.tty = sys.stderr.isatty() if tty is None else tty
+        self._lines = None if self.tty else LineProgress(interval=interval)
         self._bars: dict[str, tqdm] = {}
 
     def __call__(self, stage: str, done: int, total: int) -> None:
-        if not self.enabled:
+        if self._lines is not None:
+            self._lines(stage, done, total)
             return
         bar = self._bars.get(stage)
         if bar is None:
@@ -24,6 +72,8 @@ class TerminalProgress:
         bar.refresh()
 
     def close(self) -> None:
+        if self._lines is not None:
+            self._lines.close()
         for bar in self._bars.values():
             bar.close()
         self._bars.clear()

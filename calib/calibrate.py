@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -16,9 +17,9 @@ from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
 from calib.pairs import STRATEGIES, key_instants, make_pairs
 from calib.solve import Box, Optimiser, Solution, SolveSettings
-from calib.uncertainty import Uncertainty, assess
+from calib.uncertainty import EDGE, Uncertainty, assess
 from contract.arrays import LogData
-from contract.params import hint
+from contract.params import hint, is_angle
 from contract.robotfile import RobotSpec
 
 Progress = Callable[[str, int, int], None]
@@ -255,6 +256,15 @@ def calibrate(
             "optimise_s", _solve, motions, odometry, box, settings, progress, start
         )
         evaluations += solution.evaluations
+        kept = int(solution.inliers.sum())
+        if kept < settings.min_pairs:
+            raise InsufficientData(
+                f"{'none' if kept == 0 else f'only {kept}'} of {len(solution.inliers)} "
+                "scan matches agree with odometry "
+                f"(need {settings.min_pairs}), even at the best point of the search box: "
+                "the initial values or the bounds are probably wrong"
+                + _guess_hints(cost, box, solution.x, spec.initial)
+            )
         p, start = box.params(solution.x), solution.x
     good = motions.ok
     unc = assess(solution, box)
@@ -284,6 +294,15 @@ def calibrate(
         unobservable=unc.unobservable,
         details=_details(cost, solution, unc, spec.initial, final, motions),
     )
+    if _disagree(cost, final) and unc.at_edge:
+        raise InsufficientData(
+            f"the solution sits at the edge of the search box ({', '.join(unc.at_edge)}) "
+            "and odometry still disagrees with scan matching by "
+            f"{cost.sigma_position * 1e3:.0f} mm and {math.degrees(cost.sigma_heading):.2f} deg "
+            "per pair: the initial guess or the bounds are probably wrong"
+            + _guess_hints(cost, box, solution.x, spec.initial),
+            result,
+        )
     if not unc.observable:
         hints = "; ".join(
             f"{n}: {hint(n)}" for n in unc.unobservable
@@ -292,6 +311,57 @@ def calibrate(
             f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result
         )
     return result
+
+
+# A solution whose pair errors are this large is no calibration: the guess or box is wrong.
+DISAGREE_POSITION = 0.05  # robust position noise / median pair travel
+DISAGREE_HEADING = math.radians(1.0)  # robust heading noise, rad per pair
+
+
+def _disagree(cost: PairCost, p: dict[str, float]) -> bool:
+    """Whether odometry and laser motions disagree far beyond any sensor noise at ``p``."""
+    step = float(np.median(np.hypot(cost.laser_motion[:, 0], cost.laser_motion[:, 1])))
+    return (
+        cost.sigma_position > DISAGREE_POSITION * max(step, 1e-3)
+        or cost.sigma_heading > DISAGREE_HEADING
+    )
+
+
+def _guess_hints(
+    cost: PairCost, box: Box, x: np.ndarray, initial: dict[str, float]
+) -> str:
+    """What in the initial guess looks wrong: angles in degrees, scale, laser heading, edges."""
+    hints = [
+        f"{name} = {value:g} rad: did you mean {name}_deg?"
+        for name, value in initial.items()
+        if is_angle(name) and abs(value) > math.pi
+    ]
+    p = box.params(x)
+    odo, las = cost.displacements(p)
+    odo_travel = float(np.sum(np.hypot(odo[:, 0], odo[:, 1])))
+    las_travel = float(np.sum(np.hypot(las[:, 0], las[:, 1])))
+    wheels = [n for n in box.fixed if n.startswith(("wheel_diameter", "wheel_radius"))]
+    if not hints and las_travel > 0 and wheels and not 0.8 < odo_travel / las_travel < 1.25:
+        values = ", ".join(f"{n} = {initial[n]:g} m" for n in wheels)
+        hints.append(
+            f"odometry travels {odo_travel / las_travel:.2f}x the distance scan matching "
+            f"sees: {values} is probably wrong"
+        )
+    moving = np.hypot(las[:, 0], las[:, 1]) > 0.05
+    if moving.sum() >= 3 and "laser_yaw" in initial:
+        angle = np.arctan2(las[moving, 1], las[moving, 0]) - np.arctan2(
+            odo[moving, 1], odo[moving, 0]
+        )
+        off = math.degrees(float(np.median(np.angle(np.exp(1j * angle)))))
+        if abs(off) > 20.0:
+            hints.append(
+                f"the laser's motion points {off:.0f} deg away from the odometry's: laser_yaw "
+                f"= {math.degrees(initial['laser_yaw']):g} deg is probably wrong"
+            )
+    edge = [n for n, v in zip(box.names, x, strict=True) if abs(v) > EDGE]
+    if edge:
+        hints.append(f"at the edge of the search box: {', '.join(edge)}")
+    return ("; " + "; ".join(hints)) if hints else ""
 
 
 def _warnings(unc: Uncertainty, solution: Solution, n_pairs: int) -> list[str]:

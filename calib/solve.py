@@ -155,11 +155,22 @@ class Optimiser:
         for _ in range(self.settings.noise_rounds):
             self._estimate_noise(x, mask)
             mask = self._inliers(x)
+            if self._too_few(mask, x):
+                return self._solution(x, mask, np.zeros((0, len(x))))
             x = self.polish(x, mask, "linear")
         self._estimate_noise(x, mask)
         mask = self._inliers(x)
+        if self._too_few(mask, x):
+            return self._solution(x, mask, np.zeros((0, len(x))))
         x = self.polish(x, mask, "linear")
-        jac = self._jacobian(x, mask)
+        return self._solution(x, mask, self._jacobian(x, mask))
+
+    @staticmethod
+    def _too_few(mask: np.ndarray, x: np.ndarray) -> bool:
+        """Fewer inlier pairs than parameters: nothing left to polish (the caller says why)."""
+        return int(mask.sum()) <= len(x)
+
+    def _solution(self, x: np.ndarray, mask: np.ndarray, jac: np.ndarray) -> Solution:
         residuals = self.cost.residuals(self.box.params(x))[mask]
         return Solution(x, mask, jac, residuals, self.evaluations, self.history)
 

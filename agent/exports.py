@@ -1,0 +1,133 @@
+"""Calibrated parameters in the forms other tools load as is (pure functions, no I/O).
+
+``ros_params_yaml``: a ROS 2 parameter file (``ros__parameters``); ``calibration_toml``: the
+robot file's ``[initial]`` table with the calibrated values, in the file's own keys and
+units; ``urdf_snippet`` and ``tf_static``: the laser's pose on the robot as a fixed URDF
+joint or a ``tf2_msgs/msg/TFMessage`` for ``/tf_static``. Values in SI and radians except
+where a robot file key says ``_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping
+from typing import Any
+
+from contract.params import is_angle
+from contract.robotfile import RobotSpec
+
+LASER_KEYS = ("laser_x", "laser_y", "laser_yaw")
+
+
+def _quoted(text: str) -> str:
+    """A double-quoted YAML/TOML string (both accept JSON-style escapes for these)."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
+    return f'"{escaped}"'
+
+
+def yaml_float(value: float) -> str:
+    """A float that YAML 1.1 and 1.2 parsers both read as a float (always a '.')."""
+    value = float(value)
+    if math.isnan(value):
+        return ".nan"
+    if math.isinf(value):
+        return ".inf" if value > 0 else "-.inf"
+    text = repr(value)
+    mantissa, _, exponent = text.partition("e")
+    if "." not in mantissa:
+        mantissa += ".0"
+    if exponent and exponent[0] not in "+-":
+        exponent = "+" + exponent
+    return f"{mantissa}e{exponent}" if exponent else mantissa
+
+
+def ros_params_yaml(parameters: Mapping[str, float], node: str = "/**") -> str:
+    """A ROS 2 parameter file giving ``node`` the parameters (SI, rad) as doubles."""
+    lines = [f"{_quoted(node)}:", "  ros__parameters:"]
+    lines += [f"    {_quoted(k)}: {yaml_float(v)}" for k, v in parameters.items()]
+    return "\n".join(lines) + "\n"
+
+
+def degree_keys(robot_doc: Mapping[str, Any] | None) -> set[str] | None:
+    """Parameters a parsed robot file gives in degrees (``[initial]`` keys ending in _deg)."""
+    if robot_doc is None:
+        return None
+    initial = robot_doc.get("initial", {})
+    return {k.removesuffix("_deg") for k in initial if k.endswith("_deg")}
+
+
+def calibration_toml(
+    parameters: Mapping[str, float],
+    spec: RobotSpec,
+    in_degrees: Collection[str] | None = None,
+) -> str:
+    """An ``[initial]`` table for ``spec``'s robot file holding ``parameters``.
+
+    Angles named in ``in_degrees`` (see :func:`degree_keys`) are written as ``NAME_deg``
+    in degrees, the others in SI and radians; by default every angle is written in degrees,
+    as the README's robot file does. Parameters the model does not know are left out.
+    """
+    known = {p.name for p in spec.params.all_parameters()}
+    lines = [f"# calibrated values for robot {_quoted(spec.robot_id)} ({spec.model})", "[initial]"]
+    for name, value in parameters.items():
+        if name not in known:
+            continue
+        degrees = is_angle(name) and (in_degrees is None or name in in_degrees)
+        if degrees:
+            lines.append(f"{name}_deg = {math.degrees(value)!r}")
+        else:
+            lines.append(f"{name} = {float(value)!r}")
+    return "\n".join(lines) + "\n"
+
+
+def laser_pose(parameters: Mapping[str, float]) -> tuple[float, float, float]:
+    """The laser's (x, y, yaw) on the robot, in m and rad."""
+    missing = [k for k in LASER_KEYS if k not in parameters]
+    if missing:
+        raise KeyError(f"the result has no {', '.join(missing)}")
+    return tuple(float(parameters[k]) for k in LASER_KEYS)  # type: ignore[return-value]
+
+
+def urdf_snippet(
+    parameters: Mapping[str, float], parent: str = "base_link", child: str = "laser"
+) -> str:
+    """A fixed URDF joint that places ``child`` (the laser frame) on ``parent``."""
+    x, y, yaw = laser_pose(parameters)
+    return (
+        f'<joint name="{child}_joint" type="fixed">\n'
+        f'  <parent link="{parent}"/>\n'
+        f'  <child link="{child}"/>\n'
+        f'  <origin xyz="{x!r} {y!r} 0.0" rpy="0.0 0.0 {yaw!r}"/>\n'
+        "</joint>\n"
+    )
+
+
+def tf_static(
+    parameters: Mapping[str, float],
+    parent: str = "base_link",
+    child: str = "laser",
+    stamp_ns: int = 0,
+) -> dict[str, Any]:
+    """A ``tf2_msgs/msg/TFMessage`` (as a dict in the ROS 2 layout) for ``/tf_static``."""
+    x, y, yaw = laser_pose(parameters)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return {
+        "transforms": [
+            {
+                "header": {
+                    "stamp": {"sec": sec, "nanosec": nanosec},
+                    "frame_id": parent,
+                },
+                "child_frame_id": child,
+                "transform": {
+                    "translation": {"x": x, "y": y, "z": 0.0},
+                    "rotation": {
+                        "x": 0.0,
+                        "y": 0.0,
+                        "z": math.sin(0.5 * yaw),
+                        "w": math.cos(0.5 * yaw),
+                    },
+                },
+            }
+        ]
+    }
