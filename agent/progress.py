@@ -33,16 +33,17 @@ class LineProgress:
 
     def __call__(self, stage: str, done: int, total: int) -> None:
         now = self.clock()
-        started = self._started.setdefault(stage, now)
         complete = total > 0 and done >= total
         if complete and stage in self._completed:
             return
+        if stage in self._completed:  # the stage runs again (a second pass): a new clock
+            self._completed.discard(stage)
+            self._started.pop(stage, None)
+        started = self._started.setdefault(stage, now)
         if not complete and now - self._last < self.interval:
             return
         if complete:
             self._completed.add(stage)
-        else:
-            self._completed.discard(stage)  # a stage run again (second pass)
         self._last = now
         stream = self.stream or sys.stderr
         print(f"{stage} {min(done, total)}/{total} ({now - started:.1f} s)", file=stream)

@@ -248,13 +248,17 @@ def calibrate(
     # and matches again with pass 1's solution and polishes from there.
     refine = settings.refine_matches and log.scans is not None and settings.deskew
     p, start, evaluations = dict(spec.initial), None, 0
-    for _ in range(2 if refine else 1):
+    points: list[np.ndarray] = []
+    stages: list[tuple[str, int]] = []
+    for n_pass in range(2 if refine else 1):
         motions = timed(
             "match_s", laser_motions, log, odometry, t0, keys, key_times, p, settings, progress
         )
         cost, solution = timed(
             "optimise_s", _solve, motions, odometry, box, settings, progress, start
         )
+        stages += [(f"pass {n_pass + 1}: {name}", evaluations + i) for name, i in solution.stages]
+        points += solution.points
         evaluations += solution.evaluations
         kept = int(solution.inliers.sum())
         if kept < settings.min_pairs:
@@ -293,6 +297,10 @@ def calibrate(
         warnings=warnings,
         unobservable=unc.unobservable,
         details=_details(cost, solution, unc, spec.initial, final, motions),
+    )
+    # The whole optimisation, for the report's cost plot in the summary's units.
+    result.details.update(
+        evaluated=np.array(points), stages=stages, inlier_cost=inlier_cost, box=box
     )
     if _disagree(cost, final) and unc.at_edge:
         raise InsufficientData(

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from calib.calibrate import Result
 from contract.params import human_unit
 from contract.se2 import compose, conjugate, relative
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
 
@@ -61,40 +68,58 @@ def _laser_chain(details: dict, extrinsic: np.ndarray, odo_keys: np.ndarray) -> 
     return np.array(poses)
 
 
-def write_plots(result: Result, directory: str | Path) -> list[Path]:
-    """trajectories.png, residuals.png, cost.png in ``directory``; returns their paths."""
-    import matplotlib
+def _fig_extent(panels: list[list[np.ndarray]]) -> tuple[float, float]:
+    """Width and height (m) of everything the trajectory panels draw."""
+    xy = np.vstack([a[:, :2] for panel in panels for a in panel])
+    span = np.ptp(xy, axis=0)
+    return max(float(span[0]), 1e-3), max(float(span[1]), 1e-3)
 
-    matplotlib.use("Agg")
+
+def trajectory_figure(result: Result) -> Figure:
+    """Odometry against the laser's chained motions, before and after calibration.
+
+    The panels sit side by side or, for a long thin drive, one above the other, each
+    fitted to the data; the legend is the figure's, below the panels, off the data.
+    """
     import matplotlib.pyplot as plt
 
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
     d = result.details
     odometry = d["odometry"]
-    paths = []
-
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6))
-    for ax, (title, p) in zip(
-        axes, (("before", result.initial), ("after", result.parameters)), strict=True
-    ):
+    panels = []
+    for p in (result.initial, result.parameters):
         x = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
         full = odometry.sample_poses(p)
         keys = odometry.poses_at(d["key_times"] - p["time_offset"], p)
-        laser = _laser_chain(d, x, keys)
+        panels.append([full, _laser_chain(d, x, keys)])
+    width, height = _fig_extent(panels)
+    ratio = width / height
+    if ratio > 1.6:  # long and thin: panels stacked, each as wide as the figure
+        rows, cols = 2, 1
+        figsize = (12.0, float(np.clip(2 * 11.0 / ratio + 1.5, 4.0, 10.0)))
+    else:
+        rows, cols = 1, 2
+        figsize = (12.0, float(np.clip(5.5 / ratio + 1.5, 4.0, 10.0)))
+    fig, axes = plt.subplots(rows, cols, figsize=figsize)
+    for ax, title, (full, laser) in zip(axes, ("before", "after"), panels, strict=True):
         ax.plot(full[:, 0], full[:, 1], "-", lw=1, label="wheel odometry")
         ax.plot(laser[:, 0], laser[:, 1], ".-", ms=3, lw=0.8, label="laser (scan matching)")
         ax.set_title(f"{title} calibration")
-        ax.set_aspect("equal")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.margins(0.03)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.legend()
-    fig.tight_layout()
-    paths.append(directory / "trajectories.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), frameon=False)
+    fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
+    return fig
 
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+
+def residuals_figure(result: Result) -> Figure:
+    """Per-pair position and heading errors before and after; the legend above the plots."""
+    import matplotlib.pyplot as plt
+
+    d = result.details
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
     inl = d["inliers"]
     idx = np.arange(len(inl))
     for err, label in ((d["errors_before"], "before"), (d["errors_after"], "after")):
@@ -106,19 +131,83 @@ def write_plots(result: Result, directory: str | Path) -> list[Path]:
     axes[0].set_yscale("log")
     axes[1].set_ylabel("heading error [deg]")
     axes[1].set_xlabel("pair")
-    axes[0].legend()
-    fig.tight_layout()
-    paths.append(directory / "residuals.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), frameon=False)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
+    return fig
 
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.semilogy(d["history"])
-    ax.set_xlabel("evaluation")
-    ax.set_ylabel("best cost (whitened)")
-    ax.set_title("cost along the optimisation (DIRECT, then polish)")
+
+def evaluation_costs(result: Result) -> np.ndarray:
+    """The summary's cost (m^2, the final inlier pairs) at every evaluated point, in order."""
+    d = result.details
+    points, box, cost = d.get("evaluated"), d.get("box"), d.get("inlier_cost")
+    if points is None or box is None or cost is None or not len(points):
+        return np.array([])
+    return np.array([cost.position_cost(box.params(x)) for x in points])
+
+
+def cost_figure(result: Result) -> Figure:
+    """The whole optimisation (every pass and stage) in the summary's units, m^2."""
+    import matplotlib.pyplot as plt
+
+    costs = evaluation_costs(result)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    evals = np.arange(1, len(costs) + 1)
+    if len(costs):
+        ax.semilogy(evals, costs, ".", ms=2, alpha=0.35, color="0.5", label="each evaluation")
+        ax.semilogy(evals, np.minimum.accumulate(costs), "-", lw=1.2, label="lowest so far")
+    ax.axhline(result.cost_initial, ls="--", lw=0.8, color="C3",
+               label=f"initial {result.cost_initial:.4g} m^2")
+    ax.axhline(result.cost_final, ls="--", lw=0.8, color="C2",
+               label=f"calibrated {result.cost_final:.4g} m^2")
+    for name, start in result.details.get("stages", []):
+        ax.axvline(start + 1, color="0.8", lw=0.8)
+        ax.annotate(name, (start + 1, 1.0), xycoords=("data", "axes fraction"),
+                    xytext=(2, -2), textcoords="offset points", va="top", fontsize=7,
+                    rotation=90)
+    ax.set_xlim(0, max(len(costs), result.evaluations, 1) + 1)
+    ax.set_xlabel(f"evaluation (of {len(costs)})")
+    ax.set_ylabel("sum of squared position errors [m^2]")
+    ax.set_title("cost along the whole optimisation (the summary's cost, final inlier pairs)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
-    paths.append(directory / "cost.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> None:
+    """Save atomically: a temporary file in the same directory, fsync, then rename."""
+    import matplotlib.pyplot as plt
+
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        fig.savefig(name, dpi=110, format="png")
+        with open(name, "rb+") as f:
+            os.fsync(f.fileno())
+        os.chmod(name, 0o644)
+        os.replace(name, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(name)
+        raise
+    finally:
+        plt.close(fig)
+
+
+def write_plots(result: Result, directory: str | Path) -> list[Path]:
+    """trajectories.png, residuals.png, cost.png in ``directory``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, make in (
+        ("trajectories.png", trajectory_figure),
+        ("residuals.png", residuals_figure),
+        ("cost.png", cost_figure),
+    ):
+        paths.append(directory / name)
+        _save(make(result), paths[-1])
     return paths

@@ -54,6 +54,8 @@ class Solution:
     residuals: np.ndarray
     evaluations: int
     history: list[float] = field(default_factory=list)
+    points: list[np.ndarray] = field(default_factory=list)  # every evaluated x, in order
+    stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
 
     @property
     def dof(self) -> int:
@@ -84,10 +86,16 @@ class Optimiser:
         self.settings = settings or SolveSettings()
         self.evaluations = 0
         self.history: list[float] = []
+        self.points: list[np.ndarray] = []
+        self.stages: list[tuple[str, int]] = []
         self._best = np.inf
+
+    def _stage(self, name: str) -> None:
+        self.stages.append((name, self.evaluations))
 
     def _residuals(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         self.evaluations += 1
+        self.points.append(np.array(x, dtype=float))
         r = self.cost.residuals(self.box.params(x))
         return r if mask is None else r[mask]
 
@@ -149,8 +157,13 @@ class Optimiser:
     ) -> Solution:
         """DIRECT (skipped when a ``start`` in the basin is known), polish, noise, trimming."""
         n_pairs = len(self.cost.pairs)
-        x = self.direct(progress) if start is None else np.asarray(start, dtype=float)
+        if start is None:
+            self._stage("DIRECT")
+            x = self.direct(progress)
+        else:
+            x = np.asarray(start, dtype=float)
         mask = np.ones(n_pairs, dtype=bool)
+        self._stage("polish")
         x = self.polish(x, None, "soft_l1")
         for _ in range(self.settings.noise_rounds):
             self._estimate_noise(x, mask)
@@ -172,7 +185,9 @@ class Optimiser:
 
     def _solution(self, x: np.ndarray, mask: np.ndarray, jac: np.ndarray) -> Solution:
         residuals = self.cost.residuals(self.box.params(x))[mask]
-        return Solution(x, mask, jac, residuals, self.evaluations, self.history)
+        return Solution(
+            x, mask, jac, residuals, self.evaluations, self.history, self.points, self.stages
+        )
 
     def _jacobian(self, x: np.ndarray, mask: np.ndarray, step: float = 1e-6) -> np.ndarray:
         """Central-difference Jacobian of the inlier residuals in scaled coordinates."""

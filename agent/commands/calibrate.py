@@ -1,14 +1,34 @@
-"""`selfcal calibrate LOG --robot ROBOT.toml --output RESULT.json [--report DIR]`."""
+"""`selfcal calibrate LOG --robot ROBOT.toml --output RESULT.json [--report DIR]`.
+
+Every output path is checked before the work starts (exit 2, the message names it); after
+the work the summary is printed first, then the JSON and the other files are written
+atomically. A file that still cannot be written is reported, and the result JSON goes to
+a fallback file (or stdout) so that a finished calibration is never lost (exit 4).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
+import tomllib
+from dataclasses import asdict
+from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
+from agent.exports import calibration_toml, degree_keys, ros_params_yaml, tf_static, urdf_snippet
+from agent.outputs import (
+    OutputError,
+    atomic_write,
+    check_directory,
+    check_file,
+    write_with_fallback,
+)
 from agent.progress import TerminalProgress
+from agent.provenance import provenance
 from calib.calibrate import InsufficientData, Result, Settings, calibrate, settings_from_table
 from calib.pairs import STRATEGIES
 from calib.report import summary, write_plots
@@ -16,17 +36,68 @@ from contract.log import load_log
 from contract.mcap_source import LogError
 from contract.robotfile import RobotFileError, RobotSpec, load_robot
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT = 0, 2, 3
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT, EXIT_OUTPUT = 0, 2, 3, 4
+
+# Files written beside the result when asked for: option dest -> what it holds.
+EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("calibrate", help="calibrate odometry and laser pose from an MCAP log")
-    p.add_argument("log", type=Path, help="MCAP log in the selfcal log contract")
+    p.add_argument(
+        "log", type=Path, help="MCAP log in the selfcal log contract, or a ROS 2 bag directory"
+    )
     p.add_argument("--robot", type=Path, required=True, help="robot file (TOML)")
     p.add_argument("--output", type=Path, required=True, help="result JSON to write")
-    p.add_argument("--report", type=Path, help="directory for PNG plots")
-    p.add_argument("--pairing", choices=STRATEGIES, help="pairing strategy (default: consecutive)")
-    p.add_argument("--segment-length", type=float, help="metres between key instants")
+    p.add_argument("--report", type=Path, help="directory for PNG plots (default: no plots)")
+    p.add_argument(
+        "--pairing", choices=STRATEGIES, help="pairing strategy (default: the robot file's, "
+        f"else {Settings().pairing})"
+    )
+    p.add_argument(
+        "--segment-length",
+        type=positive_float,
+        help="metres of travel between key instants (default: the robot file's, "
+        f"else {Settings().segment_length})",
+    )
+    p.add_argument(
+        "--ros-params", type=Path, metavar="FILE.yaml",
+        help="also write the calibrated parameters as a ROS 2 parameter file "
+        "(ros__parameters; SI, rad) (default: none)",
+    )
+    p.add_argument(
+        "--ros-node", default="/**", help="node name the --ros-params file is for",
+    )
+    p.add_argument(
+        "--calibration-toml", type=Path, metavar="FILE.toml",
+        help="also write an [initial] table with the calibrated values in the robot file's "
+        "keys and units (default: none)",
+    )
+    p.add_argument(
+        "--urdf-snippet", type=Path, metavar="FILE.urdf",
+        help="also write the laser's pose as a fixed URDF joint (default: none)",
+    )
+    p.add_argument(
+        "--tf-static", type=Path, metavar="FILE.json",
+        help="also write the laser's pose as a tf2_msgs/msg/TFMessage for /tf_static, "
+        "as JSON (default: none)",
+    )
+    p.add_argument("--base-frame", default="base_link", help="the robot frame of the exports")
+    p.add_argument(
+        "--laser-frame",
+        help="the laser frame of the exports (default: [nav350] frame_id, else 'laser')",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary, no progress")
     p.set_defaults(func=run)
 
@@ -34,20 +105,75 @@ def register(sub: argparse._SubParsersAction) -> None:
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
     table = dict(spec.sections.get("calibration", {}))
-    if args.pairing:
+    if args.pairing is not None:
         table["pairing"] = args.pairing
-    if args.segment_length:
+    if args.segment_length is not None:
         table["segment_length"] = args.segment_length
     return settings_from_table(table)
 
 
-def write_result(result: Result, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result.to_json(), indent=2) + "\n", encoding="utf-8")
+def result_json(result: Result, extra: dict[str, Any] | None = None) -> str:
+    """The result document: Result.to_json() plus extra top-level keys (never replacing)."""
+    doc = result.to_json()
+    for key, value in (extra or {}).items():
+        doc.setdefault(key, value)
+    return json.dumps(doc, indent=2) + "\n"
+
+
+def write_result(result: Result, path: Path, extra: dict[str, Any] | None = None) -> None:
+    """Write the result JSON atomically (kept for callers of the old helper)."""
+    atomic_write(path, result_json(result, extra))
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Raise OutputError naming the first requested output that cannot be written."""
+    check_file(args.output)
+    for dest in EXPORTS:
+        if getattr(args, dest, None) is not None:
+            check_file(getattr(args, dest))
+    if args.report is not None:
+        check_directory(args.report)
+
+
+def _exports(args: argparse.Namespace, result: Result, spec: RobotSpec) -> dict[Path, str]:
+    """The export files asked for and their text."""
+    out: dict[Path, str] = {}
+    params = result.parameters
+    laser = args.laser_frame or spec.sections.get("nav350", {}).get("frame_id", "laser")
+    if args.ros_params is not None:
+        out[args.ros_params] = ros_params_yaml(params, args.ros_node)
+    if args.calibration_toml is not None:
+        try:
+            doc = tomllib.loads(args.robot.read_text(encoding="utf-8"))
+        except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+            doc = None
+        out[args.calibration_toml] = calibration_toml(params, spec, degree_keys(doc))
+    if args.urdf_snippet is not None:
+        out[args.urdf_snippet] = urdf_snippet(params, args.base_frame, laser)
+    if args.tf_static is not None:
+        stamp = result_stamp_ns()
+        msg = tf_static(params, args.base_frame, laser, stamp)
+        out[args.tf_static] = json.dumps(msg, indent=2) + "\n"
+    return out
+
+
+def result_stamp_ns() -> int:
+    """Host time now, in ns (the stamp of exported transforms)."""
+    return time.time_ns()
+
+
+def _settings_dict(settings: Settings) -> dict[str, Any]:
+    return {k: v for k, v in asdict(settings).items() if not isinstance(v, dict)}
 
 
 def run(args: argparse.Namespace) -> int:
+    started_at = datetime.now(UTC)
     started = time.perf_counter()
+    try:
+        check_outputs(args)
+    except OutputError as exc:
+        print(f"selfcal: bad output: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         spec = load_robot(args.robot)
         settings = settings_for(args, spec)
@@ -56,11 +182,16 @@ def run(args: argparse.Namespace) -> int:
     except (RobotFileError, LogError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"selfcal: bad input: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     progress = None if args.quiet else TerminalProgress()
     try:
         result = calibrate(log, spec, settings, progress)
         code = EXIT_OK
     except InsufficientData as exc:
+        if progress:
+            progress.close()
         print(f"selfcal: data not sufficient to calibrate: {exc}", file=sys.stderr)
         if exc.result is None:
             return EXIT_INSUFFICIENT
@@ -71,9 +202,48 @@ def run(args: argparse.Namespace) -> int:
     # The time a user waits: log reading included.
     result.timing = {"read_s": read_s, **result.timing}
     result.elapsed_s = time.perf_counter() - started
-    write_result(result, args.output)
-    if args.report:
-        write_plots(result, args.report)
     if not args.quiet:
-        print(summary(result))
+        print(summary(result), flush=True)
+    extra = {
+        "provenance": provenance(
+            args.log, args.robot, spec, log, started_at, settings=_settings_dict(settings)
+        )
+    }
+    return save(args, result, spec, code, extra)
+
+
+def save(
+    args: argparse.Namespace, result: Result, spec: RobotSpec, code: int, extra: dict[str, Any]
+) -> int:
+    """Write the result, exports and plots; a failure is a message, never a lost result."""
+    failed = False
+    text = result_json(result, extra)
+    where, error = write_with_fallback(args.output, text)
+    if error:
+        failed = True
+        if where is not None:
+            print(f"selfcal: {error}; the result is in {where}", file=sys.stderr)
+        else:
+            print(f"selfcal: {error}, and no fallback file either; the result:", file=sys.stderr)
+            sys.stdout.write(text)
+    if code == EXIT_OK:
+        for path, body in _exports(args, result, spec).items():
+            try:
+                atomic_write(path, body)
+            except OSError as exc:
+                failed = True
+                print(f"selfcal: cannot write {path} ({exc.strerror or exc})", file=sys.stderr)
+    elif any(getattr(args, dest, None) is not None for dest in EXPORTS):
+        print("selfcal: no exports written: the calibration is not usable", file=sys.stderr)
+    if args.report is not None:
+        try:
+            write_plots(result, args.report)
+        except OSError as exc:
+            failed = True
+            print(
+                f"selfcal: cannot write the plots in {args.report} ({exc.strerror or exc})",
+                file=sys.stderr,
+            )
+    if failed and code == EXIT_OK:
+        return EXIT_OUTPUT
     return code
