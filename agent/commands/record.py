@@ -3,24 +3,76 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from agent.outputs import OutputError, check_file
 from agent.recording import record, sources_for
 from contract.robotfile import RobotFileError, load_robot
+from drivers.source import LogMessage, Source
+
+EXIT_NO_DATA = 3
+
+# What to check when a driver delivered nothing, by source name.
+CHECK = {
+    "nav350": "is the laser powered and reachable at [nav350] host/port?",
+    "can": "is the bus up and are [can] interface/channel (and the DBC ids) right?",
+}
+
+
+class CountingSource:
+    """A Source that counts the messages it passed on (the recorder counts per topic)."""
+
+    def __init__(self, source: Source) -> None:
+        self.source = source
+        self.name = source.name
+        self.delivered = 0
+
+    def start(self) -> None:
+        self.source.start()
+
+    def read(self, timeout: float) -> list[LogMessage]:
+        messages = self.source.read(timeout)
+        self.delivered += len(messages)
+        return messages
+
+    def stop(self) -> None:
+        self.source.stop()
+
+    def stats(self) -> dict[str, int]:
+        return self.source.stats()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record the robot's drivers into an MCAP log")
     p.add_argument("--robot", type=Path, required=True, help="robot file with [nav350]/[can]")
     p.add_argument("--output", type=Path, required=True, help="MCAP log to write")
-    p.add_argument("--seconds", type=float, help="stop after this long (default: Ctrl-C)")
+    p.add_argument(
+        "--seconds", type=_seconds, help="stop after this long (default: at Ctrl-C or SIGTERM)"
+    )
     p.set_defaults(func=run)
 
 
+def _seconds(text: str) -> float:
+    """An argparse type: a finite duration > 0, in s."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
+    try:
+        check_file(args.output)
+    except OutputError as exc:
+        print(f"selfcal: bad output: {exc}", file=sys.stderr)
+        return 2
     try:
         spec = load_robot(args.robot)
         sources = sources_for(spec)
@@ -41,8 +93,18 @@ def run(args: argparse.Namespace) -> int:
     def show(counts: dict[str, int]) -> None:
         print("  ".join(f"{t}: {n}" for t, n in sorted(counts.items())), file=sys.stderr)
 
-    counts = record(sources, args.output, stop, args.seconds, show)
-    for source in sources:
+    counting = [CountingSource(source) for source in sources]
+    counts = record(counting, args.output, stop, args.seconds, show)
+    for source in counting:
         print(f"{source.name}: {source.stats()}")
     print(f"wrote {sum(counts.values())} messages to {args.output}: {counts}")
-    return 0
+    silent = [source for source in counting if source.delivered == 0]
+    for source in silent:
+        hint = CHECK.get(source.name, "is the sensor connected and configured?")
+        counted = ", ".join(f"{k} {v}" for k, v in source.stats().items() if v)
+        seen = f" ({counted})" if counted else ""
+        print(f"selfcal: {source.name} delivered no messages{seen}: {hint}", file=sys.stderr)
+    if silent and not counts:
+        args.output.unlink(missing_ok=True)
+        print(f"selfcal: nothing was recorded; removed the empty {args.output}", file=sys.stderr)
+    return EXIT_NO_DATA if silent else 0

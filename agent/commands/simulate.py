@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
+from agent.outputs import OutputError, check_directory
 from agent.progress import TerminalProgress
 from calib.calibrate import InsufficientData, calibrate
 from calib.report import summary, write_plots
@@ -16,27 +18,66 @@ from drivers.sim.simulate import SimConfig, simulate, write
 from drivers.sim.truth import errors, load_truth, table, within_tolerance
 
 
+def _number(kind: type, low: float | None, high: float | None, strict_low: bool = False):
+    """An argparse type: a finite ``kind`` within [low, high] (low excluded if strict_low)."""
+
+    def parse(text: str) -> int | float:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+        if low is not None and (value <= low if strict_low else value < low):
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if strict_low else '>='} {low:g}, got {text}"
+            )
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be <= {high:g}, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _name(text: str) -> str:
+    """An argparse type: a plain file name stem (no directories)."""
+    if not text or text in (".", "..") or "/" in text or "\\" in text or "\0" in text:
+        raise argparse.ArgumentTypeError(f"must be a plain file name, got {text!r}")
+    return text
+
+
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", choices=("tricycle", "differential"), default="tricycle")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--people", type=int, default=1, help="people walking through the room")
-    p.add_argument("--time-offset", type=float, default=0.0, help="laser minus joint clock, s")
-    p.add_argument("--estimate-time-offset", action="store_true")
-    p.add_argument("--range-sigma", type=float, default=0.01, help="range noise, m")
-    p.add_argument("--turns", type=float, default=1.58, help="turns per spiral")
+    p.add_argument("--model", choices=("tricycle", "differential"), default="tricycle",
+                   help="steering geometry")
+    p.add_argument("--seed", type=_number(int, 0, None), default=1,
+                   help="random seed (>= 0): the true robot, noise and people")
+    p.add_argument("--people", type=_number(int, 0, 50), default=1,
+                   help="people walking through the room (0-50)")
+    p.add_argument("--time-offset", type=_number(float, -1.0, 1.0), default=0.0,
+                   help="laser minus joint clock, s (-1 to 1)")
+    p.add_argument("--estimate-time-offset", action="store_true",
+                   help="put time_offset in the robot file's box")
+    p.add_argument("--range-sigma", type=_number(float, 0.0, 1.0), default=0.01,
+                   help="range noise, m (0 to 1)")
+    p.add_argument("--turns", type=_number(float, 0.0, 20.0, strict_low=True), default=1.58,
+                   help="turns per spiral (> 0, at most 20)")
     p.add_argument("--straight", action="store_true", help="drive straight only (unobservable)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate a calibration drive into a log + truth")
     _add_sim_options(p)
-    p.add_argument("--output-dir", type=Path, required=True)
-    p.add_argument("--name", default="sim")
+    p.add_argument("--output-dir", type=Path, required=True,
+                   help="directory for NAME.mcap, NAME.robot.toml, NAME.truth.json")
+    p.add_argument("--name", type=_name, default="sim", help="file name stem")
     p.set_defaults(func=run_simulate)
 
     d = sub.add_parser("demo", help="simulate a calibration drive, calibrate it, compare")
     _add_sim_options(d)
-    d.add_argument("--output-dir", type=Path, default=Path("out/demo"))
+    d.add_argument("--output-dir", type=Path, default=Path("out/demo"),
+                   help="directory for the log, robot file, truth and report/")
     d.set_defaults(func=run_demo)
 
 
@@ -54,7 +95,19 @@ def _config(args: argparse.Namespace) -> SimConfig:
     )
 
 
+def _check_output_dir(directory: Path) -> bool:
+    """Whether files can be written in ``directory``; says why not on stderr."""
+    try:
+        check_directory(directory)
+    except OutputError as exc:
+        print(f"selfcal: bad output: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
 def run_simulate(args: argparse.Namespace) -> int:
+    if not _check_output_dir(args.output_dir):
+        return 2
     paths = write(simulate(_config(args)), args.output_dir, args.name)
     for kind, path in paths.items():
         print(f"{kind:10s} {path}")
@@ -62,6 +115,8 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    if not _check_output_dir(args.output_dir):
+        return 2
     print(f"simulating a {args.model} calibration drive (seed {args.seed}) ...", flush=True)
     paths = write(simulate(_config(args)), args.output_dir, "demo")
     spec = load_robot(paths["robot"])
