@@ -8,8 +8,10 @@ Exit codes: 0 done, 2 bad input, 3 data not sufficient to calibrate.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import os
+import shutil
 import sys
 import tempfile
 
@@ -65,8 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _private_matplotlib_cache() -> None:
     """Keep matplotlib's font cache out of ~/.cache: a temporary MPLCONFIGDIR when unset."""
-    if "MPLCONFIGDIR" not in os.environ:
-        os.environ["MPLCONFIGDIR"] = tempfile.mkdtemp(prefix="selfcal-mpl-")
+    if not os.environ.get("MPLCONFIGDIR"):
+        directory = tempfile.mkdtemp(prefix="selfcal-mpl-")
+        os.environ["MPLCONFIGDIR"] = directory
+        atexit.register(shutil.rmtree, directory, ignore_errors=True)
 
 
 def main(argv: list[str] | None = None) -> int:
