@@ -261,9 +261,10 @@ def calibrate(
         points += solution.points
         evaluations += solution.evaluations
         kept = int(solution.inliers.sum())
-        if kept < settings.min_pairs:
+        total = len(solution.inliers)
+        if kept <= len(box.names) or (kept < settings.min_pairs and kept < 0.5 * total):
             raise InsufficientData(
-                f"{'none' if kept == 0 else f'only {kept}'} of {len(solution.inliers)} "
+                f"{'none' if kept == 0 else f'only {kept}'} of {total} "
                 "scan matches agree with odometry "
                 f"(need {settings.min_pairs}), even at the best point of the search box: "
                 "the initial values or the bounds are probably wrong"
