@@ -167,6 +167,8 @@ MATRIX = [
     ),
     ("log is a plain directory", lambda w: calibrate_args(w, log=w.plain_dir), 2,
      ["not a ROS 2 bag"]),
+    ("robot file is a directory", lambda w: calibrate_args(w, robot=w.plain_dir), 2,
+     ["plain", "directory"]),
     ("empty log", lambda w: calibrate_args(w, log=w.empty), 2, ["empty"]),
     ("log holds only the magic", lambda w: calibrate_args(w, log=w.magic), 2,
      ["only the MCAP magic"]),
