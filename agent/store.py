@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import secrets
+import tomllib
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from agent.exports import calibration_toml, ros_params_yaml
-from agent.outputs import atomic_write_text
+from agent.exports import calibration_toml, degree_keys, ros_params_yaml
+from agent.outputs import atomic_write
 from contract.robotfile import RobotSpec
 
 log = logging.getLogger(__name__)
@@ -143,10 +143,18 @@ class StateStore:
 
     # ---------------------------------------------------------------- writing
 
+    def _degree_keys(self) -> set[str] | None:
+        """The angles the robot file writes in degrees, so the TOML can be fed back as is."""
+        path = getattr(self.spec, "path", None)
+        try:
+            return degree_keys(tomllib.loads(Path(path).read_text(encoding="utf-8")))
+        except (TypeError, OSError, ValueError):
+            return None
+
     def record(self, entry: dict[str, Any]) -> Path:
         """Write one history entry (it must carry ``id``)."""
         path = self.history_dir / f"{entry['id']}.json"
-        atomic_write_text(path, json.dumps(entry, indent=2, allow_nan=False) + "\n")
+        atomic_write(path, json.dumps(entry, indent=2, allow_nan=False) + "\n")
         return path
 
     def apply(self, entry: dict[str, Any], by: str) -> None:
@@ -156,9 +164,10 @@ class StateStore:
         applied = {"at": iso(utc_now()), "by": by}
         current = {**entry, "applied": applied}
         params = {n: float(entry["parameters"][n]) for n in self.spec.initial}
-        atomic_write_text(self.dir / "calibration.toml", calibration_toml(params, self.spec))
-        atomic_write_text(self.dir / "calibration.yaml", ros_params_yaml(params))
-        atomic_write_text(
+        toml = calibration_toml(params, self.spec, self._degree_keys())
+        atomic_write(self.dir / "calibration.toml", toml)
+        atomic_write(self.dir / "calibration.yaml", ros_params_yaml(params))
+        atomic_write(
             self.dir / "current.json", json.dumps(current, indent=2, allow_nan=False) + "\n"
         )
         history = dict(entry)
@@ -167,17 +176,3 @@ class StateStore:
         ) else [applied]
         self.record(history)
         self.current = current
-
-
-def fsync_dir(path: Path) -> None:
-    """Make a rename in ``path`` durable (best effort where directories can't be opened)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agent.outputs import atomic_write_text
+from agent.outputs import atomic_write
 
 PROGRESS_EVERY_S = 0.5
 
@@ -91,7 +91,7 @@ class WorkerProcess:
         self.timeout_s = timeout_s
         self.started = time.monotonic()
         job.dir.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(job.job_file, json.dumps(job.to_json(), indent=2) + "\n")
+        atomic_write(job.job_file, json.dumps(job.to_json(), indent=2) + "\n")
         env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC")}
         env.setdefault("MPLCONFIGDIR", str(job.dir / "mpl"))
         self._out = open(job.output_file, "wb")  # noqa: SIM115 - closed in finish()
@@ -161,10 +161,10 @@ def run_job(job: Job) -> int:
             last[0] = now
             payload = {"stage": stage, "done": done, "total": total}
             with contextlib.suppress(OSError):
-                atomic_write_text(job.progress_file, json.dumps(payload))
+                atomic_write(job.progress_file, json.dumps(payload))
 
     def write(payload: dict[str, Any]) -> None:
-        atomic_write_text(job.result_file, json.dumps(payload, indent=2, allow_nan=False) + "\n")
+        atomic_write(job.result_file, json.dumps(payload, indent=2, allow_nan=False) + "\n")
 
     started = time.perf_counter()
     try:

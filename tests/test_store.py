@@ -50,7 +50,7 @@ def test_apply_writes_current_and_exports_in_robot_file_units(tmp_path: Path, sp
     assert toml["steering_offset_deg"] == pytest.approx(-56.5)
     yaml = (tmp_path / "calibration.yaml").read_text().splitlines()
     assert yaml[1].strip() == "ros__parameters:"
-    assert f"    steering_offset: {math.radians(-56.5)!r}" in yaml
+    assert f"    \"steering_offset\": {math.radians(-56.5)!r}" in yaml
     # A new store (the agent restarted) starts from what is in force.
     again = StateStore(tmp_path, spec)
     assert again.initial()["wheel_diameter"] == pytest.approx(0.1530)
