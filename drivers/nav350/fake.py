@@ -3,8 +3,14 @@
 It implements the start-up telegrams, refuses what a real device refuses (methods before
 login: ``sFA 1``; writes before login: ``sFA A``; polling outside navigation mode:
 ``errorCode 1``; unknown names: ``sFA 2`` / ``sFA 3``) and answers ``mNPOSGetData`` from a
-``ScanSource`` on its own 8 Hz schedule and its own millisecond clock (settable start, so
-the uint32 wrap can be reached, and drift). ``faults`` injects faults into the next
+``ScanSource`` on a ``Schedule`` of revolutions (its own 8 Hz one by default, or one a
+virtual robot plays from a log) and its own millisecond clock (settable start, so the
+uint32 wrap can be reached, and drift). As the real device, a poll is answered with the
+last COMPLETED revolution (its sweep ended and its pose was computed, ``processing_s``):
+``wait = 1`` answers at once when that revolution is newer than the last one this client
+got, else when the next one completes; ``wait = 0`` answers at once. ``timestampStart`` is
+the sensor clock at the revolution's first beam, so an answer leaves at least one scan
+period after it, plus the poll's phase. ``faults`` injects faults into the next
 answers: drop the connection, delay, garbage, a frame in pieces, frames in one send,
 error codes, ``sFA``, an oversized frame, a corrupt body, a timestamp going backwards.
 """
@@ -13,13 +19,14 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import socket
 import threading
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from drivers.nav350.cola import DEFAULT_MAX_FRAME, make_framer
 from drivers.nav350.scansource import FakeScan, ScanSource
@@ -59,6 +66,47 @@ FAULT_KINDS = (
 )  # any fault also takes instant=True: answer at once instead of at the end of the scan
 SLICE_S = 0.25
 WRAP = 1 << 32
+
+
+class Schedule(Protocol):
+    """When revolutions happen on the host's monotonic clock, and the sensor's clock then."""
+
+    first: int  # the earliest revolution index
+
+    def start(self, k: int) -> float:
+        """Host monotonic time of revolution ``k``'s first beam."""
+        ...
+
+    def index_at(self, t: float) -> int:
+        """The revolution in progress at monotonic time ``t`` (``first - 1`` before it)."""
+        ...
+
+    def sensor_ms(self, k: int) -> int:
+        """The sensor's uint32 ms clock at revolution ``k``'s first beam."""
+        ...
+
+
+class PeriodicSchedule:
+    """Revolutions every ``period`` sensor seconds from ``t0``; a drifting uint32 ms clock."""
+
+    first = 0
+
+    def __init__(
+        self, t0: float, period: float, clock_start_ms: int = 0, drift_ppm: float = 0.0
+    ) -> None:
+        self.t0 = t0
+        self.period = period
+        self.clock_start_ms = clock_start_ms
+        self.rate = 1.0 + drift_ppm * 1e-6  # sensor seconds per host second
+
+    def start(self, k: int) -> float:
+        return self.t0 + k * self.period / self.rate
+
+    def index_at(self, t: float) -> int:
+        return math.floor((t - self.t0) * self.rate / self.period)
+
+    def sensor_ms(self, k: int) -> int:
+        return int(self.clock_start_ms + round(k * self.period * 1000.0)) % WRAP
 
 
 @dataclass
@@ -129,6 +177,7 @@ class FakeNav350:
         clock_drift_ppm: float = 0.0,
         processing_s: float = 0.002,
         max_frame: int = DEFAULT_MAX_FRAME,
+        schedule: Schedule | None = None,
     ) -> None:
         make_framer(framing)  # validates the name
         self.source = source
@@ -146,6 +195,9 @@ class FakeNav350:
         self.stats: Counter[str] = Counter()
         self.served: deque[tuple[int, int, int]] = deque(maxlen=100_000)  # k, ms, wall ns
         self._t0 = time.monotonic()
+        self.schedule: Schedule = schedule or PeriodicSchedule(
+            self._t0, self.period, clock_start_ms, clock_drift_ppm
+        )
         self._stop = threading.Event()
         self._listener: socket.socket | None = None
         self._threads: list[threading.Thread] = []
@@ -222,16 +274,21 @@ class FakeNav350:
 
     def scan_start(self, k: int) -> float:
         """Host monotonic time at which revolution ``k`` starts."""
-        return self._t0 + k * self.period / self.rate
+        return self.schedule.start(k)
 
     def scan_ms(self, k: int) -> int:
-        return int(self.clock_start_ms + round(k * self.period * 1000.0)) % WRAP
+        """The sensor clock (ms) at revolution ``k``'s first beam: its ``timestampStart``."""
+        return self.schedule.sensor_ms(k)
+
+    def answerable(self, t: float) -> int:
+        """The last revolution whose sweep ended and was processed by monotonic time ``t``."""
+        return self.schedule.index_at(t - self.processing_s) - 1
 
     # ------------------------------------------------------------------ connection
 
     def _serve(self, conn: socket.socket) -> None:
         framer = make_framer(self.framing, self.max_frame)
-        session = {"level": 0, "last_k": -1}
+        session = {"level": 0, "last_k": self.schedule.first - 1}
         try:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             while not self._stop.is_set():
@@ -330,13 +387,12 @@ class FakeNav350:
             self._send(conn, write_pose_data(f, PoseData(error_code=1, wait=wait, mask=mask)))
             return
         now = time.monotonic()
-        k = int((now - self._t0) * self.rate / self.period)  # the revolution in progress
+        done = self.answerable(now)  # a revolution still sweeping cannot be answered
         if wait and not (fault and fault.params.get("instant")):
-            k = max(k, session["last_k"] + 1)
-            send_at = self.scan_start(k + 1) + self.processing_s
+            k = done if done > session["last_k"] else session["last_k"] + 1
         else:
-            k = max(k - 1, 0)
-            send_at = now
+            k = max(done, self.schedule.first)
+        send_at = max(now, self.scan_start(k + 1) + self.processing_s)
         session["last_k"] = k
         code = int(fault.params.get("code", 4)) if kind == "error" else 0
         shift = int(fault.params.get("ms", 500)) if kind == "backwards" else 0
