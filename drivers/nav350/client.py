@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from drivers.nav350.clock import SensorClock
+from drivers.nav350.clock import FirstBeamStamper
 from drivers.nav350.cola import make_framer
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.convert import Nav350Scan, ranges_m, reflectors, ros_angle, sensor_pose
@@ -33,6 +33,7 @@ from drivers.nav350.telegrams import (
     MODE_NAVIGATION,
     MODE_STANDBY,
     SFA_NAMES,
+    Channel,
     PoseData,
     Telegram,
     TelegramError,
@@ -143,7 +144,10 @@ class Nav350Client:
         self.cfg = cfg
         self.now_ns = now_ns
         self.framer = make_framer(cfg.framing, cfg.max_frame_bytes)
-        self.clock = SensorClock()
+        self.stamper: FirstBeamStamper[tuple[PoseData, Channel, int]] = FirstBeamStamper(
+            cfg.scan_period
+        )
+        self.clock = self.stamper.clock
         self.state = "idle"
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -266,7 +270,9 @@ class Nav350Client:
             sock.close()
             raise
         self.framer.reset()
-        self.clock.reset()
+        dropped = self.stamper.reset()
+        if dropped:
+            self._count("unstamped_dropped", dropped)  # the session ended before they settled
         return _Link(sock, self)
 
     def _close(self, link: _Link, clean: bool) -> None:
@@ -363,9 +369,7 @@ class Nav350Client:
                     raise StartupError(f"{sfa_in_a_row} sFA answers in a row; starting over")
             elif tel is not None:
                 sfa_in_a_row = 0
-                scan = self._scan_of(tel, link.rx_ns)
-                if scan is not None:
-                    yield scan
+                yield from self._scans_of(tel, link.rx_ns)
             self._pace(sent)
 
     def _await_data(self, link: _Link, deadline: float) -> Telegram | SopasError | None:
@@ -403,14 +407,18 @@ class Nav350Client:
         if wait > 0 and self._stop.wait(wait):
             raise _Stopped
 
-    def _scan_of(self, tel: Telegram, host_ns: int) -> Nav350Scan | None:
-        """The scan of an answer received at ``host_ns``, or None (counted) if unusable."""
+    def _scans_of(self, tel: Telegram, host_ns: int) -> list[Nav350Scan]:
+        """The scans an answer received at ``host_ns`` releases (unusable ones are counted).
+
+        Usually its own; none while the clock has not settled (the first answer of a
+        session), then those held with it, stamped by the settled clock.
+        """
         try:
             data = read_pose_data(tel)
         except TelegramError as exc:
             self._count("parse_errors")
             self._warn("parse", f"NAV350: dropped an mNPOSGetData answer: {exc}")
-            return None
+            return []
         self._count("answers")
         code = data.error_code
         if code == 1:
@@ -418,22 +426,30 @@ class Nav350Client:
         if code not in (0, 4):
             self._count(f"error_code_{code}")
             self._warn("code", f"NAV350: mNPOSGetData error {code} ({ERROR_CODES.get(code, '?')})")
-            return None
+            return []
         if code == 4:
             self._count("no_pose")
         dist = data.channel("DIST1")
         if dist is None or not len(dist.values):
             self._count("no_scan")
-            return None
-        return self._stamped(data, dist, host_ns)
-
-    def _stamped(self, data: PoseData, dist, host_ns: int) -> Nav350Scan | None:
-        period = self.cfg.scan_period
-        # The answer cannot leave before the revolution ends: feed the clock the scan's end.
-        if not self.clock.update(dist.timestamp_ms + round(1000.0 * period), host_ns):
+            return []
+        # The first beam's host time: the clock is fed the end of the sweep (see clock.py).
+        released = self.stamper.add((data, dist, host_ns), dist.timestamp_ms, host_ns)
+        if released is None:
             self._count("backwards_dropped")
-            return None
-        stamp = self.clock.to_host_ns(dist.timestamp_ms)
+            return []
+        out = []
+        for (held, held_dist, received_ns), stamp in released:
+            scan = self._stamped(held, held_dist, stamp, received_ns)
+            if scan is not None:
+                out.append(scan)
+        return out
+
+    def _stamped(
+        self, data: PoseData, dist: Channel, stamp: int, host_ns: int
+    ) -> Nav350Scan | None:
+        """The scan of an answer received at ``host_ns`` whose first beam is at ``stamp``."""
+        period = self.cfg.scan_period
         if self._last_stamp is not None and stamp <= self._last_stamp:
             self._count("backwards_dropped")
             return None

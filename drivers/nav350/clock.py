@@ -7,15 +7,26 @@ the earliest arrivals, a drift (ppm-level rate error) from a least-squares fit o
 points near that envelope. A sample whose sensor time does not advance is refused (the
 caller drops it); a jump back of more than ``reset_after_s``, or forward of more than
 ``max_gap_s``, is a sensor restart and starts the filter over.
+
+``FirstBeamStamper`` applies it to NAV350 answers: an answer about a revolution cannot
+leave before that revolution's sweep ended (``timestampStart`` + one scan period), so the
+filter is fed the end of the sweep and maps ``timestampStart``, the first beam. Its
+receive time is later still by the poll's phase (a poll that finds a completed revolution
+the client has not seen is answered at once, up to a period after that sweep ended),
+processing and transmission; all one-sided, so the envelope settles on the answers that
+waited for their sweep to end, which a client polling as soon as it has an answer gets
+from its second answer on; answers are held until a few agree on it (``settled``).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from typing import Generic, TypeVar
 
 import numpy as np
 
 WRAP = 1 << 32
+T = TypeVar("T")
 
 
 class SensorClock:
@@ -30,6 +41,7 @@ class SensorClock:
         trim_s: float = 0.005,
         reset_after_s: float = 5.0,
         max_gap_s: float = 3600.0,
+        settle_count: int = 3,
     ) -> None:
         self.window_s = window_s
         self.min_span_s = min_span_s
@@ -37,6 +49,7 @@ class SensorClock:
         self.trim_s = trim_s
         self.reset_after_s = reset_after_s
         self.max_gap_s = max_gap_s
+        self.settle_count = settle_count
         self._samples: deque[tuple[float, float]] = deque(maxlen=max_samples)
         self.backwards = 0  # samples refused because the sensor time did not advance
         self.resets = 0  # restarts of the filter after a jump (not counting the first)
@@ -46,6 +59,7 @@ class SensorClock:
         self._s_ref = 0  # unwrapped ms at the first sample
         self._h_ref = 0  # host ns at the first sample
         self._since_fit = 0
+        self._settled = False
 
     @property
     def started(self) -> bool:
@@ -66,6 +80,22 @@ class SensorClock:
         self._last_u = None
         self.drift = 0.0
         self._offset = 0.0
+        self._settled = False
+
+    @property
+    def settled(self) -> bool:
+        """Whether ``settle_count`` samples lie within ``trim_s`` of the envelope.
+
+        One sample alone may sit far above it (delays are one-sided, a poll's phase up to a
+        scan period); several with independent delays agreeing that closely are at the
+        floor, not all late by the same amount. Then the mapping is tight.
+        """
+        if not self._settled and len(self._samples) >= 2:
+            arr = np.asarray(self._samples)
+            resid = arr[:, 1] - self.drift * arr[:, 0]
+            near = np.count_nonzero(resid - self._offset < self.trim_s)
+            self._settled = bool(near >= self.settle_count)
+        return self._settled
 
     def update(self, sensor_ms: int, host_ns: int) -> bool:
         """Add a sample; False (and counted) if the sensor time did not advance."""
@@ -117,3 +147,39 @@ class SensorClock:
             raise RuntimeError("SensorClock.to_host_ns before any update")
         s = (self.unwrap(sensor_ms) - self._s_ref) / 1000.0
         return self._h_ref + round((s + self._offset + self.drift * s) * 1e9)
+
+
+class FirstBeamStamper(Generic[T]):
+    """Host stamps of revolutions' first beams from NAV350 answers (see the module docstring).
+
+    ``add(item, timestamp_start_ms, receive_ns)`` returns the items released now with their
+    stamps (host ns of the first beam), or None when the sensor time did not advance (the
+    caller drops the answer). Items are held until the clock has ``settled`` (usually only
+    the first answer of a session), at most ``max_held`` answers.
+    """
+
+    def __init__(
+        self, period_s: float, clock: SensorClock | None = None, max_held: int = 16
+    ) -> None:
+        self.period_ms = round(period_s * 1000.0)
+        self.clock = clock or SensorClock()
+        self.max_held = max_held
+        self._held: list[tuple[T, int]] = []
+
+    def add(self, item: T, timestamp_start_ms: int, receive_ns: int) -> list[tuple[T, int]] | None:
+        end_ms = (timestamp_start_ms + self.period_ms) % WRAP
+        if not self.clock.update(end_ms, receive_ns):
+            return None
+        self._held.append((item, timestamp_start_ms))
+        if not self.clock.settled and len(self._held) < self.max_held:
+            return []
+        out = [(it, self.clock.to_host_ns(ms)) for it, ms in self._held]
+        self._held.clear()
+        return out
+
+    def reset(self) -> int:
+        """A new session: forget the clock and the held answers; how many were dropped."""
+        dropped = len(self._held)
+        self._held.clear()
+        self.clock.reset()
+        return dropped
