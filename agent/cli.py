@@ -17,6 +17,7 @@ COMMANDS = (
     "agent.commands.record",
     "agent.commands.fake_can",
     "agent.commands.fake_nav350",
+    "agent.commands.fake_robot",
 )
 
 

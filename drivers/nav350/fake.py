@@ -72,6 +72,7 @@ class Schedule(Protocol):
     """When revolutions happen on the host's monotonic clock, and the sensor's clock then."""
 
     first: int  # the earliest revolution index
+    last: int | None  # the latest one (the sensor stops turning after it), None: no end
 
     def start(self, k: int) -> float:
         """Host monotonic time of revolution ``k``'s first beam."""
@@ -90,6 +91,7 @@ class PeriodicSchedule:
     """Revolutions every ``period`` sensor seconds from ``t0``; a drifting uint32 ms clock."""
 
     first = 0
+    last = None
 
     def __init__(
         self, t0: float, period: float, clock_start_ms: int = 0, drift_ppm: float = 0.0
@@ -388,10 +390,15 @@ class FakeNav350:
             return
         now = time.monotonic()
         done = self.answerable(now)  # a revolution still sweeping cannot be answered
+        end = self.schedule.last
+        if end is not None:
+            done = min(done, end)
         if wait and not (fault and fault.params.get("instant")):
             k = done if done > session["last_k"] else session["last_k"] + 1
         else:
             k = max(done, self.schedule.first)
+        if end is not None and k > end:  # the sensor stopped turning: no answer comes
+            self._sleep(float("inf"))
         send_at = max(now, self.scan_start(k + 1) + self.processing_s)
         session["last_k"] = k
         code = int(fault.params.get("code", 4)) if kind == "error" else 0
@@ -432,7 +439,8 @@ class FakeNav350:
             conn.sendall(frame)
 
     def _sleep(self, seconds: float) -> None:
-        if seconds > 0 and self._stop.wait(seconds):
+        """Wait, or raise _Closed when the fake stops; ``inf``: until it stops."""
+        if seconds > 0 and self._stop.wait(None if math.isinf(seconds) else seconds):
             raise _Closed
 
     def _pose_data(
