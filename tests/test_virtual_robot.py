@@ -170,3 +170,30 @@ def test_without_hold_both_stop_together_at_the_end_of_the_log(tmp_path):
     assert np.count_nonzero(k == k[-1]) == 1  # not held: answered once
     lag_ms = (rec.scans.stamps_ns[-1] - src.scans.stamps_ns[-1] - shift) / 1e6
     assert abs(lag_ms) < 10.0, lag_ms
+
+
+def test_log_schedule_plays_scan_stamps_and_goes_on_parked():
+    from drivers.sim.virtual_robot import LogSchedule, PlaybackClock
+
+    clock = PlaybackClock(log_t0_ns=10**18, mono_t0=100.0, wall_t0_ns=2 * 10**18)
+    stamps = 10**18 + np.array([50, 175, 301, 425], dtype=np.int64) * 1_000_000
+    sched = LogSchedule(clock, stamps, 0.125, clock_start_ms=(1 << 32) - 100, drift_ppm=150.0)
+    assert [sched.start(k) for k in range(4)] == pytest.approx([100.05, 100.175, 100.301, 100.425])
+    assert sched.start(-1) == pytest.approx(99.925) and sched.start(5) == pytest.approx(100.675)
+    for k in range(-3, 8):  # index_at inverts start, before, inside and after the log
+        assert sched.index_at(sched.start(k) + 1e-6) == k
+        assert sched.index_at(sched.start(k + 1) - 1e-6) == k
+    assert sched.sensor_ms(0) == (1 << 32) - 50  # 50 ms after the log t0, which reads -100
+    assert sched.sensor_ms(3) == 325  # wrapped
+    assert sched.sensor_ms(1000) - sched.sensor_ms(8) == round(992 * 125 * 1.00015)
+    assert LogSchedule(clock, stamps, 0.125, hold=False).last == 3
+
+
+def test_joint_slots_park_before_and_hold_after():
+    from drivers.sim.virtual_robot import joint_slots
+
+    stamps = np.array([1000, 1040, 1080], dtype=np.int64)
+    before = list(joint_slots(stamps, 40, 900, hold=False))
+    assert before == [(920, 0), (960, 0), (1000, 0), (1040, 1), (1080, 2)]
+    held = joint_slots(stamps, 40, 1050, hold=True)
+    assert [next(held) for _ in range(4)] == [(1080, 2), (1120, 2), (1160, 2), (1200, 2)]

@@ -91,11 +91,16 @@ class PeriodicSchedule:
     """Revolutions every ``period`` sensor seconds from ``t0``; a drifting uint32 ms clock."""
 
     first = 0
-    last = None
 
     def __init__(
-        self, t0: float, period: float, clock_start_ms: int = 0, drift_ppm: float = 0.0
+        self,
+        t0: float,
+        period: float,
+        clock_start_ms: int = 0,
+        drift_ppm: float = 0.0,
+        last: int | None = None,
     ) -> None:
+        self.last = last
         self.t0 = t0
         self.period = period
         self.clock_start_ms = clock_start_ms

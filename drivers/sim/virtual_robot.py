@@ -131,7 +131,7 @@ def joint_slots(
     """
     first, n = int(stamps_ns[0]), len(stamps_ns)
     if from_ns < first:
-        for m in range(-(-(first - from_ns) // period_ns), 0, -1):
+        for m in range((first - from_ns) // period_ns, 0, -1):
             yield first - m * period_ns, 0
     for j in range(int(np.searchsorted(stamps_ns, from_ns)), n):
         yield int(stamps_ns[j]), j
