@@ -27,6 +27,7 @@ COMMANDS = (
     "agent.commands.zenoh_acl",
     "agent.commands.agent",
     "agent.commands.demo",
+    "agent.commands.fake_robot",
 )
 
 

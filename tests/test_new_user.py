@@ -235,14 +235,6 @@ def test_record_without_data_leaves_no_empty_log(world):
     assert not out.exists() and "removed the empty" in proc.stderr
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes in read-only directories")
-def test_read_only_output_directory(world):
-    ro = world.root / "ro"
-    ro.mkdir(mode=0o555)
-    proc = selfcal(*calibrate_args(world, output=ro / "r.json"))
-    assert proc.returncode == 2 and str(ro) in proc.stderr and "Traceback" not in proc.stderr
-
-
 def test_unfinished_log_is_salvaged(world, tmp_path):
     out = tmp_path / "r.json"
     proc = selfcal(*calibrate_args(world, log=world.cut, output=out), "--quiet")

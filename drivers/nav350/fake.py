@@ -3,8 +3,14 @@
 It implements the start-up telegrams, refuses what a real device refuses (methods before
 login: ``sFA 1``; writes before login: ``sFA A``; polling outside navigation mode:
 ``errorCode 1``; unknown names: ``sFA 2`` / ``sFA 3``) and answers ``mNPOSGetData`` from a
-``ScanSource`` on its own 8 Hz schedule and its own millisecond clock (settable start, so
-the uint32 wrap can be reached, and drift). ``faults`` injects faults into the next
+``ScanSource`` on a ``Schedule`` of revolutions (its own 8 Hz one by default, or one a
+virtual robot plays from a log) and its own millisecond clock (settable start, so the
+uint32 wrap can be reached, and drift). As the real device, a poll is answered with the
+last COMPLETED revolution (its sweep ended and its pose was computed, ``processing_s``):
+``wait = 1`` answers at once when that revolution is newer than the last one this client
+got, else when the next one completes; ``wait = 0`` answers at once. ``timestampStart`` is
+the sensor clock at the revolution's first beam, so an answer leaves at least one scan
+period after it, plus the poll's phase. ``faults`` injects faults into the next
 answers: drop the connection, delay, garbage, a frame in pieces, frames in one send,
 error codes, ``sFA``, an oversized frame, a corrupt body, a timestamp going backwards.
 """
@@ -13,13 +19,14 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import socket
 import threading
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from drivers.nav350.cola import DEFAULT_MAX_FRAME, make_framer
 from drivers.nav350.scansource import FakeScan, ScanSource
@@ -59,6 +66,54 @@ FAULT_KINDS = (
 )  # any fault also takes instant=True: answer at once instead of at the end of the scan
 SLICE_S = 0.25
 WRAP = 1 << 32
+
+
+class Schedule(Protocol):
+    """When revolutions happen on the host's monotonic clock, and the sensor's clock then."""
+
+    first: int  # the earliest revolution index
+    last: int | None  # the latest one (the sensor stops turning after it), None: no end
+
+    def start(self, k: int) -> float:
+        """Host monotonic time of revolution ``k``'s first beam."""
+        ...
+
+    def index_at(self, t: float) -> int:
+        """The revolution in progress at monotonic time ``t`` (``first - 1`` before it)."""
+        ...
+
+    def sensor_ms(self, k: int) -> int:
+        """The sensor's uint32 ms clock at revolution ``k``'s first beam."""
+        ...
+
+
+class PeriodicSchedule:
+    """Revolutions every ``period`` sensor seconds from ``t0``; a drifting uint32 ms clock."""
+
+    first = 0
+
+    def __init__(
+        self,
+        t0: float,
+        period: float,
+        clock_start_ms: int = 0,
+        drift_ppm: float = 0.0,
+        last: int | None = None,
+    ) -> None:
+        self.last = last
+        self.t0 = t0
+        self.period = period
+        self.clock_start_ms = clock_start_ms
+        self.rate = 1.0 + drift_ppm * 1e-6  # sensor seconds per host second
+
+    def start(self, k: int) -> float:
+        return self.t0 + k * self.period / self.rate
+
+    def index_at(self, t: float) -> int:
+        return math.floor((t - self.t0) * self.rate / self.period)
+
+    def sensor_ms(self, k: int) -> int:
+        return int(self.clock_start_ms + round(k * self.period * 1000.0)) % WRAP
 
 
 @dataclass
@@ -129,6 +184,7 @@ class FakeNav350:
         clock_drift_ppm: float = 0.0,
         processing_s: float = 0.002,
         max_frame: int = DEFAULT_MAX_FRAME,
+        schedule: Schedule | None = None,
     ) -> None:
         make_framer(framing)  # validates the name
         self.source = source
@@ -146,6 +202,9 @@ class FakeNav350:
         self.stats: Counter[str] = Counter()
         self.served: deque[tuple[int, int, int]] = deque(maxlen=100_000)  # k, ms, wall ns
         self._t0 = time.monotonic()
+        self.schedule: Schedule = schedule or PeriodicSchedule(
+            self._t0, self.period, clock_start_ms, clock_drift_ppm
+        )
         self._stop = threading.Event()
         self._listener: socket.socket | None = None
         self._threads: list[threading.Thread] = []
@@ -222,16 +281,21 @@ class FakeNav350:
 
     def scan_start(self, k: int) -> float:
         """Host monotonic time at which revolution ``k`` starts."""
-        return self._t0 + k * self.period / self.rate
+        return self.schedule.start(k)
 
     def scan_ms(self, k: int) -> int:
-        return int(self.clock_start_ms + round(k * self.period * 1000.0)) % WRAP
+        """The sensor clock (ms) at revolution ``k``'s first beam: its ``timestampStart``."""
+        return self.schedule.sensor_ms(k)
+
+    def answerable(self, t: float) -> int:
+        """The last revolution whose sweep ended and was processed by monotonic time ``t``."""
+        return self.schedule.index_at(t - self.processing_s) - 1
 
     # ------------------------------------------------------------------ connection
 
     def _serve(self, conn: socket.socket) -> None:
         framer = make_framer(self.framing, self.max_frame)
-        session = {"level": 0, "last_k": -1}
+        session = {"level": 0, "last_k": self.schedule.first - 1}
         try:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             while not self._stop.is_set():
@@ -321,8 +385,8 @@ class FakeNav350:
         if wait > 1 or mask > 2:
             self._refuse(conn, 5)
             return
-        fault = self.faults.pop() or Fault("")  # kind "": no fault
-        kind, params = fault.kind, fault.params
+        fault = self.faults.pop()
+        kind = fault.kind if fault else ""
         if kind != "coalesce":
             self._send(conn, build(f, "sMA", "mNPOSGetData"))
         if self.device.mode != MODE_NAVIGATION:
@@ -330,16 +394,20 @@ class FakeNav350:
             self._send(conn, write_pose_data(f, PoseData(error_code=1, wait=wait, mask=mask)))
             return
         now = time.monotonic()
-        k = int((now - self._t0) * self.rate / self.period)  # the revolution in progress
-        if wait and not params.get("instant"):
-            k = max(k, session["last_k"] + 1)
-            send_at = self.scan_start(k + 1) + self.processing_s
+        done = self.answerable(now)  # a revolution still sweeping cannot be answered
+        end = self.schedule.last
+        if end is not None:
+            done = min(done, end)
+        if wait and not (fault and fault.params.get("instant")):
+            k = done if done > session["last_k"] else session["last_k"] + 1
         else:
-            k = max(k - 1, 0)
-            send_at = now
+            k = max(done, self.schedule.first)
+        if end is not None and k > end:  # the sensor stopped turning: no answer comes
+            self._sleep(float("inf"))
+        send_at = max(now, self.scan_start(k + 1) + self.processing_s)
         session["last_k"] = k
-        code = int(params.get("code", 4)) if kind == "error" else 0
-        shift = int(params.get("ms", 500)) if kind == "backwards" else 0
+        code = int(fault.params.get("code", 4)) if kind == "error" else 0
+        shift = int(fault.params.get("ms", 500)) if kind == "backwards" else 0
         data = self._pose_data(k, self.source.scan(k), wait, mask, code, shift)
         payload = write_pose_data(f, data)
         frame = make_framer(f).encode(payload)
@@ -347,24 +415,24 @@ class FakeNav350:
         if kind == "drop":
             raise _Closed
         if kind == "delay":
-            self._sleep(float(params.get("seconds", 6.0)))
+            self._sleep(float(fault.params.get("seconds", 6.0)))
         if kind == "sfa":
-            self._refuse(conn, int(params.get("code", 5)))
+            self._refuse(conn, int(fault.params.get("code", 5)))
             return
         wall_start = time.time_ns() - round((time.monotonic() - self.scan_start(k)) * 1e9)
         self.served.append((k, self.scan_ms(k), wall_start))
         self.stats["answers"] += 1
         if kind == "garbage":
-            conn.sendall(params.get("data") or _garbage(f))
+            conn.sendall(fault.params.get("data") or _garbage(f))
         elif kind == "oversize":
-            size = int(params.get("size", self.max_frame + 1000))
+            size = int(fault.params.get("size", self.max_frame + 1000))
             conn.sendall(make_framer(f).encode(b"sAN mNPOSGetData " + b"0" * size))
         if kind == "split":
-            pieces = max(2, int(params.get("pieces", 5)))
+            pieces = max(2, int(fault.params.get("pieces", 5)))
             step = -(-len(frame) // pieces)
             for i in range(0, len(frame), step):
                 conn.sendall(frame[i : i + step])
-                self._sleep(float(params.get("pause", 0.01)))
+                self._sleep(float(fault.params.get("pause", 0.01)))
         elif kind == "coalesce":
             conn.sendall(make_framer(f).encode(build(f, "sMA", "mNPOSGetData")) + frame)
         elif kind == "corrupt":
@@ -376,7 +444,8 @@ class FakeNav350:
             conn.sendall(frame)
 
     def _sleep(self, seconds: float) -> None:
-        if seconds > 0 and self._stop.wait(seconds):
+        """Wait, or raise _Closed when the fake stops; ``inf``: until it stops."""
+        if seconds > 0 and self._stop.wait(None if math.isinf(seconds) else seconds):
             raise _Closed
 
     def _pose_data(
@@ -399,13 +468,11 @@ class FakeNav350:
             lm_format, lm_opt, lm_filter = fmt["NLMDLandmarkDataFormat"]
             d.reflector_filter = lm_filter
             for i, (x, y, dist, phi) in enumerate(fs.reflectors):
-                r_opt = None
-                if lm_opt:
-                    r_opt = ReflectorOpt(i, i + 1, 1, 0, 100, ms, 80, 4, 60000, 0, 0)
+                opt = ReflectorOpt(i, i + 1, 1, 0, 100, ms, 80, 4, 60000, 0, 0) if lm_opt else None
                 if lm_format == 0:
-                    d.reflectors.append(Reflector(cart=(x, y), polar=(dist, phi), opt=r_opt))
+                    d.reflectors.append(Reflector(cart=(x, y), polar=(dist, phi), opt=opt))
                 else:
-                    d.reflectors.append(Reflector(polar=(dist, phi), opt=r_opt))
+                    d.reflectors.append(Reflector(polar=(dist, phi), opt=opt))
         scan_on, rem_on = fmt["NAVScanDataFormat"]
         if mask >= 2 and scan_on:
             src = self.source
