@@ -23,6 +23,30 @@ from pathlib import Path
 from typing import IO, Any
 
 START_DELAY_S = 8.0  # s between launching the fake robot and the log starting to play
+PRELUDE_LEGS = 3  # legs of ordinary driving before the manoeuvre in the demo drive
+
+
+def demo_drive(handedness: str = "cw") -> Any:
+    """About 25 s of ordinary driving (straights, a turn each way, a stop), then a compact
+    calibration manoeuvre (2.0 -> 0.6 m, 1.15 turns each way at 0.35 m/s): about 80 s."""
+    from drivers.sim import drive as legs
+
+    prelude = (
+        legs.Straight(3.0, 0.4),
+        legs.Arc(2.0, 1.2, 0.35),
+        legs.Straight(2.0, 0.4),
+        legs.Arc(1.5, -1.0, 0.3),
+        legs.Stop(1.5),
+    )
+    manoeuvre = legs.calibration_legs(2.0, 0.6, 1.15, 0.35, handedness)
+    return legs.Drive((*prelude, *manoeuvre, legs.Stop(2.0)))
+
+
+def simulate_demo(out: Path, name: str = "demo", seed: int = 1) -> dict[str, Path]:
+    """The demo drive of a tricycle (one person walking by) into ``out``: log, robot, truth."""
+    from drivers.sim.simulate import SimConfig, simulate, write
+
+    return write(simulate(SimConfig(seed=seed, drive=demo_drive(), people=1)), out, name)
 
 
 def free_port() -> int:

@@ -47,17 +47,6 @@ def _say(text: str) -> None:
     print(f"[{time.strftime('%H:%M:%S')}] {text}", flush=True)
 
 
-def _simulate(args: argparse.Namespace, out: Path) -> dict[str, Path]:
-    from drivers.sim import drive as legs
-    from drivers.sim.simulate import SimConfig, simulate, write
-
-    route = legs.ordinary_route(args.seed + 2, legs=3, max_speed=0.5)
-    manoeuvre = legs.calibration_legs(2.5, 0.7, 1.3, 0.3, "cw")
-    drive = route.then(legs.Stop(1.0), *manoeuvre, legs.Stop(2.0))
-    config = SimConfig(model="tricycle", seed=args.seed, drive=drive, people=1)
-    return write(simulate(config), out, "demo")
-
-
 def _progress_text(status: dict[str, Any]) -> str:
     progress = status.get("progress") or {}
     message = progress.get("message") or ""
@@ -78,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     _say("simulating a tricycle robot: ordinary driving, then the calibration manoeuvre")
-    sim = _simulate(args, out / "sim")
+    sim = rig.simulate_demo(out / "sim", seed=args.seed)
     truth = load_truth(sim["truth"])
     robot_child, info = rig.start_fake_robot(sim["log"], sim["robot"], out)
     children = [robot_child]
