@@ -96,6 +96,8 @@ def load_dbc(config: CanConfig) -> Database:
         raise CanConfigError(f"[can] dbc: no such file {path}") from None
     except Exception as exc:  # noqa: BLE001 - cantools raises many parse error types
         raise CanConfigError(f"[can] dbc: {path} is not a valid DBC file: {exc}") from None
+    if not isinstance(db, Database):  # load_file may also return a diagnostics database
+        raise CanConfigError(f"[can] dbc: {path} is not a CAN database")
     for role, joint in config.joints.items():
         where = _where(config, role)
         sig = _signal(db, where, joint.message, joint.signal)

@@ -60,7 +60,9 @@ class Pairing:
             log.info("CAN %s data is fresh again", role)
         self.stale[role] = stale
 
-    def offer(self, role: str, value: float, stamp_ns: int) -> tuple[int, ...] | None:
+    def offer(
+        self, role: str, value: float, stamp_ns: int
+    ) -> tuple[int, *tuple[float, ...]] | None:
         """Take one reading; return a sample (stamp_ns, *values in role order) when one is due."""
         mine = self._latest.get(role)
         if mine is not None and not mine.used and self.policy == "pair":
@@ -79,25 +81,27 @@ class Pairing:
                 old = abs(stamp_ns - theirs.stamp_ns) > self.max_age_ns
             self._flag(other, old, stamp_ns)
             too_old = too_old or old
-        latest = [self._latest.get(r) for r in self.roles]
+        found = [self._latest.get(r) for r in self.roles]
+        latest = [x for x in found if x is not None]
+        complete = len(latest) == len(found)  # every role has a reading
         if self.policy == "pair":
-            if any(x is None or (x.used and x is not mine) for x in latest):
+            if not complete or any(x.used and x is not mine for x in latest):
                 return None
-            stamps = [x.stamp_ns for x in latest]  # type: ignore[union-attr]
+            stamps = [x.stamp_ns for x in latest]
             if max(stamps) - min(stamps) > self.max_skew_ns:
                 return None
             stamp = max(stamps)
         elif role == self.policy:
-            if any(x is None for x in latest) or too_old:
+            if not complete or too_old:
                 self.counts["stale_drops"] += 1
                 return None
             stamp = stamp_ns
         else:
             return None
         for x in latest:
-            x.used = True  # type: ignore[union-attr]
+            x.used = True
         self.counts["samples"] += 1
-        return (stamp, *(x.value for x in latest))  # type: ignore[union-attr]
+        return (stamp, *(x.value for x in latest))
 
     def reset(self) -> None:
         """Forget the latest readings (after a bus reconnect)."""
