@@ -16,7 +16,7 @@ from pathlib import Path
 from contract.mcap_source import LogError
 from drivers.nav350.config import DEFAULT_PORTS
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import ReplaySource, WorldSource
+from drivers.nav350.scansource import ReplaySource, ScanSource, WorldSource
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -47,9 +47,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfcal: bad input: --port {port} is outside 0..65535", file=sys.stderr)
         return 2
     try:
+        source: ScanSource
         if args.log is not None:
-            source = ReplaySource.from_log(args.log, args.topic, args.pose_topic)
-            what = f"{source.count} scans from {args.log}"
+            replay = ReplaySource.from_log(args.log, args.topic, args.pose_topic)
+            source, what = replay, f"{replay.count} scans from {args.log}"
         else:
             source = WorldSource(rate_hz=args.rate, seed=args.seed)
             what = f"simulated world (seed {args.seed})"

@@ -387,6 +387,7 @@ class FakeNav350:
             return
         fault = self.faults.pop()
         kind = fault.kind if fault else ""
+        params = fault.params if fault else {}
         if kind != "coalesce":
             self._send(conn, build(f, "sMA", "mNPOSGetData"))
         if self.device.mode != MODE_NAVIGATION:
@@ -398,7 +399,7 @@ class FakeNav350:
         end = self.schedule.last
         if end is not None:
             done = min(done, end)
-        if wait and not (fault and fault.params.get("instant")):
+        if wait and not params.get("instant"):
             k = done if done > session["last_k"] else session["last_k"] + 1
         else:
             k = max(done, self.schedule.first)
@@ -406,8 +407,8 @@ class FakeNav350:
             self._sleep(float("inf"))
         send_at = max(now, self.scan_start(k + 1) + self.processing_s)
         session["last_k"] = k
-        code = int(fault.params.get("code", 4)) if kind == "error" else 0
-        shift = int(fault.params.get("ms", 500)) if kind == "backwards" else 0
+        code = int(params.get("code", 4)) if kind == "error" else 0
+        shift = int(params.get("ms", 500)) if kind == "backwards" else 0
         data = self._pose_data(k, self.source.scan(k), wait, mask, code, shift)
         payload = write_pose_data(f, data)
         frame = make_framer(f).encode(payload)
@@ -415,24 +416,24 @@ class FakeNav350:
         if kind == "drop":
             raise _Closed
         if kind == "delay":
-            self._sleep(float(fault.params.get("seconds", 6.0)))
+            self._sleep(float(params.get("seconds", 6.0)))
         if kind == "sfa":
-            self._refuse(conn, int(fault.params.get("code", 5)))
+            self._refuse(conn, int(params.get("code", 5)))
             return
         wall_start = time.time_ns() - round((time.monotonic() - self.scan_start(k)) * 1e9)
         self.served.append((k, self.scan_ms(k), wall_start))
         self.stats["answers"] += 1
         if kind == "garbage":
-            conn.sendall(fault.params.get("data") or _garbage(f))
+            conn.sendall(params.get("data") or _garbage(f))
         elif kind == "oversize":
-            size = int(fault.params.get("size", self.max_frame + 1000))
+            size = int(params.get("size", self.max_frame + 1000))
             conn.sendall(make_framer(f).encode(b"sAN mNPOSGetData " + b"0" * size))
         if kind == "split":
-            pieces = max(2, int(fault.params.get("pieces", 5)))
+            pieces = max(2, int(params.get("pieces", 5)))
             step = -(-len(frame) // pieces)
             for i in range(0, len(frame), step):
                 conn.sendall(frame[i : i + step])
-                self._sleep(float(fault.params.get("pause", 0.01)))
+                self._sleep(float(params.get("pause", 0.01)))
         elif kind == "coalesce":
             conn.sendall(make_framer(f).encode(build(f, "sMA", "mNPOSGetData")) + frame)
         elif kind == "corrupt":
@@ -460,10 +461,10 @@ class FakeNav350:
             return d
         if code == 0 and fs.pose is not None:
             out_mode, show_opt = fmt["NPOSPoseDataFormat"]
-            opt = None
+            pose_opt = None
             if show_opt:
-                opt = PoseOpt(out_mode, ms, 5, 1, 0, min(len(fs.reflectors), 255))
-            d.pose = Pose(*fs.pose, opt=opt)
+                pose_opt = PoseOpt(out_mode, ms, 5, 1, 0, min(len(fs.reflectors), 255))
+            d.pose = Pose(*fs.pose, opt=pose_opt)
         if mask >= 1:
             lm_format, lm_opt, lm_filter = fmt["NLMDLandmarkDataFormat"]
             d.reflector_filter = lm_filter
