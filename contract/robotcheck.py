@@ -177,8 +177,9 @@ CALIBRATION_KEYS = {
 }
 
 
-def calibration_overrides(given: dict[str, Any]) -> dict[str, Any]:
-    """The engine settings a ``[calibration]`` table (or the command line) overrides."""
+def calibration_overrides(given: object) -> dict[str, Any]:
+    """The engine settings a ``[calibration]`` table (or the command line) overrides;
+    ``given`` is the raw value (absent: None; not a table: RobotFileError)."""
     problems = Problems()
     t = table(problems, ("calibration",), given) or {}
     keys = {k: Key(v.kind, None, v.gt, choices=v.choices) for k, v in CALIBRATION_KEYS.items()}
@@ -572,7 +573,8 @@ def check_robot(doc: dict[str, Any], base_dir: Path, path: Path | None = None) -
     if problems:
         raise RobotFileError("\n".join(problems), list(problems))
     assert model is not None
-    sections = {k: doc[k] for k in ("nav350", "can", "calibration", "agent", "zenoh") if k in doc}
+    section_names = ("nav350", "can", "calibration", "agent", "zenoh")
+    sections: dict[str, dict[str, Any]] = {k: doc[k] for k in section_names if k in doc}
     return RobotSpec(
         robot_id=robot["id"],
         model=model.name,
