@@ -12,6 +12,8 @@ import argparse
 import signal
 import sys
 import threading
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -47,17 +49,22 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, ...]]:
+def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, str]]:
     names = tuple(args.joints.split(","))
     if args.robot is None:
         if len(names) != 2 or not all(names):
             raise CanConfigError(f"--joints must be two names, wheel,steering; got {args.joints!r}")
-        return parse_can_section({}), names
+        return parse_can_section({}), (names[0], names[1])
     spec = load_robot(args.robot)
     for text in spec.warnings:
         print(f"fake-can: warning: {args.robot}: {text}", file=sys.stderr)
     config = with_dbc(spec.can or parse_can_section({}, model=spec.model))
-    return config, tuple(spec.joints[role] for role in config.roles)
+    joints = tuple(spec.joints[role] for role in config.roles)
+    if len(joints) != 2:  # the log's joint states drive two joints (wheel, steering)
+        raise CanConfigError(
+            f"{args.robot}: fake-can drives two CAN joints, the robot has {len(joints)}"
+        )
+    return config, (joints[0], joints[1])
 
 
 def _publish_log(
@@ -114,9 +121,9 @@ def run(args: argparse.Namespace) -> int:
         }
     errors: list[str] = []
 
-    def guarded(target: Any, *a: Any) -> None:
+    def guarded(target: Callable[[], None]) -> None:
         try:
-            target(*a)
+            target()
         except Exception as exc:  # noqa: BLE001 - reported, then the command ends
             errors.append(f"{type(exc).__name__}: {exc}")
             stop.set()
@@ -126,12 +133,12 @@ def run(args: argparse.Namespace) -> int:
         try:
             while not args.no_wait and not stop.is_set() and not server.wait_for_client(0.5):
                 pass
-            jobs = []
+            jobs: list[Callable[[], None]] = []
             if args.log is not None:
-                jobs.append((_publish_log, server, args, config, names, stop))
+                jobs.append(partial(_publish_log, server, args, config, names, stop))
             if args.candump is not None:
-                jobs.append((_replay, server, args, stop))
-            threads = [threading.Thread(target=guarded, args=job, daemon=True) for job in jobs]
+                jobs.append(partial(_replay, server, args, stop))
+            threads = [threading.Thread(target=guarded, args=(job,), daemon=True) for job in jobs]
             for t in threads:
                 t.start()
             for t in threads:
