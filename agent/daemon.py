@@ -162,9 +162,9 @@ class Agent:
             return TriggerReply(True, "waiting for the calibration manoeuvre", self.armed[0])
         if request.action == "cancel":
             if self.worker is not None or self.pending is not None:
-                job = self._job()
+                running = self._job()
                 self._cancel_job("cancelled by request")
-                return TriggerReply(True, "calibration cancelled", job)
+                return TriggerReply(True, "calibration cancelled", running)
             if self.armed is not None:
                 job, self.armed = self.armed[0], None
                 return TriggerReply(True, "no longer waiting for the manoeuvre", job)

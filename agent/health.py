@@ -47,6 +47,7 @@ class DriverHealth:
     def check(self, started_s: float, alive: bool) -> str | None:
         """Update and return the fault: a dead thread, or silence past ``silent_after_s``."""
         now = self.clock()
+        fault: str | None
         if not alive:
             fault = "driver thread stopped"
         elif self.last_s is None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from agent.recorder import EVENTS_TOPIC
@@ -32,7 +32,7 @@ def sources_for(spec: RobotSpec) -> list[Source]:
 
 
 def record(
-    sources: list[Source],
+    sources: Sequence[Source],
     output: Path,
     stop: threading.Event,
     seconds: float | None = None,

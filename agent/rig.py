@@ -181,6 +181,8 @@ class Watcher:
         """The first answer's JSON body (ok or error), None when nothing answers."""
         for reply in self.session.get(key, payload=payload, timeout=timeout):
             sample = reply.ok if reply.ok is not None else reply.err
+            if sample is None:  # zenoh gives every reply an ok or an err
+                raise RuntimeError(f"zenoh reply to {key} carries neither a sample nor an error")
             try:
                 return json.loads(bytes(sample.payload.to_bytes()))
             except ValueError:

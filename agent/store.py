@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import secrets
 import tomllib
 from dataclasses import dataclass
@@ -146,6 +147,8 @@ class StateStore:
     def _degree_keys(self) -> set[str] | None:
         """The angles the robot file writes in degrees, so the TOML can be fed back as is."""
         path = getattr(self.spec, "path", None)
+        if not isinstance(path, str | os.PathLike):  # no robot file (None): nothing to copy
+            return None
         try:
             return degree_keys(tomllib.loads(Path(path).read_text(encoding="utf-8")))
         except (TypeError, OSError, ValueError):

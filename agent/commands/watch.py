@@ -104,7 +104,7 @@ class Fleet:
     def rows(self, now: datetime) -> list[tuple[str, ...]]:
         with self.lock:
             robots = {k: dict(v) for k, v in self.robots.items()}
-        rows = []
+        rows: list[tuple[str, ...]] = []
         for robot in sorted(robots):
             info = robots[robot]
             status, result = info["status"] or {}, info["result"] or {}
