@@ -282,8 +282,11 @@ def test_relative_dbc_resolves_against_the_robot_file_from_any_directory(tmp_pat
     done = _cli(
         ["record", "--robot", str(robot), "--output", "x.mcap", "--seconds", "0.3"], elsewhere
     )
-    assert done.returncode == 0, done.stderr
-    assert (elsewhere / "x.mcap").is_file()
+    # The DBC was found and loaded from the robot file's folder: the driver opened the bus
+    # (nobody sends on it, so record says so with exit 3, not a missing-file exit 2).
+    assert done.returncode == 3, done.stderr
+    assert "delivered no messages (opens 1)" in done.stderr and "dbc" not in done.stderr
+    assert "no such file" not in done.stderr
 
 
 def test_angles_that_look_like_degrees_warn_and_the_cli_prints_them(tmp_path):
