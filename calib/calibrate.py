@@ -14,7 +14,7 @@ from calib.matching import MatchSettings
 from calib.models import get_model
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
-from calib.pairs import key_instants, make_pairs
+from calib.pairs import key_instants, make_pairs, split_at_gaps
 from calib.solve import Box, Optimiser, Solution, SolveSettings
 from calib.uncertainty import Uncertainty, assess
 from contract.arrays import LogData
@@ -35,6 +35,11 @@ class Settings:
     deskew: bool = True
     refine_matches: bool = True  # deskew + match again with the first solution
     min_pairs: int = 10
+    # "information": the refining pass's key spacing is chosen from the data among
+    # calib.spacing.CANDIDATES (segment_length is the first pass's and the default);
+    # "fixed": segment_length / segment_angle as given (set when a robot file gives them).
+    key_selection: str = "information"
+    gap_factor: float = 5.0  # a stream interval > this x its median period is a gap
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)
 
@@ -44,12 +49,19 @@ def settings_from_table(table: dict, base: Settings | None = None) -> Settings:
     checked by the robot file's model; RobotFileError names the key."""
     from contract.robotcheck import calibration_overrides
 
-    return replace(base or Settings(), **calibration_overrides(table))
+    return _fixed_if_given(replace(base or Settings(), **calibration_overrides(table)), table)
 
 
 def settings_from_spec(spec: RobotSpec, base: Settings | None = None) -> Settings:
     """Settings with a loaded robot file's validated ``[calibration]`` overrides."""
-    return replace(base or Settings(), **spec.calibration)
+    return _fixed_if_given(replace(base or Settings(), **spec.calibration), spec.calibration)
+
+
+def _fixed_if_given(settings: Settings, table: dict) -> Settings:
+    """A key spacing given explicitly is used as given."""
+    if "segment_length" in table or "segment_angle" in table:
+        return replace(settings, key_selection="fixed")
+    return settings
 
 
 class InsufficientData(Exception):
@@ -78,6 +90,8 @@ class Result:
     unobservable: tuple[str, ...] = ()
     at_edge: tuple[str, ...] = ()  # parameters that ended at their search box's edge
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    keys: dict = field(default_factory=dict)  # the key spacing used and how it was chosen
+    dropped_pairs: dict[str, int] = field(default_factory=dict)  # pairs not used, by reason
     details: dict = field(default_factory=dict)  # arrays for plots, not serialised
 
     def to_json(self) -> dict:
@@ -97,6 +111,8 @@ class Result:
             "unobservable": list(self.unobservable),
             "at_edge": list(self.at_edge),
             "warnings": self.warnings,
+            "keys": self.keys,
+            "dropped_pairs": self.dropped_pairs,
             "observability": {
                 "singular_values": [float(v) for v in self.details.get("singular_values", [])],
                 "estimated": list(self.details.get("estimated", ())),
@@ -123,21 +139,77 @@ def _candidates(log: LogData, t0: int) -> np.ndarray:
     raise InsufficientData("the log has neither scans nor laser poses")
 
 
+@dataclass(frozen=True)
+class KeySet:
+    """Key instants: scan/pose indices, laser-clock times (s), the log segment of each
+    (segments are split at gaps; no pair spans two), and the consecutive pairs that a gap
+    suppressed."""
+
+    keys: np.ndarray
+    times: np.ndarray
+    groups: np.ndarray
+    across_gaps: int
+    segment_length: float
+    segment_angle: float
+
+
+def key_set(
+    log: LogData,
+    odometry: Odometry,
+    t0: int,
+    p: dict[str, float],
+    segment_length: float,
+    segment_angle: float,
+    gap_factor: float = 5.0,
+    margin: float = 0.0,
+) -> KeySet:
+    """Key instants every ``segment_length`` m or ``segment_angle`` rad within each gap-free
+    segment of the log. A scan whose joint-clock time lies within ``margin`` s (the time
+    offset's search half-width) of a joint segment's ends, or in a gap, is no candidate:
+    its odometry would be interpolated across the gap."""
+    candidates = _candidates(log, t0)
+    t_joint = candidates - p["time_offset"]
+    times = odometry.times
+    joint_seg = split_at_gaps(times, gap_factor)
+    scan_seg = split_at_gaps(candidates, gap_factor)
+    numbers = np.arange(joint_seg[-1] + 1)
+    starts = times[np.searchsorted(joint_seg, numbers, side="left")]
+    ends = times[np.searchsorted(joint_seg, numbers, side="right") - 1]
+    k = np.clip(np.searchsorted(times, t_joint, side="right") - 1, 0, len(times) - 1)
+    seg = joint_seg[k]
+    inside = (t_joint - margin >= starts[seg]) & (t_joint + margin <= ends[seg])
+    idx = np.flatnonzero(inside)
+    if len(idx) < 2:
+        raise InsufficientData("scans/poses and joint states do not overlap in time")
+    group = (seg * (scan_seg[-1] + 1) + scan_seg)[idx]  # non-decreasing
+    dist, rot = odometry.travel(p)
+    travel = np.interp(t_joint[idx], times, dist)
+    rotation = np.interp(t_joint[idx], times, rot)
+    keys, groups = [], []
+    for g in np.unique(group):
+        sel = np.flatnonzero(group == g)
+        chosen = sel[key_instants(travel[sel], rotation[sel], segment_length, segment_angle)]
+        keys.append(idx[chosen])
+        groups.append(np.full(len(chosen), g))
+    keys_a, groups_a = np.concatenate(keys), np.concatenate(groups)
+    return KeySet(
+        keys_a,
+        candidates[keys_a],
+        groups_a,
+        int(np.count_nonzero(np.diff(groups_a))),
+        segment_length,
+        segment_angle,
+    )
+
+
 def select_keys(
     log: LogData, odometry: Odometry, t0: int, p: dict[str, float], settings: Settings
 ) -> tuple[np.ndarray, np.ndarray]:
     """Key instants (indices of scans or poses) and their laser-clock times."""
-    candidates = _candidates(log, t0)
-    t_joint = candidates - p["time_offset"]
-    inside = (t_joint >= odometry.times[0]) & (t_joint <= odometry.times[-1])
-    idx = np.flatnonzero(inside)
-    if len(idx) < 2:
-        raise InsufficientData("scans/poses and joint states do not overlap in time")
-    dist, rot = odometry.travel(p)
-    travel = np.interp(t_joint[idx], odometry.times, dist)
-    rotation = np.interp(t_joint[idx], odometry.times, rot)
-    keys = idx[key_instants(travel, rotation, settings.segment_length, settings.segment_angle)]
-    return keys, candidates[keys]
+    ks = key_set(
+        log, odometry, t0, p, settings.segment_length, settings.segment_angle, settings.gap_factor
+    )
+    return ks.keys, ks.times
 
 
 def laser_motions(
@@ -149,9 +221,11 @@ def laser_motions(
     p: dict[str, float],
     settings: Settings,
     progress: Progress | None = None,
+    groups: np.ndarray | None = None,
 ) -> LaserMotions:
-    """The laser's motion for each pair of key instants (scans deskewed with p)."""
-    pairs = make_pairs(len(keys), settings.pairing)
+    """The laser's motion for each pair of key instants (scans deskewed with p); with
+    ``groups`` (the log segment of each key), no pair spans two segments."""
+    pairs = make_pairs(len(keys), settings.pairing, groups)
     if log.scans is not None:
         return scan_motions(
             log.scans,
@@ -227,20 +301,63 @@ def calibrate(
         timing[stage] += time.perf_counter() - t
         return out
 
-    keys, key_times = select_keys(log, odometry, t0, spec.initial, settings)
+    margin = float(spec.bounds.get("time_offset", 0.0))
+    ks = key_set(
+        log,
+        odometry,
+        t0,
+        spec.initial,
+        settings.segment_length,
+        settings.segment_angle,
+        settings.gap_factor,
+        margin,
+    )
     # Pass 1 deskews with the initial guess and runs DIRECT; pass 2 (scans only) deskews
-    # and matches again with pass 1's solution and polishes from there.
+    # and matches again with pass 1's solution and polishes from there, at the key spacing
+    # chosen from pass 1's data (calib/spacing.py).
     refine = settings.refine_matches and log.scans is not None and settings.deskew
-    p, start, evaluations = dict(spec.initial), None, 0
-    for _ in range(2 if refine else 1):
+    keys_info: dict = {"chosen_by": "fixed" if settings.key_selection == "fixed" else "default"}
+
+    def one_pass(ks: KeySet, p: dict[str, float], start: np.ndarray | None):
         motions = timed(
-            "match_s", laser_motions, log, odometry, t0, keys, key_times, p, settings, progress
+            "match_s",
+            laser_motions,
+            log,
+            odometry,
+            t0,
+            ks.keys,
+            ks.times,
+            p,
+            settings,
+            progress,
+            ks.groups,
         )
         cost, solution = timed(
             "optimise_s", _solve, motions, odometry, box, settings, progress, start
         )
+        return motions, cost, solution
+
+    motions, cost, solution = one_pass(ks, dict(spec.initial), None)
+    evaluations = solution.evaluations
+    if refine:
+        if settings.key_selection == "information":
+            timing["select_s"] = 0.0
+            ks, keys_info = timed(
+                "select_s",
+                _choose_spacing,
+                log,
+                odometry,
+                t0,
+                box,
+                settings,
+                ks,
+                motions,
+                cost,
+                solution,
+                margin,
+            )
+        motions, cost, solution = one_pass(ks, box.params(solution.x), solution.x)
         evaluations += solution.evaluations
-        p, start = box.params(solution.x), solution.x
     good = motions.ok
     unc = assess(solution, box)
     final = box.params(solution.x)
@@ -268,16 +385,144 @@ def calibrate(
         warnings=warnings,
         unobservable=unc.unobservable,
         at_edge=unc.at_edge,
+        keys={
+            "segment_length": ks.segment_length,
+            "segment_angle": ks.segment_angle,
+            **keys_info,
+            "key_instants": len(ks.keys),
+            "log_segments": int(len(np.unique(ks.groups))),
+        },
+        dropped_pairs=_dropped(motions, solution.inliers, ks.across_gaps),
         details=_details(cost, solution, unc, spec.initial, final, motions),
     )
     if not unc.observable:
-        hints = "; ".join(
-            f"{n}: {hint(n)}" for n in unc.unobservable
-        )
+        hints = "; ".join(f"{n}: {hint(n)}" for n in unc.unobservable)
         raise InsufficientData(
             f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result
         )
     return result
+
+
+REASONS = ("across_gap", "too_few_points", "overlap", "rmse", "outlier")
+
+
+def _dropped(motions: LaserMotions, inliers: np.ndarray, across_gaps: int) -> dict[str, int]:
+    """Pairs not used, by reason: not made across a gap in the log, rejected by the scan
+    match (too few points, overlap, rmse), trimmed by the solver as outliers."""
+    out = dict.fromkeys(REASONS, 0)
+    out["across_gap"] = across_gaps
+    for text in motions.reasons:
+        reason = text.split(": ", 1)[-1]
+        code = "too_few_points" if reason.startswith("too few") else reason.split()[0]
+        out[code] = out.get(code, 0) + 1
+    out["outlier"] = int(motions.ok.sum() - inliers.sum())
+    return out
+
+
+def _choose_spacing(
+    log: LogData,
+    odometry: Odometry,
+    t0: int,
+    box: Box,
+    settings: Settings,
+    ks: KeySet,
+    motions: LaserMotions,
+    cost: PairCost,
+    solution: Solution,
+    margin: float,
+) -> tuple[KeySet, dict]:
+    """The key spacing for the refining pass, by information (calib/spacing.py): the
+    first pass's inlier pairs and a pilot of half-length pairs give the noise's growth
+    with length; each candidate spacing's pairs give the information at the solution."""
+    from calib import spacing
+
+    p1 = box.params(solution.x)
+    default = settings.segment_length
+    ratio = settings.segment_angle / settings.segment_length
+    info: dict = {"chosen_by": "default: too few pairs for a pilot"}
+    long_pairs = cost.pairs[solution.inliers]
+    if len(long_pairs) < 8:
+        return ks, info
+    long_err = cost.pair_errors(p1)[solution.inliers]
+    long_len = spacing.pair_lengths(odometry, motions.key_times, long_pairs, p1)
+    # The pilot: from the first key of evenly spread pairs to the scan halfway along.
+    candidates = _candidates(log, t0)
+    dist, _ = odometry.travel(p1)
+    travel = np.interp(candidates - p1["time_offset"], odometry.times, dist)
+    pick = np.unique(np.linspace(0, len(long_pairs) - 1, spacing.PILOT_PAIRS).round().astype(int))
+    pilot = []
+    for i, j in long_pairs[pick]:
+        lo, hi = int(ks.keys[i]), int(ks.keys[j])
+        target = 0.5 * (travel[lo] + travel[hi])
+        mid = lo + int(np.argmin(np.abs(travel[lo : hi + 1] - target)))
+        if lo < mid < hi:
+            pilot.append((lo, mid))
+    if len(pilot) < 8:
+        return ks, info
+    pilot_keys = np.asarray(pilot).ravel()
+    pilot_times = candidates[pilot_keys]
+    pilot_pairs = np.arange(len(pilot_keys)).reshape(-1, 2)
+    pm = scan_motions(
+        log.scans,
+        pilot_keys,
+        pilot_times,
+        pilot_pairs,
+        odometry,
+        t0,
+        p1,
+        settings.match,
+        settings.deskew,
+    )
+    if int(pm.ok.sum()) < 8:
+        info["chosen_by"] = "default: too few good pilot matches"
+        return ks, info
+    pc = PairCost(odometry, pilot_times, pilot_pairs[pm.ok], pm.motion[pm.ok])
+    short_err = pc.pair_errors(p1)
+    short_len = spacing.pair_lengths(odometry, pilot_times, pilot_pairs[pm.ok], p1)
+    noise = spacing.NoiseModel.fit(short_err, short_len, long_err, long_len)
+    # Good shares comparable with the first pass's (matched and within its chi-square).
+    from scipy.stats import chi2
+
+    rows = 3 if settings.use_heading else 2
+    white = short_err[:, :rows] / noise.sigmas(short_len)[:, :rows]
+    within = np.sum(white**2, axis=1) < chi2.ppf(settings.solve.trim_probability, rows)
+    shares = (float(within.sum()) / len(pm.ok), float(solution.inliers.sum()) / len(motions.ok))
+    rows_out = []
+    sets = {}
+    for s in sorted({*spacing.CANDIDATES, default}):
+        c = (
+            ks
+            if s == default
+            else key_set(log, odometry, t0, p1, s, s * ratio, settings.gap_factor, margin)
+        )
+        pairs = make_pairs(len(c.keys), settings.pairing, c.groups)
+        lengths = spacing.pair_lengths(odometry, c.times, pairs, p1)
+        share = spacing.good_share(float(np.median(lengths)), noise, shares)
+        fisher = share * spacing.information(
+            odometry, c.times, pairs, box, solution.x, noise.sigmas(lengths), settings.use_heading
+        )
+        logdet, worst = spacing.score(fisher)
+        sets[s] = c
+        rows_out.append(
+            {
+                "segment_length": s,
+                "segment_angle": s * ratio,
+                "pairs": len(pairs),
+                "good_share": share,
+                "logdet": logdet,
+                "worst_sigma_fraction": worst,
+            }
+        )
+    best, why = spacing.choose(rows_out, default, len(box.names))
+    info = {
+        "chosen_by": why,
+        "first_pass_segment_length": default,
+        "pilot_pairs": int(pm.ok.sum()),
+        "noise_model": noise.to_json(),
+        "good_share": {"pilot": shares[0], "first_pass": shares[1]},
+        "candidates": rows_out,
+    }
+    return sets[best["segment_length"]], info
 
 
 def _warnings(unc: Uncertainty, solution: Solution, n_pairs: int) -> list[str]:

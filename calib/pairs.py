@@ -29,13 +29,40 @@ def key_instants(
         last = nxt
 
 
-def make_pairs(n_keys: int, strategy: str = "consecutive") -> np.ndarray:
+def split_at_gaps(times: np.ndarray, factor: float = 5.0) -> np.ndarray:
+    """Segment number (0, 1, ...) of each sample of a stream: a new segment begins after
+    any interval longer than ``factor`` times the stream's median interval."""
+    times = np.asarray(times, dtype=float)
+    if len(times) < 3:
+        return np.zeros(len(times), dtype=int)
+    dt = np.diff(times)
+    positive = dt[dt > 0]
+    median = float(np.median(positive)) if positive.size else 0.0
+    if median <= 0.0:
+        return np.zeros(len(times), dtype=int)
+    return np.concatenate(([0], np.cumsum(dt > factor * median))).astype(int)
+
+
+def make_pairs(
+    n_keys: int, strategy: str = "consecutive", groups: np.ndarray | None = None
+) -> np.ndarray:
     """Pairs (P, 2) of key-instant indices i < j.
 
     - ``consecutive``: (j-1, j): short, independent segments.
     - ``first``: (0, j), the reference's choice: long, correlated segments.
     - ``mixed``: consecutive plus spans of 2 and 4 key instants.
+
+    ``groups`` (one per key instant): pairs only within a group (no pair across a gap
+    in the log); ``first`` then pairs each group's first key instant with its later ones.
     """
+    if groups is not None:
+        groups = np.asarray(groups)
+        if strategy == "first":
+            first = np.searchsorted(groups, groups, side="left")  # groups are sorted
+            j = np.flatnonzero(first != np.arange(n_keys))
+            return np.column_stack((first[j], j)).astype(int)
+        pairs = make_pairs(n_keys, strategy)
+        return pairs[groups[pairs[:, 0]] == groups[pairs[:, 1]]]
     if n_keys < 2:
         return np.zeros((0, 2), dtype=int)
     j = np.arange(1, n_keys)
