@@ -71,7 +71,7 @@ def sweep(workdir: Path, seeds: int, jobs: int) -> tuple[dict, dict]:
         (
             Case(sim_config("tricycle", s, clutter=True)),
             workdir,
-            with_settings(None, segment_length=seg, pairing=pair),
+            with_settings(None, segment_length=seg, pairing=pair, key_selection="fixed"),
             {"segment_length": seg, "pairing": pair},
         )
         for seg, pair, s in itertools.product(SEGMENTS, PAIRINGS, seed_list)
@@ -93,7 +93,12 @@ def _run(item: tuple) -> dict:
     if item[0] == "censi":
         _, seg, pair = item
         log, spec, _ = load(CENSI_PATHS)
-        r = run_calibration(log, spec, {}, with_settings(None, segment_length=seg, pairing=pair))
+        r = run_calibration(
+            log,
+            spec,
+            {},
+            with_settings(None, segment_length=seg, pairing=pair, key_selection="fixed"),
+        )
         return {**r, "tags": {"segment_length": seg, "pairing": pair}}
     case, workdir, settings, tags = item
     return {**calibrate_case((case, workdir, settings)), "tags": tags}

@@ -80,6 +80,7 @@ class SimConfig:
     people: int = 0
     time_offset: float = 0.0  # scan stamp minus true time of the first beam (s)
     estimate_time_offset: bool = False
+    time_offset_bound: float = 0.05  # the robot file's search half-width when estimated (s)
     joint_rate_hz: float = 25.0
     sim_rate_hz: float = 400.0
     ticks_per_rev: int = 163840
@@ -228,14 +229,18 @@ def simulate(config: SimConfig) -> SimLog:
     # Scans: the first beam at t, every 1/rate; the stamp carries the time offset.
     sc = config.scanner
     st = np.arange(0.05, times[-1] - 1.0 / sc.rate_hz, 1.0 / sc.rate_hz)
+    if sc.period_jitter > 0:  # irregular scans: each interval the period +- the jitter
+        steps = 1.0 / sc.rate_hz + rng.uniform(-sc.period_jitter, sc.period_jitter, len(st))
+        st = 0.05 + np.concatenate(([0.0], np.cumsum(steps[:-1])))
+        st = st[st < times[-1] - 1.0 / sc.rate_hz]
     ranges = np.empty((len(st), sc.beams), dtype=np.float32)
     for k, t in enumerate(st):
         world = segments if not config.people else np.vstack((segments, people(t)))
         ranges[k] = scan(sc, t, laser_at, world, rng)
 
     bounds = dict(ref["bounds"])
-    if not config.estimate_time_offset:
-        bounds["time_offset"] = 0.0
+    bounds["time_offset"] = config.time_offset_bound if config.estimate_time_offset else 0.0
+    stamps = st + config.time_offset
     start = START_NS + config.seed * 1_000_000_000
     return SimLog(
         config=config,
@@ -245,7 +250,7 @@ def simulate(config: SimConfig) -> SimLog:
         joint_names=[ref["joints"][r] for r in ref["joints"]],
         joint_stamps=start + np.round(jt * 1e9).astype(np.int64),
         joint_positions=measured,
-        scan_stamps=start + np.round((st + config.time_offset) * 1e9).astype(np.int64),
+        scan_stamps=start + np.round(stamps * 1e9).astype(np.int64),
         scan_ranges=ranges,
         scan_poses=robot_at(st),
         joint_poses=robot_at(jt),
@@ -336,7 +341,9 @@ def write(sim: SimLog, directory: str | Path, name: str) -> dict[str, Path]:
             "dynamic_obstacles": cfg.people,
             "encoder_ticks_per_rev": cfg.ticks_per_rev,
             "steering_sigma_deg": cfg.steering_sigma_deg,
+            "scan_period_jitter_s": cfg.scanner.period_jitter,
         },
+        "scanner": asdict(cfg.scanner),
         "seed": cfg.seed,
         "duration_s": float((sim.joint_stamps[-1] - sim.joint_stamps[0]) * 1e-9),
         "manoeuvre": asdict(cfg.spiral) if cfg.drive is None else cfg.drive.describe(),
