@@ -60,10 +60,36 @@ def grid(seeds: int, first_seed: int = 100) -> list[Case]:
     return cases
 
 
+def urg_grid(seeds: int, first_seed: int = 500) -> list[Case]:
+    """The 240-degree URG-04LX-like scanner (10 Hz, scans 60-140 ms apart, a 140-180 ms
+    stamp lag, always estimated): both models x clutter off/on, 10 mm noise."""
+    cases = []
+    seed = first_seed
+    for model, clutter in itertools.product(MODELS, (False, True)):
+        for _ in range(seeds):
+            cases.append(Case(sim_config(model, seed, 0.01, clutter, True, scanner="urg04lx")))
+            seed += 1
+    return cases
+
+
+def urg_summary(records: list[dict], seeds: int) -> dict:
+    out: dict = {"seeds_per_condition": seeds, "records": records, "by_model": {}}
+    for model in MODELS:
+        rs = [r for r in records if r["case"]["model"] == model]
+        out["by_model"][model] = {
+            "runs": len(rs),
+            "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
+            "summary": summarise(rs),
+            "mean_wall_s": sum(r["wall_s"] for r in rs) / max(len(rs), 1),
+        }
+    return out
+
+
 def condition(record: dict) -> str:
     c = record["case"]
+    scanner = "urg04lx " if c["scanner"]["beams"] == 682 else ""
     return (
-        f"{c['model']} noise={c['scanner']['range_sigma'] * 1e3:.0f}mm "
+        f"{scanner}{c['model']} noise={c['scanner']['range_sigma'] * 1e3:.0f}mm "
         f"clutter={'on' if c['people'] else 'off'} "
         f"offset={'on' if c['estimate_time_offset'] else 'off'}"
     )
@@ -158,20 +184,49 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="seeds per condition")
     ap.add_argument("--runs", type=int, default=5, help="repeatability runs")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--urg-seeds", type=int, default=2, help="seeds per 240-degree condition")
+    ap.add_argument("--urg-only", action="store_true", help="only the 240-degree scanner")
     args = ap.parse_args(argv)
-    print(report(run(args.seeds, args.runs, args.jobs)))
+    if args.urg_only:
+        print(urg_report(run_urg(args.urg_seeds, args.jobs)))
+        return 0
+    print(report(run(args.seeds, args.runs, args.jobs, args.urg_seeds)))
     return 0
 
 
-def run(seeds: int, runs: int, jobs: int) -> dict:
-    """The grid and the repeatability runs in one process pool; logs stay in memory."""
-    grid_cases, rep_cases = grid(seeds), repeatability_cases(runs)
-    records = parallel(calibrate_case, [(c, None, None) for c in grid_cases + rep_cases], jobs)
-    mc = monte_carlo(records[: len(grid_cases)], seeds)
-    rep = repeatability(records[len(grid_cases) :])
+def run_urg(seeds: int, jobs: int) -> dict:
+    cases = urg_grid(seeds)
+    records = parallel(calibrate_case, [(c, None, None) for c in cases], jobs)
+    out = urg_summary(records, seeds)
+    save_json("accuracy_urg", out)
+    return out
+
+
+def urg_report(urg: dict) -> str:
+    parts = []
+    for model, m in urg["by_model"].items():
+        parts.append(
+            f"\nAccuracy, 240-degree scanner (URG-04LX-like), {model}: {m['runs']} runs "
+            f"(2 conditions x {urg['seeds_per_condition']} seeds), {len(m['failures'])} failed"
+        )
+        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
+        parts += [f"  failed: {f}" for f in m["failures"]]
+    return "\n".join(parts)
+
+
+def run(seeds: int, runs: int, jobs: int, urg_seeds: int = 2) -> dict:
+    """The grids and the repeatability runs in one process pool; logs stay in memory."""
+    grid_cases, rep_cases, urg_cases = grid(seeds), repeatability_cases(runs), urg_grid(urg_seeds)
+    items = [(c, None, None) for c in grid_cases + rep_cases + urg_cases]
+    records = parallel(calibrate_case, items, jobs)
+    n_grid, n_rep = len(grid_cases), len(rep_cases)
+    mc = monte_carlo(records[:n_grid], seeds)
+    rep = repeatability(records[n_grid : n_grid + n_rep])
+    urg = urg_summary(records[n_grid + n_rep :], urg_seeds)
     save_json("accuracy", mc)
     save_json("repeatability", rep)
-    return {"monte_carlo": mc, "repeatability": rep}
+    save_json("accuracy_urg", urg)
+    return {"monte_carlo": mc, "repeatability": rep, "urg": urg}
 
 
 def report(result: dict) -> str:
@@ -200,6 +255,8 @@ def report(result: dict) -> str:
                 ]
             )
         parts.append(table(("range noise", "worst err/tol", "min in tol", "truth in 2σ"), rows))
+    if "urg" in result:
+        parts.append(urg_report(result["urg"]))
     parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
     parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
     return "\n".join(parts)

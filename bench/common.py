@@ -137,18 +137,31 @@ def sim_config(
     clutter: bool = False,
     time_offset: bool = False,
     turns: float = DEFAULT_TURNS,
+    scanner: str = "nav350",
 ) -> SimConfig:
-    """A simulator config; ``clutter``: one walking person and 1% outlier beams."""
-    offset = 0.0
-    if time_offset:  # 15..30 ms, either sign, varying with the seed
-        offset = (0.015 + 0.005 * (seed % 4)) * (1.0 if seed % 2 else -1.0)
+    """A simulator config; ``clutter``: one walking person and 1% outlier beams.
+
+    ``scanner``: "nav350" (360 deg, 1440 beams, 8 Hz) or "urg04lx" (240 deg, 682 beams,
+    10 Hz, 5.6 m, scans 60-140 ms apart; its time offset, when on, is a 140-180 ms lag
+    as on mines_rover, searched within +-0.3 s)."""
+    offset, bound = 0.0, 0.05
+    outliers = 0.01 if clutter else 0.0
+    if scanner == "urg04lx":
+        model_ = ScannerModel.urg04lx(range_sigma=range_sigma, outlier_rate=outliers)
+        if time_offset:
+            offset, bound = 0.14 + 0.01 * (seed % 5), 0.3
+    else:
+        model_ = ScannerModel(range_sigma=range_sigma, outlier_rate=outliers)
+        if time_offset:  # 15..30 ms, either sign, varying with the seed
+            offset = (0.015 + 0.005 * (seed % 4)) * (1.0 if seed % 2 else -1.0)
     return SimConfig(
         model=model,
         seed=seed,
         people=1 if clutter else 0,
         time_offset=offset,
         estimate_time_offset=time_offset,
-        scanner=ScannerModel(range_sigma=range_sigma, outlier_rate=0.01 if clutter else 0.0),
+        time_offset_bound=bound,
+        scanner=model_,
         spiral=Spiral(turns=turns),
     )
 

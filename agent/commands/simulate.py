@@ -22,6 +22,13 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--people", type=int, default=1, help="people walking through the room")
     p.add_argument("--time-offset", type=float, default=0.0, help="laser minus joint clock, s")
     p.add_argument("--estimate-time-offset", action="store_true")
+    p.add_argument("--time-offset-bound", type=float, default=0.05, help="its search half-width, s")
+    p.add_argument(
+        "--scanner",
+        choices=("nav350", "urg04lx"),
+        default="nav350",
+        help="360 deg 1440 beams 8 Hz, or 240 deg 682 beams 10 Hz with scans 60-140 ms apart",
+    )
     p.add_argument("--range-sigma", type=float, default=0.01, help="range noise, m")
     p.add_argument("--turns", type=float, default=1.58, help="turns per spiral")
     p.add_argument("--straight", action="store_true", help="drive straight only (unobservable)")
@@ -49,7 +56,10 @@ def _config(args: argparse.Namespace) -> SimConfig:
         people=args.people,
         time_offset=args.time_offset,
         estimate_time_offset=args.estimate_time_offset,
-        scanner=ScannerModel(range_sigma=args.range_sigma),
+        time_offset_bound=args.time_offset_bound,
+        scanner=ScannerModel.urg04lx(range_sigma=args.range_sigma)
+        if args.scanner == "urg04lx"
+        else ScannerModel(range_sigma=args.range_sigma),
         spiral=Spiral(turns=args.turns, straight=args.straight),
     )
 
