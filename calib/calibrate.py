@@ -341,9 +341,10 @@ def calibrate(
     evaluations = solution.evaluations
     if refine:
         if settings.key_selection == "information":
-            timing["select_s"] = 0.0
+            # The pilot is scan matching: its time counts in match_s (and in keys).
+            chosen_at = time.perf_counter()
             ks, keys_info = timed(
-                "select_s",
+                "match_s",
                 _choose_spacing,
                 log,
                 odometry,
@@ -356,6 +357,7 @@ def calibrate(
                 solution,
                 margin,
             )
+            keys_info["elapsed_s"] = time.perf_counter() - chosen_at
         motions, cost, solution = one_pass(ks, box.params(solution.x), solution.x)
         evaluations += solution.evaluations
     good = motions.ok
