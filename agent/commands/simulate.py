@@ -53,6 +53,11 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
                    help="laser minus joint clock, s (-1 to 1)")
     p.add_argument("--estimate-time-offset", action="store_true",
                    help="put time_offset in the robot file's box")
+    p.add_argument("--time-offset-bound", type=_number(float, 0.0, 1.0, strict_low=True),
+                   default=0.05, help="time_offset's search half-width, s (> 0, at most 1)")
+    p.add_argument("--scanner", choices=("nav350", "urg04lx"), default="nav350",
+                   help="360 deg 1440 beams 8 Hz, or 240 deg 682 beams 10 Hz with scans "
+                   "60-140 ms apart")
     p.add_argument("--range-sigma", type=_number(float, 0.0, 1.0), default=0.01,
                    help="range noise, m (0 to 1)")
     p.add_argument("--turns", type=_number(float, 0.0, 20.0, strict_low=True), default=1.58,
@@ -78,7 +83,10 @@ def _config(args: argparse.Namespace) -> SimConfig:
         people=args.people,
         time_offset=args.time_offset,
         estimate_time_offset=args.estimate_time_offset,
-        scanner=ScannerModel(range_sigma=args.range_sigma),
+        time_offset_bound=args.time_offset_bound,
+        scanner=ScannerModel.urg04lx(range_sigma=args.range_sigma)
+        if args.scanner == "urg04lx"
+        else ScannerModel(range_sigma=args.range_sigma),
         spiral=Spiral(turns=args.turns, straight=args.straight),
     )
 
