@@ -48,6 +48,7 @@ class _Pending:
     trigger: str
     start_ns: int
     end_ns: int
+    pin: int | None = None  # retention keeps the window's files meanwhile
 
 
 @dataclass
@@ -151,7 +152,8 @@ class Agent:
             assert request.seconds is not None
             now = self.clock_ns()
             job = new_id()
-            self.pending = _Pending(job, "request", now - int(request.seconds * 1e9), now)
+            start = now - int(request.seconds * 1e9)
+            self.pending = _Pending(job, "request", start, now, self.recorder.pin(start, now))
             return TriggerReply(True, f"calibrating the last {request.seconds:g} s", job)
         if request.action == "arm":
             if self.armed is not None:
@@ -212,16 +214,18 @@ class Agent:
         job, trigger = self.armed if self.armed else (new_id(), "manoeuvre")
         self.armed = None
         start, end = detection.window_with_margin(self.settings.window_margin_s)
-        self.pending = _Pending(job, trigger, start, end)
+        self.pending = _Pending(job, trigger, start, end, self.recorder.pin(start, end))
 
     def _launch(self, pending: _Pending) -> None:
         self.recorder.seal()
         files = self.recorder.files_for_window(pending.start_ns, pending.end_ns)
         self.pending = None
+        self.worker_pin = pending.pin
+        if self.worker_pin is None:
+            self.worker_pin = self.recorder.pin(pending.start_ns, pending.end_ns)
         if not files:
             self._finish_job(pending, None, 2, "no recorded data in the window")
             return
-        self.worker_pin = self.recorder.pin(pending.start_ns, pending.end_ns)
         job = Job(
             id=pending.job_id,
             robot_file=self.robot_file,
@@ -245,6 +249,7 @@ class Agent:
             self._finish_job(pending, None, -1, reason, job.logs)
         elif self.pending is not None:
             pending, self.pending = self.pending, None
+            self.worker_pin = pending.pin
             self._finish_job(pending, None, -1, reason)
 
     def _poll_worker(self) -> None:

@@ -615,10 +615,26 @@ def _choose_spacing(
 
 
 def _warnings(unc: Uncertainty, solution: Solution, n_pairs: int) -> list[str]:
-    out = [f"{n} ended at the edge of its search box: widen [bounds]" for n in unc.at_edge]
+    out = [
+        f"{n} ended at the edge of its search box: widen [bounds]"
+        for n in unc.at_edge
+        if n != "time_offset"
+    ]
+    if "time_offset" in unc.at_edge:
+        out.append(
+            "the laser and joint clocks disagree by more than the time_offset box allows: "
+            "check how both are stamped (one host clock? fakes playing on different clocks?) "
+            "or widen [bounds] time_offset"
+        )
     trimmed = n_pairs - int(solution.inliers.sum())
     if trimmed > 0.2 * n_pairs:
-        out.append(f"{trimmed} of {n_pairs} pairs were outliers: check slip, clock, or the scans")
+        clock = "" if "time_offset" in unc.std else (
+            "; if the laser and joint clocks may disagree, estimate time_offset "
+            "(give it in [initial] and [bounds])"
+        )
+        out.append(
+            f"{trimmed} of {n_pairs} pairs were outliers: check slip, clock, or the scans{clock}"
+        )
     if solution.sigma2 > 4.0:
         out.append(f"residuals are {np.sqrt(solution.sigma2):.1f}x their noise estimate")
     return out

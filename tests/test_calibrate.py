@@ -87,3 +87,16 @@ def test_no_motion_is_insufficient(shared_data, tmp_path):
     still = LogData(JointSamples(stamps, spec.joint_names(), np.zeros((200, 2))))
     with pytest.raises(InsufficientData, match="barely moved"):
         calibrate(still, spec)
+
+
+def test_clocks_that_disagree_beyond_the_box_are_named(sim_logs):
+    """Scans stamped 150 ms late with a +-50 ms time_offset box: the warning says so."""
+    paths = sim_logs(time_offset=0.15, estimate_time_offset=True, seed=5)
+    spec = load_robot(paths["robot"])
+    try:
+        result = calibrate(load_log(paths["log"], spec), spec)
+    except InsufficientData as exc:
+        assert exc.result is not None, exc
+        result = exc.result
+    assert "time_offset" in result.at_edge
+    assert any("clocks disagree" in w for w in result.warnings), result.warnings
