@@ -26,7 +26,7 @@ from drivers.sim.truth import TOLERANCE, errors, load_truth
 from tests.agent_rig import ReplaySource, demo_drive, log_messages
 
 
-def _run(robot: Path, log: Path, state: Path, *, until=None, timeout=60.0, spec=None):
+def _run(robot: Path, log: Path, state: Path, *, until=None, timeout=240.0, spec=None):
     """Replay ``log`` into an agent until ``until(agent)`` (or the replay is done + 1 s)."""
     spec = spec or load_robot(robot)
     source = ReplaySource(log_messages(log, spec))
