@@ -1,4 +1,8 @@
-"""`selfcal calibrate LOG --robot ROBOT.toml --output RESULT.json [--report DIR]`."""
+"""`selfcal calibrate LOG --robot ROBOT.toml --output RESULT.json [--report DIR]`.
+
+The engine, the log reader and the plots are imported inside ``run``: `selfcal --help`
+imports every command module and must start fast.
+"""
 
 from __future__ import annotations
 
@@ -7,21 +11,13 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from agent.progress import TerminalProgress
-from calib.calibrate import (
-    InsufficientData,
-    Result,
-    Settings,
-    calibrate,
-    settings_from_spec,
-    settings_from_table,
-)
-from calib.pairs import STRATEGIES
-from calib.report import summary, write_plots
-from contract.log import load_log
-from contract.mcap_source import LogError
-from contract.robotfile import RobotFileError, RobotSpec, load_robot
+from contract.robotcheck import PAIRINGS  # calib.pairs.STRATEGIES, without numpy
+
+if TYPE_CHECKING:
+    from calib.calibrate import Result, Settings
+    from contract.robotfile import RobotSpec
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT = 0, 2, 3
 
@@ -32,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", type=Path, required=True, help="robot file (TOML)")
     p.add_argument("--output", type=Path, required=True, help="result JSON to write")
     p.add_argument("--report", type=Path, help="directory for PNG plots")
-    p.add_argument("--pairing", choices=STRATEGIES, help="pairing strategy (default: consecutive)")
+    p.add_argument("--pairing", choices=PAIRINGS, help="pairing strategy (default: consecutive)")
     p.add_argument("--segment-length", type=float, help="metres between key instants")
     p.add_argument("--quiet", action="store_true", help="no summary, no progress")
     p.set_defaults(func=run)
@@ -40,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
+    from calib.calibrate import settings_from_spec, settings_from_table
+
     table: dict = {}
     if args.pairing:
         table["pairing"] = args.pairing
@@ -61,6 +59,12 @@ def write_result(result: Result, path: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
+    from agent.progress import TerminalProgress
+    from calib.calibrate import InsufficientData, calibrate
+    from contract.log import load_log
+    from contract.mcap_source import LogError
+    from contract.robotfile import RobotFileError, load_robot
+
     try:
         spec = load_robot(args.robot)
         warn(spec)
@@ -87,7 +91,11 @@ def run(args: argparse.Namespace) -> int:
     result.elapsed_s = time.perf_counter() - started
     write_result(result, args.output)
     if args.report:
+        from calib.report import write_plots
+
         write_plots(result, args.report)
     if not args.quiet:
+        from calib.report import summary
+
         print(summary(result))
     return code

@@ -13,14 +13,11 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from contract.mcap_source import LogError
-from contract.robotfile import RobotFileError, load_robot
-from drivers.can.config import CanConfig, CanConfigError, load_dbc, parse_can_section, with_dbc
-from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
-from drivers.can.replay import ReplayError, read_frames, replay
-from drivers.can.socketcand import SocketcandServer
+if TYPE_CHECKING:  # the CAN stack is imported when the command runs
+    from drivers.can.config import CanConfig
+    from drivers.can.socketcand import SocketcandServer
 
 DEFAULT_PORT = 29536
 
@@ -48,6 +45,9 @@ def register(subparsers: Any) -> None:
 
 
 def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, ...]]:
+    from contract.robotfile import load_robot
+    from drivers.can.config import CanConfigError, parse_can_section, with_dbc
+
     names = tuple(args.joints.split(","))
     if args.robot is None:
         if len(names) != 2 or not all(names):
@@ -67,6 +67,9 @@ def _publish_log(
     names: tuple[str, str],
     stop: threading.Event,
 ) -> None:
+    from drivers.can.config import load_dbc
+    from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
+
     stamps, wheel, steering = joint_arrays(str(args.log), names)
     end = None if args.count is None else args.start + args.count
     part = slice(args.start, end)
@@ -82,6 +85,8 @@ def _publish_log(
 
 
 def _replay(server: SocketcandServer, args: argparse.Namespace, stop: threading.Event) -> None:
+    from drivers.can.replay import read_frames, replay
+
     while not stop.is_set():
         replay(server, read_frames(args.candump), speed=args.speed, stop=stop)
         if not args.loop:
@@ -89,6 +94,13 @@ def _replay(server: SocketcandServer, args: argparse.Namespace, stop: threading.
 
 
 def run(args: argparse.Namespace) -> int:
+    from contract.mcap_source import LogError
+    from contract.robotfile import RobotFileError
+    from drivers.can.config import CanConfigError, load_dbc
+    from drivers.can.fake import joint_arrays
+    from drivers.can.replay import ReplayError, read_frames
+    from drivers.can.socketcand import SocketcandServer
+
     if args.log is None and args.candump is None:
         print("fake-can: give --log and/or --candump", file=sys.stderr)
         return 2

@@ -13,10 +13,7 @@ import sys
 import threading
 from pathlib import Path
 
-from contract.mcap_source import LogError
 from drivers.nav350.config import DEFAULT_PORTS
-from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import ReplaySource, WorldSource
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -39,6 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from contract.mcap_source import LogError
+    from drivers.nav350.fake import FakeNav350
+    from drivers.nav350.scansource import ReplaySource, WorldSource
+
     if not 0 < args.rate <= 100:
         print(f"selfcal: bad input: --rate {args.rate} is outside 0..100 Hz", file=sys.stderr)
         return 2

@@ -8,9 +8,6 @@ import sys
 import threading
 from pathlib import Path
 
-from agent.recording import record, sources_for
-from contract.robotfile import RobotFileError, load_robot
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record the robot's drivers into an MCAP log")
@@ -21,6 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from agent.recording import record, sources_for  # the drivers: imported only to record
+    from contract.robotfile import RobotFileError, load_robot
+
     try:
         spec = load_robot(args.robot)
         for text in spec.warnings:

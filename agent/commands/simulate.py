@@ -5,15 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from agent.progress import TerminalProgress
-from calib.calibrate import InsufficientData, calibrate
-from calib.report import summary, write_plots
-from contract.log import load_log
-from contract.robotfile import load_robot
-from drivers.sim.manoeuvre import Spiral
-from drivers.sim.simulate import SimConfig, simulate, write
-from drivers.sim.truth import errors, load_truth, table, within_tolerance
+if TYPE_CHECKING:  # the simulator and the engine are imported when a command runs
+    from drivers.sim.simulate import SimConfig
 
 
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
@@ -41,7 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace) -> SimConfig:
+    from drivers.sim.manoeuvre import Spiral
     from drivers.sim.scanner import ScannerModel
+    from drivers.sim.simulate import SimConfig
 
     return SimConfig(
         model=args.model,
@@ -55,6 +52,8 @@ def _config(args: argparse.Namespace) -> SimConfig:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from drivers.sim.simulate import simulate, write
+
     paths = write(simulate(_config(args)), args.output_dir, args.name)
     for kind, path in paths.items():
         print(f"{kind:10s} {path}")
@@ -62,6 +61,14 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 
 def run_demo(args: argparse.Namespace) -> int:
+    from agent.progress import TerminalProgress
+    from calib.calibrate import InsufficientData, calibrate
+    from calib.report import summary, write_plots
+    from contract.log import load_log
+    from contract.robotfile import load_robot
+    from drivers.sim.simulate import simulate, write
+    from drivers.sim.truth import errors, load_truth, table, within_tolerance
+
     print(f"simulating a {args.model} calibration drive (seed {args.seed}) ...", flush=True)
     paths = write(simulate(_config(args)), args.output_dir, "demo")
     spec = load_robot(paths["robot"])
