@@ -5,8 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from kiss_icp.mapping import VoxelHashMap
-from kiss_icp.registration import Registration
+from kiss_icp.pybind import kiss_icp_pybind as kiss  # without kiss_icp's config (pydantic)
 from scipy.spatial import cKDTree
 
 from contract.se2 import from_matrix, to_matrix, transform_points
@@ -71,27 +70,60 @@ def _as3d(points: np.ndarray) -> np.ndarray:
     return np.column_stack((points, np.zeros(len(points))))
 
 
+class Target:
+    """A target scan prepared once: its points, k-d tree and local line normals."""
+
+    def __init__(self, points: np.ndarray, neighbours: int) -> None:
+        self.points = points
+        self.tree = cKDTree(points)
+        k = min(neighbours, len(points))
+        _, nbr = self.tree.query(points, k=k)
+        local = points[nbr] - points[nbr].mean(axis=1, keepdims=True)
+        sxx = np.einsum("nk,nk->n", local[..., 0], local[..., 0])
+        syy = np.einsum("nk,nk->n", local[..., 1], local[..., 1])
+        sxy = np.einsum("nk,nk->n", local[..., 0], local[..., 1])
+        # The direction of least spread of the 2x2 scatter, in closed form.
+        major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        self.normals = np.column_stack((-np.sin(major), np.cos(major)))
+
+
 class PairMatcher:
     """Register a source scan to a target scan with KISS-ICP (point-to-point, robust)."""
 
     def __init__(self, settings: MatchSettings | None = None) -> None:
         self.settings = settings or MatchSettings()
         s = self.settings
-        self._registration = Registration(s.max_iterations, s.convergence, max_num_threads=1)
+        self._registration = kiss._Registration(
+            max_num_iterations=s.max_iterations,
+            convergence_criterion=s.convergence,
+            max_num_threads=1,
+        )
 
     def match(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
         s = self.settings
         if len(target) < 20 or len(source) < 20:
             return Match(np.asarray(guess, float), 0.0, np.inf, False, "too few points")
-        target3, source3 = _as3d(target), _as3d(source)
+        target3 = kiss._Vector3dVector(_as3d(target))
+        source3 = kiss._Vector3dVector(_as3d(source))
         m = to_matrix(guess)
         for voxel, max_correspondence, kernel in s.stages:
-            voxel_map = VoxelHashMap(voxel, s.max_range, s.max_points_per_voxel)
-            voxel_map.add_points(target3)
-            m = self._registration.align_points_to_map(
-                source3, voxel_map, m, max_correspondence, kernel
+            voxel_map = kiss._VoxelHashMap(
+                voxel_size=voxel, max_distance=s.max_range,
+                max_points_per_voxel=s.max_points_per_voxel,
             )
-        pose = from_matrix(m)
+            voxel_map._add_points(target3)
+            m = self._registration._align_points_to_map(
+                points=source3, voxel_map=voxel_map, initial_guess=m,
+                max_correspondance_distance=max_correspondence, kernel=kernel,
+            )
+        return self.polish(Target(target, s.line_neighbours), source, from_matrix(m))
+
+    def polish(self, target: Target, source: np.ndarray, pose: np.ndarray) -> Match:
+        """Point-to-line from ``pose`` and the quality checks (also a warm-started re-match
+        of scans deskewed again: the pose barely moves)."""
+        s = self.settings
+        if len(target.points) < 20 or len(source) < 20:
+            return Match(np.asarray(pose, float), 0.0, np.inf, False, "too few points")
         if s.line_iterations:
             pose = self.point_to_line(target, source, pose)
         overlap, rmse = self.quality(target, source, pose)
@@ -101,17 +133,15 @@ class PairMatcher:
             return Match(pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}")
         return Match(pose, overlap, rmse, True)
 
-    def point_to_line(self, target: np.ndarray, source: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    def point_to_line(
+        self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
+    ) -> np.ndarray:
         """Refine ``pose`` by robust Gauss-Newton on source-point distances to the target's
         local lines (normals from the target's nearest neighbours)."""
         s = self.settings
-        tree = cKDTree(target)
-        k = min(s.line_neighbours, len(target))
-        _, nbr = tree.query(target, k=k)
-        local = target[nbr] - target[nbr].mean(axis=1, keepdims=True)
-        cov = np.einsum("nki,nkj->nij", local, local)
-        _, vecs = np.linalg.eigh(cov)
-        normals = vecs[:, :, 0]  # the direction of least spread
+        if not isinstance(target, Target):
+            target = Target(target, s.line_neighbours)
+        tree, normals, target = target.tree, target.normals, target.points
         pose = np.asarray(pose, dtype=float).copy()
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
@@ -134,11 +164,13 @@ class PairMatcher:
         return pose
 
     def quality(
-        self, target: np.ndarray, source: np.ndarray, pose: np.ndarray
+        self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
     ) -> tuple[float, float]:
         """Fraction of source points within the inlier distance, and their RMS distance."""
-        d, _ = cKDTree(target).query(transform_points(pose, source))
-        inliers = d < self.settings.inlier_distance
+        tree = target.tree if isinstance(target, Target) else cKDTree(target)
+        bound = self.settings.inlier_distance
+        d, _ = tree.query(transform_points(pose, source), distance_upper_bound=bound)
+        inliers = d < bound
         overlap = float(inliers.mean())
         rmse = float(np.sqrt(np.mean(d[inliers] ** 2))) if inliers.any() else np.inf
         return overlap, rmse

@@ -5,10 +5,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import math
+
 import nlopt
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.stats import chi2
 
 from calib.cost import PairCost
 
@@ -68,6 +69,27 @@ class Solution:
 def _soft_l1(r: np.ndarray, scale: float) -> float:
     z = (r / scale) ** 2
     return float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)) * scale * scale)
+
+
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The chi-square quantile (scipy.stats.chi2.ppf) by bisection on the regularised lower
+    incomplete gamma function: scipy.stats alone takes 0.3 s to import."""
+
+    def cdf(x: float) -> float:
+        s, h = 0.5 * dof, 0.5 * x
+        term = total = 1.0 / s
+        n = 1
+        while term > 1e-17 * total:
+            term *= h / (s + n)
+            total += term
+            n += 1
+        return math.exp(s * math.log(h) - h - math.lgamma(s)) * total
+
+    lo, hi = 0.0, max(10.0 * dof, 100.0)
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < probability else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def _robust_sigma(values: np.ndarray, floor: float) -> float:
@@ -141,7 +163,7 @@ class Optimiser:
 
     def _inliers(self, x: np.ndarray) -> np.ndarray:
         r = self.cost.residuals(self.box.params(x))
-        limit = chi2.ppf(self.settings.trim_probability, r.shape[1])
+        limit = chi2_quantile(self.settings.trim_probability, r.shape[1])
         return np.sum(r**2, axis=1) < limit
 
     def run(
