@@ -149,8 +149,10 @@ def laser_motions(
     p: dict[str, float],
     settings: Settings,
     progress: Progress | None = None,
+    previous: LaserMotions | None = None,
 ) -> LaserMotions:
-    """The laser's motion for each pair of key instants (scans deskewed with p)."""
+    """The laser's motion for each pair of key instants (scans deskewed with p); with
+    ``previous``, each scan pair is polished again from its previous match."""
     pairs = make_pairs(len(keys), settings.pairing)
     if log.scans is not None:
         return scan_motions(
@@ -164,6 +166,7 @@ def laser_motions(
             settings.match,
             settings.deskew,
             progress,
+            previous,
         )
     return pose_stream_motions(log.poses, keys, key_times, pairs)
 
@@ -229,12 +232,14 @@ def calibrate(
 
     keys, key_times = select_keys(log, odometry, t0, spec.initial, settings)
     # Pass 1 deskews with the initial guess and runs DIRECT; pass 2 (scans only) deskews
-    # and matches again with pass 1's solution and polishes from there.
+    # again with pass 1's solution, re-polishes each match from pass 1's (warm start) and
+    # polishes the solution from there.
     refine = settings.refine_matches and log.scans is not None and settings.deskew
-    p, start, evaluations = dict(spec.initial), None, 0
+    p, start, evaluations, motions = dict(spec.initial), None, 0, None
     for _ in range(2 if refine else 1):
         motions = timed(
-            "match_s", laser_motions, log, odometry, t0, keys, key_times, p, settings, progress
+            "match_s", laser_motions, log, odometry, t0, keys, key_times, p, settings, progress,
+            motions,
         )
         cost, solution = timed(
             "optimise_s", _solve, motions, odometry, box, settings, progress, start

@@ -15,27 +15,36 @@ from contract.se2 import from_matrix, to_matrix, transform_points
 class MatchSettings:
     """KISS-ICP settings suited to 2D indoor scans with centimetre noise."""
 
-    # Coarse to fine: (voxel size, max correspondence distance, robust kernel) per stage.
-    # The fine stage keeps every point (small voxels, many per voxel): dropping points of
-    # full voxels biases the match by a millimetre; the coarse stages widen the basin.
+    # KISS-ICP, coarse to fine: (voxel size, max correspondence distance, robust kernel)
+    # per stage, to bring the odometry guess into the point-to-line polish's basin. The
+    # stages only need to land within a centimetre or so, so they are cheap: a few target
+    # points per voxel, the source thinned to a third of the voxel, 10 iterations; the
+    # polish (every point, point-to-line) makes the match. Three stages of every point
+    # (down to 2 cm voxels, 200 iterations) took about 24 ms of CPU a match, these 7 ms.
     stages: tuple[tuple[float, float, float], ...] = (
         (0.3, 1.0, 0.3),
         (0.1, 0.3, 0.1),
-        (0.02, 0.06, 0.02),
     )
     max_points_per_voxel: int = 50
+    # Per stage: target points kept per voxel, and the voxel the source is thinned to
+    # (0: every point); None: max_points_per_voxel and every point in every stage.
+    stage_points_per_voxel: tuple[int, ...] | None = (5, 10)
+    stage_source_voxel: tuple[float, ...] | None = (0.1, 0.03)
     # Point-to-line polish after KISS-ICP (0 iterations: off): point-to-point matching of
     # sampled walls carries a bias of a few tenths of a millimetre along the motion.
     line_iterations: int = 10
     line_neighbours: int = 6
     line_max_distance: float = 0.05
     line_kernel: float = 0.01
-    max_iterations: int = 200
+    max_iterations: int = 10  # per KISS-ICP stage
     convergence: float = 1e-6
     inlier_distance: float = 0.05
     min_overlap: float = 0.5
     max_rmse: float = 0.03
     max_range: float = 30.0
+    # Processes matching pairs in parallel (1: in this process). The CLI uses every core;
+    # the agent's low-priority worker keeps 1 so as to leave a core to the drivers.
+    workers: int = 1
 
 
 @dataclass(frozen=True)
@@ -106,14 +115,17 @@ class PairMatcher:
         target3 = kiss._Vector3dVector(_as3d(target))
         source3 = kiss._Vector3dVector(_as3d(source))
         m = to_matrix(guess)
-        for voxel, max_correspondence, kernel in s.stages:
+        n = len(s.stages)
+        per_voxel = s.stage_points_per_voxel or (s.max_points_per_voxel,) * n
+        thin = s.stage_source_voxel or (0.0,) * n
+        for k, (voxel, max_correspondence, kernel) in enumerate(s.stages):
             voxel_map = kiss._VoxelHashMap(
-                voxel_size=voxel, max_distance=s.max_range,
-                max_points_per_voxel=s.max_points_per_voxel,
+                voxel_size=voxel, max_distance=s.max_range, max_points_per_voxel=per_voxel[k]
             )
             voxel_map._add_points(target3)
+            src = source3 if thin[k] <= 0 else kiss._voxel_down_sample(source3, thin[k])
             m = self._registration._align_points_to_map(
-                points=source3, voxel_map=voxel_map, initial_guess=m,
+                points=src, voxel_map=voxel_map, initial_guess=m,
                 max_correspondance_distance=max_correspondence, kernel=kernel,
             )
         return self.polish(Target(target, s.line_neighbours), source, from_matrix(m))

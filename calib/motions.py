@@ -6,12 +6,12 @@ Computed once, before the optimisation: T_L(i, j) depends on no calibrated param
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
-from calib.matching import MatchSettings, PairMatcher, scan_points
+from calib.matching import Match, MatchSettings, PairMatcher, Target, scan_points
 from calib.odometry import Odometry
 from contract.arrays import PoseStream, Scans
 from contract.se2 import conjugate, inverse, relative
@@ -76,21 +76,33 @@ def scan_motions(
     settings: MatchSettings,
     deskew: bool,
     progress: Callable[[str, int, int], None] | None = None,
+    previous: LaserMotions | None = None,
 ) -> LaserMotions:
-    """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p)."""
+    """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p).
+
+    With ``previous`` (the same pairs matched with scans deskewed by other parameters),
+    each pair is only polished again from its previous pose: deskewing with a nearby
+    solution moves the points by millimetres, well inside the point-to-line basin.
+    """
     extrinsic = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
     robot = odometry.poses_at(key_times - p["time_offset"], p)
     points = [
         deskewed_points(scans, int(k), float(t), odometry, t0, p, extrinsic, robot[n], deskew)
         for n, (k, t) in enumerate(zip(keys, key_times, strict=True))
     ]
-    matcher = PairMatcher(settings)
+    if previous is not None:
+        starts, warm = previous.motion, True
+    else:
+        starts = np.array(
+            [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
+        ).reshape(-1, 3)
+        warm = False
+    tasks = [(points[i], points[j], starts[n], warm) for n, (i, j) in enumerate(pairs)]
     motion = np.zeros((len(pairs), 3))
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
-    for n, (i, j) in enumerate(pairs):
-        guess = laser_of_robot(extrinsic, relative(robot[i], robot[j]))
-        m = matcher.match(points[i], points[j], guess)
+    for n, m in enumerate(match_all(tasks, settings)):
+        i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
         if not m.ok:
             reasons.append(f"pair {i}-{j}: {m.reason}")
@@ -99,4 +111,37 @@ def scan_motions(
     return LaserMotions(key_times, pairs, motion, ok, reasons)
 
 
-__all__ = ["LaserMotions", "laser_of_robot", "pose_stream_motions", "scan_motions"]
+Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start, warm
+_matcher: PairMatcher | None = None
+
+
+def _match_one(task: Task) -> Match:
+    target, source, start, warm = task
+    assert _matcher is not None
+    if warm:
+        return _matcher.polish(Target(target, _matcher.settings.line_neighbours), source, start)
+    return _matcher.match(target, source, start)
+
+
+def _init_worker(settings: MatchSettings) -> None:
+    global _matcher
+    _matcher = PairMatcher(settings)
+
+
+def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
+    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1
+    (forked: the scans are not re-read; each process matches a run of pairs)."""
+    workers = min(settings.workers, len(tasks))
+    if workers <= 1:
+        _init_worker(settings)
+        yield from map(_match_one, tasks)
+        return
+    import multiprocessing
+
+    chunk = max(1, min(8, len(tasks) // (4 * workers)))
+    context = multiprocessing.get_context("fork")
+    with context.Pool(workers, initializer=_init_worker, initargs=(settings,)) as pool:
+        yield from pool.imap(_match_one, tasks, chunksize=chunk)
+
+
+__all__ = ["LaserMotions", "laser_of_robot", "match_all", "pose_stream_motions", "scan_motions"]

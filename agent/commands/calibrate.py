@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -30,12 +31,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report", type=Path, help="directory for PNG plots")
     p.add_argument("--pairing", choices=PAIRINGS, help="pairing strategy (default: consecutive)")
     p.add_argument("--segment-length", type=float, help="metres between key instants")
+    p.add_argument(
+        "--workers", type=int, metavar="N",
+        help="processes matching scan pairs (default: every core; 1: this process only)",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary, no progress")
     p.set_defaults(func=run)
 
 
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
+    from dataclasses import replace
+
     from calib.calibrate import settings_from_spec, settings_from_table
 
     table: dict = {}
@@ -43,7 +50,9 @@ def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
         table["pairing"] = args.pairing
     if args.segment_length:
         table["segment_length"] = args.segment_length
-    return settings_from_table(table, settings_from_spec(spec))
+    settings = settings_from_table(table, settings_from_spec(spec))
+    workers = args.workers if args.workers else len(os.sched_getaffinity(0))
+    return replace(settings, match=replace(settings.match, workers=max(1, workers)))
 
 
 def warn(spec: RobotSpec) -> None:
