@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-
-import math
 
 import nlopt
 import numpy as np
@@ -41,6 +40,12 @@ class Box:
 
 @dataclass(frozen=True)
 class SolveSettings:
+    # Start: a local least-squares solve from the box centre; DIRECT-L (the reference's
+    # global search) only when that start looks poor (at the box's edge, not converged, or
+    # more than ``max_start_outliers`` of the pairs beyond the trimming quantile), and then
+    # the better of the two. local_start = False: always DIRECT, as the reference.
+    local_start: bool = True
+    max_start_outliers: float = 0.2
     direct_evaluations: int = 3000
     robust_scale: float = 3.0  # soft-L1 scale, in noise sigmas
     trim_probability: float = 0.999  # pairs beyond this chi-square quantile are outliers
@@ -107,6 +112,7 @@ class Optimiser:
         self.evaluations = 0
         self.history: list[float] = []
         self._best = np.inf
+        self.used_direct = False
 
     def _residuals(self, x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         self.evaluations += 1
@@ -138,7 +144,43 @@ class Optimiser:
         x = opt.optimize(np.zeros(n))
         return np.asarray(x)
 
+    def start(self, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+        """Where the polish starts: the local solve from the box centre when it looks
+        sound, else the better (robust cost) of it and DIRECT's."""
+        n = len(self.box.names)
+        if not self.settings.local_start:
+            self.used_direct = True
+            return self.direct(progress)
+        local, converged = self._local(np.zeros(n), None, "soft_l1")
+        if converged and self._sound(local):
+            return local
+        self.used_direct = True
+        found, _ = self._local(self.direct(progress), None, "soft_l1")
+        scale = self.settings.robust_scale
+        value = {
+            k: _soft_l1(self.cost.residuals(self.box.params(x)), scale)
+            for k, x in (("local", local), ("direct", found))
+        }
+        return local if value["local"] <= value["direct"] else found
+
+    def _sound(self, x: np.ndarray) -> bool:
+        """Inside the box and few pairs beyond the trimming quantile of the robust noise."""
+        if np.any(np.abs(x) > 0.98):
+            return False
+        saved = self.cost.sigma_position, self.cost.sigma_heading
+        try:
+            self._estimate_noise(x, np.ones(len(self.cost.pairs), dtype=bool))
+            outliers = 1.0 - float(np.mean(self._inliers(x)))
+        finally:
+            self.cost.sigma_position, self.cost.sigma_heading = saved
+        return outliers <= self.settings.max_start_outliers
+
     def polish(self, x0: np.ndarray, mask: np.ndarray | None, loss: str) -> np.ndarray:
+        return self._local(x0, mask, loss)[0]
+
+    def _local(
+        self, x0: np.ndarray, mask: np.ndarray | None, loss: str
+    ) -> tuple[np.ndarray, bool]:
         def fun(x: np.ndarray) -> np.ndarray:
             r = self._residuals(x, mask).ravel()
             self._record(float(np.sum(r**2)))
@@ -153,7 +195,7 @@ class Optimiser:
             x_scale=1.0,
             method="trf",
         )
-        return res.x
+        return res.x, bool(res.status > 0)
 
     def _estimate_noise(self, x: np.ndarray, mask: np.ndarray) -> None:
         """Set the cost's noise sigmas from the robust spread of the inlier errors."""
@@ -169,9 +211,10 @@ class Optimiser:
     def run(
         self, progress: Callable[[int, int], None] | None = None, start: np.ndarray | None = None
     ) -> Solution:
-        """DIRECT (skipped when a ``start`` in the basin is known), polish, noise, trimming."""
+        """A start (see :meth:`start`; given when one in the basin is known), polish, noise,
+        trimming."""
         n_pairs = len(self.cost.pairs)
-        x = self.direct(progress) if start is None else np.asarray(start, dtype=float)
+        x = self.start(progress) if start is None else np.asarray(start, dtype=float)
         mask = np.ones(n_pairs, dtype=bool)
         x = self.polish(x, None, "soft_l1")
         for _ in range(self.settings.noise_rounds):

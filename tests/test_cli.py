@@ -33,7 +33,7 @@ def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys
     assert set(result["uncertainty"]) == expected and result["uncertainty"]["time_offset"] is None
     assert result["cost"]["final"] < result["cost"]["initial"]
     assert result["observable"] is True and result["pairs"] > 50
-    assert result["evaluations"] > 1000
+    assert result["evaluations"] > 50  # local solve from the box centre; DIRECT if poor
     timing = result["timing"]
     assert set(timing) == {"read_s", "match_s", "optimise_s"}
     assert result["elapsed_s"] >= sum(timing.values()) > 0

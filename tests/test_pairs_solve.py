@@ -9,7 +9,7 @@ from calib.cost import PairCost
 from calib.models import get_model
 from calib.odometry import Odometry
 from calib.pairs import key_instants, make_pairs
-from calib.solve import Box, Optimiser, SolveSettings
+from calib.solve import Box, Optimiser, SolveSettings, chi2_quantile
 from calib.uncertainty import assess
 from contract.se2 import conjugate, inverse, relative
 
@@ -90,14 +90,39 @@ def synthetic_cost(noise: float, outliers: int = 0) -> PairCost:
     return PairCost(odo, key_times, pairs, motion)
 
 
-def test_optimiser_finds_the_known_minimum_without_noise():
+@pytest.mark.parametrize("local_start", [True, False])
+def test_optimiser_finds_the_known_minimum_without_noise(local_start):
     cost = synthetic_cost(noise=0.0)
     box = Box.from_spec(INITIAL, BOUNDS)
-    solution = Optimiser(cost, box, SolveSettings(direct_evaluations=1500)).run()
+    settings = SolveSettings(direct_evaluations=1500, local_start=local_start)
+    optimiser = Optimiser(cost, box, settings)
+    solution = optimiser.run()
     got = box.params(solution.x)
     for name in box.names:
         assert got[name] == pytest.approx(TRUE[name], abs=2e-6), name
-    assert solution.evaluations > 1500
+    # From the box centre the local solve is sound: DIRECT is not needed.
+    assert optimiser.used_direct is not local_start
+    assert (solution.evaluations > 1500) is not local_start
+
+
+def test_optimiser_falls_back_to_direct_when_the_local_start_is_poor():
+    cost = synthetic_cost(noise=0.0005)
+    # The true separation lies at the edge of this box: the local start ends there.
+    bounds = {**BOUNDS, "wheel_separation": INITIAL["wheel_separation"] - TRUE["wheel_separation"]}
+    box = Box.from_spec(INITIAL, bounds)
+    optimiser = Optimiser(cost, box, SolveSettings(direct_evaluations=300))
+    solution = optimiser.run()
+    assert optimiser.used_direct and solution.evaluations > 300
+    got = box.params(solution.x)
+    assert got["laser_x"] == pytest.approx(TRUE["laser_x"], abs=1e-3)
+
+
+def test_chi2_quantile_matches_scipy():
+    from scipy.stats import chi2
+
+    for dof in (1, 2, 3, 4, 7):
+        for p in (0.5, 0.9, 0.999):
+            assert chi2_quantile(p, dof) == pytest.approx(chi2.ppf(p, dof), rel=1e-9)
 
 
 def test_optimiser_rejects_outliers_and_reports_honest_uncertainty():
