@@ -1,0 +1,67 @@
+"""The fast paths of issue 12 give what the slow ones gave: the NumPy LaserScan decoder
+against the generic CDR decoder, parallel scan matching against matching in-process."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from contract.mcap_source import decode_laser_scan
+from contract.writer import LogWriter
+
+FIELDS = ("angle_min", "angle_max", "angle_increment", "time_increment", "scan_time",
+          "range_min", "range_max")
+
+
+@pytest.mark.parametrize("frame_id", ["", "l", "laser", "laser_link_front"])
+@pytest.mark.parametrize("intensities", [False, True])
+def test_fast_scan_decoder_equals_the_generic_one(tmp_path, frame_id, intensities):
+    rng = np.random.default_rng(1)
+    path = tmp_path / "scans.mcap"
+    with LogWriter(path) as w:
+        for k, n in enumerate((1, 7, 1440)):
+            ranges = rng.uniform(0.1, 30.0, n)
+            ranges[0] = math.inf
+            w.laser_scan(
+                "/scan", 10**9 * k + 123, ranges, angle_min=-3.0, angle_increment=0.004,
+                time_increment=1e-5, scan_time=0.125, range_min=0.05, range_max=30.0,
+                frame_id=frame_id, intensities=rng.uniform(0, 9, n) if intensities else None,
+            )
+    with open(path, "rb") as f:
+        for _, _, record, generic in make_reader(
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
+            fast = decode_laser_scan(record.data)
+            assert fast is not None
+            assert (fast.header.stamp.sec, fast.header.stamp.nanosec, fast.header.frame_id) == (
+                generic.header.stamp.sec, generic.header.stamp.nanosec, generic.header.frame_id
+            )
+            for name in FIELDS:
+                assert getattr(fast, name) == getattr(generic, name), name
+            np.testing.assert_array_equal(fast.ranges, np.asarray(generic.ranges, np.float32))
+            np.testing.assert_array_equal(
+                fast.intensities, np.asarray(generic.intensities, np.float32)
+            )
+            # Bytes that do not lay out as a LaserScan are left to the generic decoder.
+            assert decode_laser_scan(record.data[:-8]) is None
+            assert decode_laser_scan(record.data + bytes(8)) is None
+            assert decode_laser_scan(b"\x00\x00" + record.data[2:]) is None  # big-endian
+
+
+def test_parallel_matching_equals_matching_in_process(shared_data):
+    from dataclasses import replace
+
+    from calib.calibrate import Settings, calibrate
+    from contract.log import load_log
+    from contract.robotfile import load_robot
+
+    spec = load_robot(shared_data / "sample_tricycle.robot.toml")
+    log = load_log(shared_data / "sample_tricycle.mcap", spec)
+    settings = Settings()
+    one = calibrate(log, spec, settings)
+    two = calibrate(log, spec, replace(settings, match=replace(settings.match, workers=2)))
+    assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
