@@ -80,20 +80,80 @@ def decode_laser_scan(data: bytes) -> SimpleNamespace | None:
     )
 
 
+def decode_joint_state(data: bytes) -> SimpleNamespace | None:
+    """A little-endian CDR ``sensor_msgs/msg/JointState`` (names, then position, velocity
+    and effort as float64 arrays); None when the bytes do not lay out as one exactly."""
+    if len(data) < 16 or data[1] != 1:
+        return None
+    body = memoryview(data)[4:]
+    size = len(body)
+    sec, nanosec, n = _STAMP.unpack_from(body, 0)
+    pos = 12 + n
+    if n < 1 or pos > size:
+        return None
+    frame_id = bytes(body[12 : pos - 1]).decode("utf-8", errors="replace")
+    pos = _align4(pos)
+    if pos + 4 > size:
+        return None
+    (count,) = struct.unpack_from("<I", body, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        pos = _align4(pos)
+        if pos + 4 > size:
+            return None
+        (n,) = struct.unpack_from("<I", body, pos)
+        if n < 1 or pos + 4 + n > size:
+            return None
+        names.append(bytes(body[pos + 4 : pos + 3 + n]).decode("utf-8", errors="replace"))
+        pos += 4 + n
+    arrays = []
+    for _ in range(3):  # position, velocity, effort
+        pos = _align4(pos)
+        if pos + 4 > size:
+            return None
+        (count,) = struct.unpack_from("<I", body, pos)
+        pos += 4
+        if count:
+            pos = (pos + 7) & ~7
+        if pos + 8 * count > size:
+            return None
+        arrays.append(np.frombuffer(body, dtype="<f8", count=count, offset=pos))
+        pos += 8 * count
+    if size - pos > 7:
+        return None
+    stamp = SimpleNamespace(sec=sec, nanosec=nanosec)
+    return SimpleNamespace(
+        header=SimpleNamespace(stamp=stamp, frame_id=frame_id),
+        name=names,
+        position=arrays[0],
+        velocity=arrays[1],
+        effort=arrays[2],
+    )
+
+
+_FAST = {
+    "sensor_msgs/msg/LaserScan": decode_laser_scan,
+    "sensor_msgs/msg/JointState": decode_joint_state,
+}
+
+
 class FastDecoderFactory(_Factory):
-    """LaserScan (1,440 floats a message) decoded with NumPy, 20x faster than the generic
-    CDR decoder; any other type, or bytes laid out otherwise, go to the generic one."""
+    """LaserScan (1,440 floats a message) and JointState decoded with NumPy and struct,
+    5-20x faster than the generic CDR decoder; any other type, or bytes laid out
+    otherwise, go to the generic one."""
 
     def __init__(self) -> None:
         self._generic = DecoderFactory()
 
     def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable | None:
         generic = self._generic.decoder_for(message_encoding, schema)
-        if generic is None or schema is None or schema.name != "sensor_msgs/msg/LaserScan":
+        fast = _FAST.get(schema.name) if schema is not None else None
+        if generic is None or fast is None:
             return generic
 
         def decode(data: bytes) -> Any:
-            msg = decode_laser_scan(data)
+            msg = fast(data)
             return msg if msg is not None else generic(data)
 
         return decode

@@ -88,13 +88,21 @@ class JointReader(_Reader):
 
 
 class ScanReader(_Reader):
-    """``sensor_msgs/msg/LaserScan`` of one beam layout (the first scan's); no return = inf."""
+    """``sensor_msgs/msg/LaserScan`` of one beam layout (the first scan's); no return = inf.
+
+    Ranges go straight into float32 blocks of BLOCK scans, copied once into the final
+    array (a 20-minute log's 9,600 scans hold 55 MB; per-message rows stacked at the end
+    needed three times that).
+    """
+
+    BLOCK = 256
 
     def __init__(self, topic: str) -> None:
         super().__init__(topic)
         self.layout: tuple[float, float, float, int] | None = None
         self.first: Any = None
         self.mismatched = 0
+        self._blocks: list[np.ndarray] = []
 
     def add(self, msg: Any) -> None:
         self.seen += 1
@@ -110,8 +118,11 @@ class ScanReader(_Reader):
         elif layout != self.layout:
             self.mismatched += 1
             return
+        row = len(self.stamps) % self.BLOCK
+        if row == 0:
+            self._blocks.append(np.empty((self.BLOCK, layout[3]), dtype=np.float32))
+        self._blocks[-1][row] = msg.ranges
         self.stamps.append(stamp_ns(msg.header))
-        self.rows.append(np.asarray(msg.ranges, dtype=np.float32))
 
     def finish(self, warnings: list[str]) -> Scans | None:
         if self.first is None:
@@ -121,7 +132,15 @@ class ScanReader(_Reader):
         first = self.first
         stamps = np.asarray(self.stamps, dtype=np.int64)
         keep = drop_backwards(self.topic, stamps, warnings)
-        ranges = np.vstack(self.rows)[keep]
+        ranges = np.empty((int(keep.sum()), self.layout[3]), dtype=np.float32)
+        done = 0
+        for k, block in enumerate(self._blocks):
+            rows = slice(k * self.BLOCK, min((k + 1) * self.BLOCK, len(stamps)))
+            part = block[: rows.stop - rows.start][keep[rows]]
+            ranges[done : done + len(part)] = part
+            done += len(part)
+            self._blocks[k] = ranges[:0]  # freed as it is copied
+        self._blocks = []
         lo, hi = float(first.range_min), float(first.range_max)
         bad = ~np.isfinite(ranges) | (ranges < lo) | (ranges > hi)
         ranges[bad] = np.inf

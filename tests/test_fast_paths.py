@@ -10,11 +10,18 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from contract.mcap_source import decode_laser_scan
+from contract.mcap_source import decode_joint_state, decode_laser_scan
 from contract.writer import LogWriter
 
-FIELDS = ("angle_min", "angle_max", "angle_increment", "time_increment", "scan_time",
-          "range_min", "range_max")
+FIELDS = (
+    "angle_min",
+    "angle_max",
+    "angle_increment",
+    "time_increment",
+    "scan_time",
+    "range_min",
+    "range_max",
+)
 
 
 @pytest.mark.parametrize("frame_id", ["", "l", "laser", "laser_link_front"])
@@ -27,9 +34,17 @@ def test_fast_scan_decoder_equals_the_generic_one(tmp_path, frame_id, intensitie
             ranges = rng.uniform(0.1, 30.0, n)
             ranges[0] = math.inf
             w.laser_scan(
-                "/scan", 10**9 * k + 123, ranges, angle_min=-3.0, angle_increment=0.004,
-                time_increment=1e-5, scan_time=0.125, range_min=0.05, range_max=30.0,
-                frame_id=frame_id, intensities=rng.uniform(0, 9, n) if intensities else None,
+                "/scan",
+                10**9 * k + 123,
+                ranges,
+                angle_min=-3.0,
+                angle_increment=0.004,
+                time_increment=1e-5,
+                scan_time=0.125,
+                range_min=0.05,
+                range_max=30.0,
+                frame_id=frame_id,
+                intensities=rng.uniform(0, 9, n) if intensities else None,
             )
     with open(path, "rb") as f:
         for _, _, record, generic in make_reader(
@@ -38,7 +53,9 @@ def test_fast_scan_decoder_equals_the_generic_one(tmp_path, frame_id, intensitie
             fast = decode_laser_scan(record.data)
             assert fast is not None
             assert (fast.header.stamp.sec, fast.header.stamp.nanosec, fast.header.frame_id) == (
-                generic.header.stamp.sec, generic.header.stamp.nanosec, generic.header.frame_id
+                generic.header.stamp.sec,
+                generic.header.stamp.nanosec,
+                generic.header.frame_id,
             )
             for name in FIELDS:
                 assert getattr(fast, name) == getattr(generic, name), name
@@ -50,6 +67,31 @@ def test_fast_scan_decoder_equals_the_generic_one(tmp_path, frame_id, intensitie
             assert decode_laser_scan(record.data[:-8]) is None
             assert decode_laser_scan(record.data + bytes(8)) is None
             assert decode_laser_scan(b"\x00\x00" + record.data[2:]) is None  # big-endian
+
+
+@pytest.mark.parametrize("names", [["w"], ["front_wheel", "steering"], ["left", "right", "xyz"]])
+def test_fast_joint_state_decoder_equals_the_generic_one(tmp_path, names):
+    path = tmp_path / "joints.mcap"
+    with LogWriter(path) as w:
+        for k in range(5):
+            w.joint_state(
+                "/joint_states", 10**8 * k + 7, names, [0.1 * k + j for j in range(len(names))]
+            )
+    with open(path, "rb") as f:
+        for _, _, record, generic in make_reader(
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
+            fast = decode_joint_state(record.data)
+            assert fast is not None
+            assert (fast.header.stamp.sec, fast.header.stamp.nanosec) == (
+                generic.header.stamp.sec,
+                generic.header.stamp.nanosec,
+            )
+            assert fast.name == list(generic.name)
+            for field in ("position", "velocity", "effort"):
+                np.testing.assert_array_equal(getattr(fast, field), getattr(generic, field))
+            assert decode_joint_state(record.data[:-4]) is None
+            assert decode_joint_state(record.data + bytes(8)) is None
 
 
 def test_parallel_matching_equals_matching_in_process(shared_data):
