@@ -70,8 +70,9 @@ def export(rev: str, into: Path) -> Path:
     return dest
 
 
-def run_cli(tree: Path, args: list[str]) -> tuple[float, float, int]:
-    """Wall seconds, peak MiB (maxrss of the child) and exit code of ``selfcal ARGS``."""
+def run_cli(tree: Path, args: list[str]) -> tuple[float, float, int, float]:
+    """Wall seconds, peak MiB (maxrss of the child), exit code and CPU seconds (user +
+    system, its worker processes included) of ``selfcal ARGS``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     started = time.perf_counter()
     proc = subprocess.Popen(
@@ -87,11 +88,11 @@ def run_cli(tree: Path, args: list[str]) -> tuple[float, float, int]:
     err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
     if proc.returncode not in (0, 3):
         raise RuntimeError(f"{tree}: selfcal {' '.join(args)} failed: {err[-2000:]}")
-    return wall, usage.ru_maxrss / 1024.0, proc.returncode
+    return wall, usage.ru_maxrss / 1024.0, proc.returncode, usage.ru_utime + usage.ru_stime
 
 
 def calibrate_once(tree: Path, paths: dict[str, Path], out: Path) -> dict:
-    wall, peak, code = run_cli(
+    wall, peak, code, cpu = run_cli(
         tree,
         [
             "calibrate",
@@ -108,6 +109,7 @@ def calibrate_once(tree: Path, paths: dict[str, Path], out: Path) -> dict:
     names = [n for n, s in result["uncertainty"].items() if s is not None and n in truth]
     return {
         "wall_s": wall,
+        "cpu_s": cpu,
         "peak_mb": peak,
         "exit": code,
         "timing": result.get("timing", {}),
@@ -132,6 +134,7 @@ def median_run(runs: list[dict]) -> dict:
     mid["walls"] = [r["wall_s"] for r in runs]
     stages = {k for r in runs for k in r["timing"]}
     mid["timing"] = {k: statistics.median(r["timing"].get(k, 0.0) for r in runs) for k in stages}
+    mid["cpu_s"] = statistics.median(r["cpu_s"] for r in runs)
     mid["peak_mb"] = max(r["peak_mb"] for r in runs)
     return mid
 
@@ -199,13 +202,17 @@ def report(res: dict) -> str:
         for name in ("before", "after"):
             x = r[name]
             rows.append(
-                [m, name, f"{x['wall_s']:.2f}", *(f"{x['timing'].get(s, 0.0):.2f}" for s in STAGES),
+                [m, name, f"{x['wall_s']:.2f}", f"{x['cpu_s']:.2f}",
+                 *(f"{x['timing'].get(s, 0.0):.2f}" for s in STAGES),
                  f"{x['peak_mb']:.0f}", x["evaluations"], x["pairs"]]
             )
+    load = os.getloadavg()
     lines = [
+        f"load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on "
+        f"{os.cpu_count()} cores (CPU s: user + system of the process and its workers)",
         f"`selfcal calibrate`, fresh process, median of {len(r['before']['walls'])} "
         f"(before = {res['baseline']}, after = this tree):",
-        table(("log min", "tree", "wall s", "read s", "match s", "optimise s", "peak MiB",
+        table(("log min", "tree", "wall s", "CPU s", "read s", "match s", "optimise s", "peak MiB",
                "evals", "pairs"), rows),
     ]
     acc = []

@@ -52,15 +52,18 @@ def deskewed_points(
     extrinsic: np.ndarray,
     robot_ref: np.ndarray,
     deskew: bool,
+    sample_poses: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Points of scan k in the laser frame at its reference time, corrected for motion."""
+    """Points of scan k in the laser frame at its reference time, corrected for motion.
+
+    ``sample_poses``: ``odometry.sample_poses(p)``, integrated once for every scan."""
     ranges = scans.ranges[k]
     if not deskew or scans.time_increment <= 0.0:
         return scan_points(ranges, scans.angles)
     n = len(ranges)
     start = (int(scans.stamps_ns[k]) - t0) * 1e-9 - p["time_offset"]
     beam_times = start + scans.time_increment * np.arange(n)
-    robot = odometry.poses_at(beam_times, p)
+    robot = odometry.poses_at(beam_times, p, sample_poses)
     beam_poses = laser_of_robot(extrinsic, relative(robot_ref, robot))
     return scan_points(ranges, scans.angles, beam_poses)
 
@@ -85,9 +88,12 @@ def scan_motions(
     solution moves the points by millimetres, well inside the point-to-line basin.
     """
     extrinsic = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
-    robot = odometry.poses_at(key_times - p["time_offset"], p)
+    samples = odometry.sample_poses(p)  # once, not once a scan (cost linear in log length)
+    robot = odometry.poses_at(key_times - p["time_offset"], p, samples)
     points = [
-        deskewed_points(scans, int(k), float(t), odometry, t0, p, extrinsic, robot[n], deskew)
+        deskewed_points(
+            scans, int(k), float(t), odometry, t0, p, extrinsic, robot[n], deskew, samples
+        )
         for n, (k, t) in enumerate(zip(keys, key_times, strict=True))
     ]
     if previous is not None:
