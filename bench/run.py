@@ -38,7 +38,7 @@ from drivers.sim.truth import TOLERANCE  # noqa: E402
 QUICK = {
     "tolerance_factor": 1.0,  # |error| <= factor x the tolerance (drivers/sim/truth.py)
     "per_evaluation_ratio": 1000.0,  # reference s/evaluation over selfcal s/evaluation
-    "calibration_s": 15.0,  # read + calibrate a 2.5-min tricycle log
+    "calibration_s": 8.0,  # read + calibrate a 2.5-min tricycle log (one process; ~2 s idle)
     "censi_published_std": 5.0,  # |estimate - published| in published std, real log
     "reference_evaluations": 2,  # measured reference evaluations (per-evaluation time)
 }
