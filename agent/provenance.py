@@ -5,10 +5,11 @@ from __future__ import annotations
 import hashlib
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from contract.arrays import LogData
-from contract.robotfile import RobotSpec
+if TYPE_CHECKING:  # --version reads selfcal_version() and must not import numpy
+    from contract.arrays import LogData
+    from contract.robotfile import RobotSpec
 
 PACKAGE_VERSION = "0.1.0"  # pyproject's version, for a tree that is not installed
 

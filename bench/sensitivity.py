@@ -37,11 +37,11 @@ from bench.common import (  # noqa: E402
     with_settings,
 )
 from calib.calibrate import Settings  # noqa: E402
+from contract.sections import PAIRINGS  # noqa: E402
 from drivers.sim.truth import TOLERANCE  # noqa: E402
 
 TURNS = (0.75, 1.0, 1.58)
 SEGMENTS = (0.25, 0.5, 1.0)
-PAIRINGS = ("consecutive", "first", "mixed")
 IMG = REPO / "docs" / "img"
 CENSI = "censi_lstraight"
 CENSI_PATHS = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}

@@ -223,9 +223,11 @@ def laser_motions(
     settings: Settings,
     progress: Progress | None = None,
     groups: np.ndarray | None = None,
+    previous: LaserMotions | None = None,
 ) -> LaserMotions:
     """The laser's motion for each pair of key instants (scans deskewed with p); with
-    ``groups`` (the log segment of each key), no pair spans two segments."""
+    ``groups`` (the log segment of each key), no pair spans two segments; with
+    ``previous`` (the same pairs' earlier matches), each pair is polished again from it."""
     pairs = make_pairs(len(keys), settings.pairing, groups)
     if log.scans is not None:
         return scan_motions(
@@ -239,6 +241,7 @@ def laser_motions(
             settings.match,
             settings.deskew,
             progress,
+            previous,
         )
     if log.poses is None:
         raise InsufficientData("the log has neither scans nor laser poses")
@@ -324,7 +327,12 @@ def calibrate(
     stages: list[tuple[str, int]] = []
     evaluations = 0
 
-    def one_pass(ks: KeySet, p: dict[str, float], start: np.ndarray | None):
+    def one_pass(
+        ks: KeySet,
+        p: dict[str, float],
+        start: np.ndarray | None,
+        previous: LaserMotions | None = None,
+    ):
         nonlocal evaluations
         motions = timed(
             "match_s",
@@ -338,6 +346,7 @@ def calibrate(
             settings,
             progress,
             ks.groups,
+            previous,
         )
         cost, solution = timed(
             "optimise_s", _solve, motions, odometry, box, settings, progress, start
@@ -362,6 +371,7 @@ def calibrate(
 
     motions, cost, solution = one_pass(ks, dict(spec.initial), None)
     if refine:
+        first_keys = ks.keys
         if settings.key_selection == "information":
             # The pilot is scan matching: its time counts in match_s (and in keys).
             chosen_at = time.perf_counter()
@@ -380,7 +390,11 @@ def calibrate(
                 margin,
             )
             keys_info["elapsed_s"] = time.perf_counter() - chosen_at
-        motions, cost, solution = one_pass(ks, box.params(solution.x), solution.x)
+        # The same key instants: re-polish pass 1's matches (warm start); new ones: match.
+        same = np.array_equal(first_keys, ks.keys)
+        motions, cost, solution = one_pass(
+            ks, box.params(solution.x), solution.x, motions if same else None
+        )
     good = motions.ok
     unc = assess(solution, box)
     final = box.params(solution.x)

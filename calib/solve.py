@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import nlopt
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.stats import chi2
 
 from calib.cost import PairCost
 
@@ -40,6 +40,12 @@ class Box:
 
 @dataclass(frozen=True)
 class SolveSettings:
+    # Start: a local least-squares solve from the box centre; DIRECT-L (the reference's
+    # global search) only when that start looks poor (at the box's edge, not converged, or
+    # more than ``max_start_outliers`` of the pairs beyond the trimming quantile), and then
+    # the better of the two. local_start = False: always DIRECT, as the reference.
+    local_start: bool = True
+    max_start_outliers: float = 0.2
     direct_evaluations: int = 3000
     robust_scale: float = 3.0  # soft-L1 scale, in noise sigmas
     trim_probability: float = 0.999  # pairs beyond this chi-square quantile are outliers
@@ -72,6 +78,27 @@ def _soft_l1(r: np.ndarray, scale: float) -> float:
     return float(np.sum(2.0 * (np.sqrt(1.0 + z) - 1.0)) * scale * scale)
 
 
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The chi-square quantile (scipy.stats.chi2.ppf) by bisection on the regularised lower
+    incomplete gamma function: scipy.stats alone takes 0.3 s to import."""
+
+    def cdf(x: float) -> float:
+        s, h = 0.5 * dof, 0.5 * x
+        term = total = 1.0 / s
+        n = 1
+        while term > 1e-17 * total:
+            term *= h / (s + n)
+            total += term
+            n += 1
+        return math.exp(s * math.log(h) - h - math.lgamma(s)) * total
+
+    lo, hi = 0.0, max(10.0 * dof, 100.0)
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < probability else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
 def _robust_sigma(values: np.ndarray, floor: float) -> float:
     mad = np.median(np.abs(values - np.median(values)))
     return max(1.4826 * float(mad), floor)
@@ -89,6 +116,7 @@ class Optimiser:
         self.points: list[np.ndarray] = []
         self.stages: list[tuple[str, int]] = []
         self._best = np.inf
+        self.used_direct = False
 
     def _stage(self, name: str) -> None:
         self.stages.append((name, self.evaluations))
@@ -124,7 +152,45 @@ class Optimiser:
         x = opt.optimize(np.zeros(n))
         return np.asarray(x)
 
+    def start(self, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+        """Where the polish starts: the local solve from the box centre when it looks
+        sound, else the better (robust cost) of it and DIRECT's."""
+        n = len(self.box.names)
+        if not self.settings.local_start:
+            self.used_direct = True
+            self._stage("DIRECT")
+            return self.direct(progress)
+        local, converged = self._local(np.zeros(n), None, "soft_l1")
+        if converged and self._sound(local):
+            return local
+        self.used_direct = True
+        self._stage("DIRECT")
+        found, _ = self._local(self.direct(progress), None, "soft_l1")
+        scale = self.settings.robust_scale
+        value = {
+            k: _soft_l1(self.cost.residuals(self.box.params(x)), scale)
+            for k, x in (("local", local), ("direct", found))
+        }
+        return local if value["local"] <= value["direct"] else found
+
+    def _sound(self, x: np.ndarray) -> bool:
+        """Inside the box and few pairs beyond the trimming quantile of the robust noise."""
+        if np.any(np.abs(x) > 0.98):
+            return False
+        saved = self.cost.sigma_position, self.cost.sigma_heading
+        try:
+            self._estimate_noise(x, np.ones(len(self.cost.pairs), dtype=bool))
+            outliers = 1.0 - float(np.mean(self._inliers(x)))
+        finally:
+            self.cost.sigma_position, self.cost.sigma_heading = saved
+        return outliers <= self.settings.max_start_outliers
+
     def polish(self, x0: np.ndarray, mask: np.ndarray | None, loss: str) -> np.ndarray:
+        return self._local(x0, mask, loss)[0]
+
+    def _local(
+        self, x0: np.ndarray, mask: np.ndarray | None, loss: str
+    ) -> tuple[np.ndarray, bool]:
         def fun(x: np.ndarray) -> np.ndarray:
             r = self._residuals(x, mask).ravel()
             self._record(float(np.sum(r**2)))
@@ -139,7 +205,7 @@ class Optimiser:
             x_scale=1.0,
             method="trf",
         )
-        return res.x
+        return res.x, bool(res.status > 0)
 
     def _estimate_noise(self, x: np.ndarray, mask: np.ndarray) -> None:
         """Set the cost's noise sigmas from the robust spread of the inlier errors."""
@@ -149,17 +215,18 @@ class Optimiser:
 
     def _inliers(self, x: np.ndarray) -> np.ndarray:
         r = self.cost.residuals(self.box.params(x))
-        limit = chi2.ppf(self.settings.trim_probability, r.shape[1])
+        limit = chi2_quantile(self.settings.trim_probability, r.shape[1])
         return np.sum(r**2, axis=1) < limit
 
     def run(
         self, progress: Callable[[int, int], None] | None = None, start: np.ndarray | None = None
     ) -> Solution:
-        """DIRECT (skipped when a ``start`` in the basin is known), polish, noise, trimming."""
+        """A start (see :meth:`start`; given when one in the basin is known), polish, noise,
+        trimming."""
         n_pairs = len(self.cost.pairs)
         if start is None:
-            self._stage("DIRECT")
-            x = self.direct(progress)
+            self._stage("local start")
+            x = self.start(progress)
         else:
             x = np.asarray(start, dtype=float)
         mask = np.ones(n_pairs, dtype=bool)

@@ -20,6 +20,7 @@ from contract.sections import (
     ANGLE_UNITS,
     DEFAULT_BUS,
     DEFAULT_PORTS,
+    PAIRINGS,
     AgentSpec,
     AngleSignal,
     CanSpec,
@@ -44,7 +45,6 @@ SECTIONS = (
     "agent",
     "zenoh",
 )
-PAIRINGS = ("consecutive", "first", "mixed")  # calib.pairs.STRATEGIES (a test keeps them equal)
 TOPIC_KEYS = ("scan", "joints", "laser_pose")
 FULL_TURN = 2.0 * math.pi
 KeyPath = tuple[str, ...]

@@ -16,6 +16,9 @@ ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 DEFAULT_BUS: dict[str, Any] = {"interface": "socketcan", "channel": "can0", "bitrate": 500_000}
 
 
+# [calibration] pairing strategies (calib.pairs.STRATEGIES; a test keeps them equal).
+PAIRINGS = ("consecutive", "first", "mixed")
+
 @dataclass(frozen=True)
 class CounterSignal:
     """A cumulative wheel encoder: a raw counter signal, wrapping at ``counter_bits`` bits."""

@@ -360,7 +360,7 @@ def test_tricycle_general_form_takes_the_reference_defaults(tmp_path):
 
 def test_calibration_pairings_match_the_engine():
     from calib.pairs import STRATEGIES
-    from contract.robotcheck import PAIRINGS
+    from contract.sections import PAIRINGS
 
     assert PAIRINGS == STRATEGIES
 

@@ -11,15 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 import tomllib
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from agent.exports import calibration_toml, degree_keys, ros_params_yaml, tf_static, urdf_snippet
 from agent.outputs import (
     OutputError,
     atomic_write,
@@ -27,21 +27,10 @@ from agent.outputs import (
     check_file,
     write_with_fallback,
 )
-from agent.progress import TerminalProgress
-from agent.provenance import provenance
-from calib.calibrate import (
-    InsufficientData,
-    Result,
-    Settings,
-    calibrate,
-    settings_from_spec,
-    settings_from_table,
-)
-from calib.pairs import STRATEGIES
-from calib.report import summary, write_plots
-from contract.log import load_log
-from contract.mcap_source import LogError
-from contract.robotfile import RobotFileError, RobotSpec, load_robot
+
+if TYPE_CHECKING:
+    from calib.calibrate import Result, Settings
+    from contract.robotfile import RobotSpec
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT, EXIT_OUTPUT = 0, 2, 3, 4
 
@@ -60,7 +49,20 @@ def positive_float(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
+    return value
+
+
 def register(sub: argparse._SubParsersAction) -> None:
+    from contract.sections import PAIRINGS  # calib.pairs.STRATEGIES, without numpy
+
     p = sub.add_parser("calibrate", help="calibrate odometry and laser pose from an MCAP log")
     p.add_argument(
         "log", type=Path, help="MCAP log in the selfcal log contract, or a ROS 2 bag directory"
@@ -69,14 +71,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--output", type=Path, required=True, help="result JSON to write")
     p.add_argument("--report", type=Path, help="directory for PNG plots (default: no plots)")
     p.add_argument(
-        "--pairing", choices=STRATEGIES, help="pairing strategy (default: the robot file's, "
-        f"else {Settings().pairing})"
+        "--pairing", choices=PAIRINGS, help="pairing strategy (default: the robot file's, "
+        f"else {PAIRINGS[0]})"
     )
     p.add_argument(
         "--segment-length",
         type=positive_float,
-        help="metres of travel between key instants (default: the robot file's, "
-        f"else {Settings().segment_length})",
+        help="metres of travel between key instants (default: the robot file's, else "
+        "chosen from the data)",
+    )
+    p.add_argument(
+        "--workers", type=positive_int, metavar="N",
+        help="processes matching scan pairs (default: every core; 1: this process only)",
     )
     p.add_argument(
         "--ros-params", type=Path, metavar="FILE.yaml",
@@ -111,12 +117,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
+    from calib.calibrate import settings_from_spec, settings_from_table
+
     table: dict = {}
     if args.pairing is not None:
         table["pairing"] = args.pairing
     if args.segment_length is not None:
         table["segment_length"] = args.segment_length
-    return settings_from_table(table, settings_from_spec(spec))
+    settings = settings_from_table(table, settings_from_spec(spec))
+    workers = args.workers or len(os.sched_getaffinity(0))
+    return replace(settings, match=replace(settings.match, workers=workers))
 
 
 def warn(spec: RobotSpec) -> None:
@@ -150,6 +160,14 @@ def check_outputs(args: argparse.Namespace) -> None:
 
 def _exports(args: argparse.Namespace, result: Result, spec: RobotSpec) -> dict[Path, str]:
     """The export files asked for and their text."""
+    from agent.exports import (
+        calibration_toml,
+        degree_keys,
+        ros_params_yaml,
+        tf_static,
+        urdf_snippet,
+    )
+
     out: dict[Path, str] = {}
     params = result.parameters
     laser = args.laser_frame or spec.sections.get("nav350", {}).get("frame_id", "laser")
@@ -180,6 +198,14 @@ def _settings_dict(settings: Settings) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from agent.progress import TerminalProgress
+    from agent.provenance import provenance
+    from calib.calibrate import InsufficientData, calibrate
+    from calib.report import summary
+    from contract.log import load_log
+    from contract.mcap_source import LogError
+    from contract.robotfile import RobotFileError, load_robot
+
     started_at = datetime.now(UTC)
     started = time.perf_counter()
     try:
@@ -230,6 +256,8 @@ def save(
     args: argparse.Namespace, result: Result, spec: RobotSpec, code: int, extra: dict[str, Any]
 ) -> int:
     """Write the result, exports and plots; a failure is a message, never a lost result."""
+    from calib.report import write_plots
+
     failed = False
     text = result_json(result, extra)
     where, error = write_with_fallback(args.output, text)

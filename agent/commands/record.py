@@ -10,8 +10,6 @@ import threading
 from pathlib import Path
 
 from agent.outputs import OutputError, check_file
-from agent.recording import record, sources_for
-from contract.robotfile import RobotFileError, load_robot
 from drivers.source import LogMessage, Source
 
 EXIT_NO_DATA = 3
@@ -68,6 +66,9 @@ def _seconds(text: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    from agent.recording import record, sources_for
+    from contract.robotfile import RobotFileError, load_robot
+
     try:
         check_file(args.output)
     except OutputError as exc:

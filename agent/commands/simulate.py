@@ -6,10 +6,12 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from agent.outputs import OutputError, check_directory
-from drivers.sim.manoeuvre import Spiral
-from drivers.sim.simulate import SimConfig, simulate, write
+
+if TYPE_CHECKING:
+    from drivers.sim.simulate import SimConfig
 
 
 def _number(kind: type, low: float | None, high: float | None, strict_low: bool = False):
@@ -75,7 +77,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace) -> SimConfig:
+    from drivers.sim.manoeuvre import Spiral
     from drivers.sim.scanner import ScannerModel
+    from drivers.sim.simulate import SimConfig
 
     return SimConfig(
         model=args.model,
@@ -102,6 +106,8 @@ def _check_output_dir(directory: Path) -> bool:
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    from drivers.sim.simulate import simulate, write
+
     if not _check_output_dir(args.output_dir):
         return 2
     paths = write(simulate(_config(args)), args.output_dir, args.name)
