@@ -27,16 +27,16 @@ PRELUDE_LEGS = 3  # legs of ordinary driving before the manoeuvre in the demo dr
 
 
 def demo_drive(handedness: str = "cw") -> Any:
-    """About 25 s of ordinary driving (straights, a turn each way, a stop), then a compact
-    calibration manoeuvre (2.0 -> 0.6 m, 1.15 turns each way at 0.35 m/s): about 80 s."""
+    """About 15 s of ordinary driving (straights, a turn each way, a stop), then a compact
+    calibration manoeuvre (2.0 -> 0.6 m, 1.15 turns each way at 0.35 m/s): about 75 s."""
     from drivers.sim import drive as legs
 
     prelude = (
-        legs.Straight(3.0, 0.4),
-        legs.Arc(2.0, 1.2, 0.35),
         legs.Straight(2.0, 0.4),
-        legs.Arc(1.5, -1.0, 0.3),
-        legs.Stop(1.5),
+        legs.Arc(1.5, 1.0, 0.35),
+        legs.Straight(1.5, 0.4),
+        legs.Arc(1.5, -0.8, 0.3),
+        legs.Stop(1.0),
     )
     manoeuvre = legs.calibration_legs(2.0, 0.6, 1.15, 0.35, handedness)
     return legs.Drive((*prelude, *manoeuvre, legs.Stop(2.0)))

@@ -88,9 +88,9 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
         errs = errors(entry["parameters"], load_truth(w["sim"]["truth"]), list(spec.estimated))
         bad = {n: e for n, e in errs.items() if abs(e) > 2 * TOLERANCE[n]}
         assert not bad, bad
-        # The window is the manoeuvre's, not the ordinary driving before it (~25 s of it).
+        # The window is the manoeuvre's, not the ordinary driving before it (~15 s of it).
         start_s = entry["window"]["start_ns"] / 1e9 - w["info"]["start_at"]
-        assert 10.0 < start_s < 35.0, start_s
+        assert 5.0 < start_s < 25.0, start_s
         # Exactly one attempt, and it is in force.
         history = watcher.query(f"selfcal/{ROBOT}/calibration/history")
         assert [e["id"] for e in history["entries"]] == [entry["id"]]
