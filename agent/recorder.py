@@ -16,6 +16,7 @@ only when a chunk outgrows ``chunk_size``).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import json
 import math
@@ -44,6 +45,13 @@ TF_STATIC_TOPIC = "/tf_static"
 _NAME = re.compile(r"^(?P<robot>.+)_(?P<time>\d{8}T\d{6})_(?P<seq>\d+)\.mcap$")
 _SEQ = re.compile(r"_\d{8}T\d{6}_(?P<seq>\d+)\.mcap")
 _BACKLOG = 100  # events kept while no file can be written
+# Upper edges (ms) of the driver-to-disk latency histogram in ``stats()``: cumulative counts
+# since start, so that a client differencing two snapshots gets any interval's percentiles
+# (the reservoir's p50/p99 mix everything since start).
+LATENCY_EDGES_MS: tuple[int, ...] = (
+    *range(5, 200, 5), 200, 250, 300, 400, 500, 750, 1000, 2000, 5000, 10000,
+)
+_LATENCY_EDGES_NS = [e * 1_000_000 for e in LATENCY_EDGES_MS]
 
 
 def _safe_id(robot_id: str) -> str:
@@ -56,6 +64,30 @@ def _percentiles(samples: deque[int]) -> dict[str, float | int | None]:
     values = np.fromiter(samples, dtype=np.int64, count=len(samples)) / 1e6
     p50, p99 = np.percentile(values, [50, 99])
     return {"n": len(values), "p50": float(p50), "p99": float(p99), "max": float(values.max())}
+
+
+def _histogram(counts: list[int]) -> dict[str, int]:
+    """The non-empty buckets as ``{upper edge ms: count}`` (``"inf"``: beyond the last)."""
+    edges = [str(e) for e in LATENCY_EDGES_MS] + ["inf"]
+    return {edge: n for edge, n in zip(edges, counts, strict=True) if n}
+
+
+def histogram_percentile(hist: dict[str, int], q: float) -> float | None:
+    """The upper edge (ms) of the bucket holding the ``q`` quantile (0..1) of ``hist``.
+
+    ``hist`` is a ``latency_hist_ms`` or the difference of two: an upper bound, to the
+    bucket's width, of that percentile; None when empty; inf when beyond the last edge.
+    """
+    buckets = sorted((math.inf if k == "inf" else float(k), n) for k, n in hist.items() if n)
+    total = sum(n for _, n in buckets)
+    if total == 0:
+        return None
+    rank, seen = q * total, 0
+    for edge, n in buckets:
+        seen += n
+        if seen >= rank:
+            return edge
+    return buckets[-1][0]
 
 
 def _finite(value: Any) -> Any:
@@ -164,6 +196,7 @@ class SegmentRecorder:
         self._invalid: dict[str, int] = {}
         self._latency: deque[int] = deque(maxlen=reservoir)
         self._sync_latency: deque[int] = deque(maxlen=reservoir)
+        self._latency_hist = [0] * (len(LATENCY_EDGES_MS) + 1)  # the last: beyond the edges
         self._deleted: list[str] = []
         self._failures = 0
         self._last_error = ""
@@ -279,7 +312,9 @@ class SegmentRecorder:
             self._fail(exc, now)
             return
         done = self.clock()
-        self._latency.extend(done - r for r in segment.in_chunk)
+        for r in segment.in_chunk:
+            self._latency.append(done - r)
+            self._latency_hist[bisect.bisect_left(_LATENCY_EDGES_NS, done - r)] += 1
         segment.unsynced.extend(segment.in_chunk)
         segment.in_chunk.clear()
         segment.chunk_topics.clear()
@@ -493,6 +528,7 @@ class SegmentRecorder:
                 "invalid": dict(self._invalid),
                 "latency_ms": _percentiles(self._latency),  # received -> written out to the OS
                 "sync_latency_ms": _percentiles(self._sync_latency),  # received -> fsynced
+                "latency_hist_ms": _histogram(self._latency_hist),
                 "bytes": active + sum(s.size for s in self._segments),
                 "current_file": self._open.path.name if self._open is not None else None,
                 "files": len(self._segments),

@@ -308,6 +308,35 @@ def test_latency_is_bounded_by_the_chunk_period(tmp_path):
     assert stats["sync_latency_ms"]["max"] <= 1010.0
 
 
+def test_the_latency_histogram_counts_every_sample_and_differences_give_an_interval(tmp_path):
+    clock = FakeClock()
+    rec = SegmentRecorder(tmp_path, "jarvis-01", clock=clock, chunk_s=0.05)
+    drive(rec, clock, 1.0, dt=0.01)
+    clock.advance(0.05)
+    rec.tick()  # the last chunk written out
+    first = rec.stats()
+    # Then a slow loop: a tick every 300 ms, so the samples wait 300, 200 and 100 ms.
+    for k in range(30):
+        rec.write(joint(clock.t, k))
+        clock.advance(0.1)
+        if k % 3 == 2:
+            rec.tick()
+    second = rec.stats()
+    rec.close()
+    hist1, hist2 = first["latency_hist_ms"], second["latency_hist_ms"]
+    assert sum(hist1.values()) == first["latency_ms"]["n"]
+    assert sum(hist2.values()) == second["latency_ms"]["n"]
+    assert recorder_module.histogram_percentile(hist1, 0.99) <= 100.0  # 50 ms chunks + 50
+    later = {k: n - hist1.get(k, 0) for k, n in hist2.items()}
+    assert sum(later.values()) == 30
+    # The slow interval alone (the whole run's reservoir mixes both).
+    assert recorder_module.histogram_percentile(later, 0.99) == 300.0
+    assert recorder_module.histogram_percentile(later, 0.5) == 200.0
+    assert recorder_module.histogram_percentile(later, 0.2) == 100.0
+    assert recorder_module.histogram_percentile({}, 0.99) is None
+    assert recorder_module.histogram_percentile({"inf": 1}, 0.5) == math.inf
+
+
 CHILD = textwrap.dedent(
     """
     import math, sys, time
