@@ -53,6 +53,8 @@ LATENCY_EDGES_MS: tuple[int, ...] = (
 )
 _LATENCY_EDGES_NS = [e * 1_000_000 for e in LATENCY_EDGES_MS]
 
+_DELETED_SHOWN = 20  # file names retention deleted, kept for the status (a count for all)
+
 
 def _safe_id(robot_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9.-]+", "-", robot_id).strip("-") or "robot"
@@ -197,7 +199,8 @@ class SegmentRecorder:
         self._latency: deque[int] = deque(maxlen=reservoir)
         self._sync_latency: deque[int] = deque(maxlen=reservoir)
         self._latency_hist = [0] * (len(LATENCY_EDGES_MS) + 1)  # the last: beyond the edges
-        self._deleted: list[str] = []
+        self._deleted: deque[str] = deque(maxlen=_DELETED_SHOWN)  # the latest names
+        self._deleted_total = 0
         self._failures = 0
         self._last_error = ""
         self._closed = False
@@ -484,6 +487,7 @@ class SegmentRecorder:
             deleted.append(segment.path)
         if deleted:
             self._deleted.extend(p.name for p in deleted)
+            self._deleted_total += len(deleted)
             self.event("retention", deleted=[p.name for p in deleted], budget_bytes=self.budget)
         return deleted
 
@@ -533,6 +537,7 @@ class SegmentRecorder:
                 "current_file": self._open.path.name if self._open is not None else None,
                 "files": len(self._segments),
                 "deleted": list(self._deleted),
+                "deleted_total": self._deleted_total,
                 "write_failures": self._failures,
                 "last_error": self._last_error,
                 "salvaged": [r.as_event() for r in self.salvaged],
