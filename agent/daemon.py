@@ -28,6 +28,7 @@ from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
 from agent.store import StateStore, iso, new_id, utc_now
 from agent.worker import Job, WorkerProcess
+from contract.params import laser_pose
 from contract.robotfile import RobotSpec
 from drivers.source import Source
 
@@ -118,7 +119,7 @@ class Agent:
 
     def _publish_transform(self) -> None:
         p = self.store.initial()
-        self.recorder.set_static_transform(p["laser_x"], p["laser_y"], p["laser_yaw"])
+        self.recorder.set_static_transform(*laser_pose(p))
 
     def _error(self, message: str) -> None:
         self.last_error = message

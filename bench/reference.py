@@ -47,6 +47,7 @@ from calib.odometry import Odometry  # noqa: E402
 from calib.pairs import key_instants, make_pairs  # noqa: E402
 from calib.solve import Box  # noqa: E402
 from contract.arrays import LogData  # noqa: E402
+from contract.params import joint_clock, laser_pose
 from contract.robotfile import RobotSpec  # noqa: E402
 from contract.se2 import conjugate, relative  # noqa: E402
 from drivers.sim.truth import errors  # noqa: E402
@@ -86,8 +87,8 @@ class ReferenceCost:
         self.failed_matches = 0
 
     def __call__(self, p: Mapping[str, float]) -> float:
-        robot = self.odometry.poses_at(self.key_times - p["time_offset"], p)
-        x = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+        robot = self.odometry.poses_at(joint_clock(self.key_times, p), p)
+        x = np.array(laser_pose(p))
         odo = relative(robot[self.pairs[:, 0]], robot[self.pairs[:, 1]])
         laser = np.empty_like(odo)
         self.failed_matches = 0

@@ -19,7 +19,7 @@ from calib.pairs import key_instants, make_pairs, split_at_gaps
 from calib.solve import Box, Optimiser, Solution, SolveSettings
 from calib.uncertainty import EDGE, Uncertainty, assess
 from contract.arrays import LogData
-from contract.params import hint, is_angle
+from contract.params import hint, is_angle, joint_clock
 from contract.robotfile import RobotSpec
 
 Progress = Callable[[str, int, int], None]
@@ -93,6 +93,7 @@ class Result:
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage
     keys: dict = field(default_factory=dict)  # the key spacing used and how it was chosen
     dropped_pairs: dict[str, int] = field(default_factory=dict)  # pairs not used, by reason
+    covariance: list[list[float]] = field(default_factory=list)  # of the estimated, SI
     details: dict = field(default_factory=dict)  # arrays for plots, not serialised
 
     def to_json(self) -> dict:
@@ -114,6 +115,10 @@ class Result:
             "warnings": self.warnings,
             "keys": self.keys,
             "dropped_pairs": self.dropped_pairs,
+            "covariance": {
+                "estimated": list(self.details.get("estimated", ())),
+                "matrix": self.covariance,
+            },
             "observability": {
                 "singular_values": [float(v) for v in self.details.get("singular_values", [])],
                 "estimated": list(self.details.get("estimated", ())),
@@ -169,7 +174,7 @@ def key_set(
     offset's search half-width) of a joint segment's ends, or in a gap, is no candidate:
     its odometry would be interpolated across the gap."""
     candidates = _candidates(log, t0)
-    t_joint = candidates - p["time_offset"]
+    t_joint = joint_clock(candidates, p)
     times = odometry.times
     joint_seg = split_at_gaps(times, gap_factor)
     scan_seg = split_at_gaps(candidates, gap_factor)
@@ -430,6 +435,7 @@ def calibrate(
             "log_segments": int(len(np.unique(ks.groups))),
         },
         dropped_pairs=_dropped(motions, solution.inliers, ks.across_gaps),
+        covariance=np.asarray(unc.covariance, dtype=float).tolist(),
         details=_details(cost, solution, unc, spec.initial, final, motions),
     )
     # The whole optimisation, for the report's cost plot in the summary's units.
@@ -549,7 +555,7 @@ def _choose_spacing(
     # The pilot: from the first key of evenly spread pairs to the scan halfway along.
     candidates = _candidates(log, t0)
     dist, _ = odometry.travel(p1)
-    travel = np.interp(candidates - p1["time_offset"], odometry.times, dist)
+    travel = np.interp(joint_clock(candidates, p1), odometry.times, dist)
     pick = np.unique(np.linspace(0, len(long_pairs) - 1, spacing.PILOT_PAIRS).round().astype(int))
     pilot = []
     for i, j in long_pairs[pick]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.odometry import Odometry
+from contract.params import joint_clock, laser_pose
 from contract.se2 import conjugate, relative, wrap
 
 
@@ -34,9 +35,9 @@ class PairCost:
 
     def displacements(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """Odometry and laser robot-frame displacements (P, 3) under parameters p."""
-        poses = self.odometry.poses_at(self.key_times - p["time_offset"], p)
+        poses = self.odometry.poses_at(joint_clock(self.key_times, p), p)
         odo = relative(poses[self.pairs[:, 0]], poses[self.pairs[:, 1]])
-        x = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+        x = np.array(laser_pose(p))
         return odo, conjugate(x, self.laser_motion)
 
     def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:

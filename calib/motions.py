@@ -1,7 +1,8 @@
 """The laser's own motion between paired key instants, from scans or from a pose stream.
 
-Computed once, before the optimisation: T_L(i, j) depends on no calibrated parameter
-(the deskew uses the initial guess, a second-order effect).
+Computed before each optimisation pass, not inside it: T_L(i, j) depends on no calibrated
+parameter except through the deskew (a second-order effect), which uses the pass's
+starting parameters: the initial guess, then the first pass's solution.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from calib.matching import Match, MatchSettings, PairMatcher, Target, scan_points
 from calib.odometry import Odometry
 from contract.arrays import PoseStream, Scans
+from contract.params import joint_clock, laser_pose
 from contract.se2 import conjugate, inverse, relative
 
 
@@ -45,7 +47,6 @@ def laser_of_robot(extrinsic: np.ndarray, robot_motion: np.ndarray) -> np.ndarra
 def deskewed_points(
     scans: Scans,
     k: int,
-    t_ref: float,
     odometry: Odometry,
     t0: int,
     p: dict[str, float],
@@ -61,7 +62,7 @@ def deskewed_points(
     if not deskew or scans.time_increment <= 0.0:
         return scan_points(ranges, scans.angles)
     n = len(ranges)
-    start = (int(scans.stamps_ns[k]) - t0) * 1e-9 - p["time_offset"]
+    start = joint_clock((int(scans.stamps_ns[k]) - t0) * 1e-9, p)
     beam_times = start + scans.time_increment * np.arange(n)
     robot = odometry.poses_at(beam_times, p, sample_poses)
     beam_poses = laser_of_robot(extrinsic, relative(robot_ref, robot))
@@ -87,14 +88,14 @@ def scan_motions(
     each pair is only polished again from its previous pose: deskewing with a nearby
     solution moves the points by millimetres, well inside the point-to-line basin.
     """
-    extrinsic = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+    extrinsic = np.array(laser_pose(p))
     samples = odometry.sample_poses(p)  # once, not once a scan (cost linear in log length)
-    robot = odometry.poses_at(key_times - p["time_offset"], p, samples)
+    robot = odometry.poses_at(joint_clock(key_times, p), p, samples)
     points = [
         deskewed_points(
-            scans, int(k), float(t), odometry, t0, p, extrinsic, robot[n], deskew, samples
+            scans, int(k), odometry, t0, p, extrinsic, robot[n], deskew, samples
         )
-        for n, (k, t) in enumerate(zip(keys, key_times, strict=True))
+        for n, k in enumerate(keys)
     ]
     if previous is not None:
         starts, warm = previous.motion, True

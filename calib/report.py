@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from calib.calibrate import Result
-from contract.params import human_unit
+from contract.params import human_unit, joint_clock, laser_pose
 from contract.se2 import compose, conjugate, relative
 
 if TYPE_CHECKING:
@@ -87,9 +87,9 @@ def trajectory_figure(result: Result) -> Figure:
     odometry = d["odometry"]
     panels = []
     for p in (result.initial, result.parameters):
-        x = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+        x = np.array(laser_pose(p))
         full = odometry.sample_poses(p)
-        keys = odometry.poses_at(d["key_times"] - p["time_offset"], p)
+        keys = odometry.poses_at(joint_clock(d["key_times"], p), p)
         panels.append([full, _laser_chain(d, x, keys)])
     width, height = _fig_extent(panels)
     ratio = width / height

@@ -25,6 +25,7 @@ import numpy as np
 from calib.cost import PairCost
 from calib.odometry import Odometry
 from calib.solve import Box
+from contract.params import joint_clock, laser_pose
 from contract.se2 import relative
 
 CANDIDATES = (0.25, 0.3, 0.4, 0.5)  # m between key instants; the angle step scales alike
@@ -100,7 +101,7 @@ def pair_lengths(
 ) -> np.ndarray:
     """Odometry travel (m) between each pair's key instants."""
     dist, _ = odometry.travel(p)
-    at = np.interp(key_times - p["time_offset"], odometry.times, dist)
+    at = np.interp(joint_clock(key_times, p), odometry.times, dist)
     return np.abs(at[pairs[:, 1]] - at[pairs[:, 0]])
 
 
@@ -118,11 +119,11 @@ def information(
     motion is the one odometry predicts at x (no matching), each pair's errors whitened
     by ``sigmas`` (P, 3)."""
     p = box.params(x)
-    poses = odometry.poses_at(key_times - p["time_offset"], p)
+    poses = odometry.poses_at(joint_clock(key_times, p), p)
     robot = relative(poses[pairs[:, 0]], poses[pairs[:, 1]])
     from calib.motions import laser_of_robot
 
-    extrinsic = np.array([p["laser_x"], p["laser_y"], p["laser_yaw"]])
+    extrinsic = np.array(laser_pose(p))
     cost = PairCost(odometry, key_times, pairs, laser_of_robot(extrinsic, robot))
     rows = 3 if use_heading else 2
     cols = []

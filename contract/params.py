@@ -10,7 +10,9 @@ Adding a model: its kinematics module in ``calib/models/`` and one ``ModelParams
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -132,3 +134,18 @@ def hint(name: str) -> str:
         return parameter(name).hint
     except KeyError:
         return "drive more varied motion"
+
+
+# The laser's pose on the robot, in this order wherever it is an (x, y, yaw) vector.
+LASER_POSE = ("laser_x", "laser_y", "laser_yaw")
+
+
+def laser_pose(p: Mapping[str, float]) -> tuple[float, float, float]:
+    """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict."""
+    x, y, yaw = (float(p[n]) for n in LASER_POSE)
+    return x, y, yaw
+
+
+def joint_clock(laser_times: Any, p: Mapping[str, float]) -> Any:
+    """Laser-clock times (s; a float or an array) on the joint clock: minus time_offset."""
+    return laser_times - p.get("time_offset", 0.0)

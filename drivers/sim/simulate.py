@@ -15,7 +15,7 @@ from typing import TypedDict
 
 import numpy as np
 
-from contract.params import is_angle
+from contract.params import is_angle, laser_pose
 from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim import drive as legs
@@ -218,7 +218,7 @@ def simulate(config: SimConfig) -> SimLog:
     # Start somewhere in a world made around the path.
     segments = make_world(poses[:, :2], rng)
     people = _people(rng, segments, config.people)
-    extrinsic = np.array([true["laser_x"], true["laser_y"], true["laser_yaw"]])
+    extrinsic = np.array(laser_pose(true))
 
     def robot_at(t: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(t, times, poses[:, k]) for k in range(3)])
