@@ -16,7 +16,7 @@ from calib.models import get_model
 from calib.motions import LaserMotions, pose_stream_motions, scan_motions
 from calib.odometry import Odometry
 from calib.pairs import key_instants, make_pairs, split_at_gaps
-from calib.solve import Box, Optimiser, Solution, SolveSettings
+from calib.solve import Box, Optimiser, Solution, SolveSettings, chi2_quantile
 from calib.uncertainty import EDGE, Uncertainty, assess
 from contract.arrays import LogData
 from contract.params import hint, is_angle, joint_clock
@@ -74,6 +74,29 @@ class InsufficientData(Exception):
 
 
 @dataclass
+class Details:
+    """What a report plots and the result JSON summarises (arrays; not serialised whole)."""
+
+    key_times: np.ndarray  # laser clock, s
+    pairs: np.ndarray  # (P, 2) key indices
+    laser_motion: np.ndarray  # (P, 3) matched laser motions
+    odometry: Odometry
+    errors_before: np.ndarray  # (P, 3) at the initial values
+    errors_after: np.ndarray  # (P, 3) at the solution
+    inliers: np.ndarray  # (P,) bool
+    history: np.ndarray  # best cost so far per evaluation
+    singular_values: np.ndarray  # relative, largest first
+    estimated: tuple[str, ...]
+    sigma_position: float  # m, the pair noise the cost was whitened by
+    sigma_heading: float  # rad
+    match_reasons: list[str]
+    evaluated: np.ndarray | None = None  # every evaluated point (scaled), both passes
+    stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
+    inlier_cost: PairCost | None = None  # the summary's cost: final inlier pairs
+    box: Box | None = None
+
+
+@dataclass
 class Result:
     robot: str
     model: str
@@ -94,9 +117,10 @@ class Result:
     keys: dict = field(default_factory=dict)  # the key spacing used and how it was chosen
     dropped_pairs: dict[str, int] = field(default_factory=dict)  # pairs not used, by reason
     covariance: list[list[float]] = field(default_factory=list)  # of the estimated, SI
-    details: dict = field(default_factory=dict)  # arrays for plots, not serialised
+    details: Details | None = None  # arrays for plots, not serialised
 
     def to_json(self) -> dict:
+        d = self.details
         return {
             "robot": self.robot,
             "model": self.model,
@@ -115,17 +139,14 @@ class Result:
             "warnings": self.warnings,
             "keys": self.keys,
             "dropped_pairs": self.dropped_pairs,
-            "covariance": {
-                "estimated": list(self.details.get("estimated", ())),
-                "matrix": self.covariance,
-            },
+            "covariance": {"estimated": list(d.estimated) if d else [], "matrix": self.covariance},
             "observability": {
-                "singular_values": [float(v) for v in self.details.get("singular_values", [])],
-                "estimated": list(self.details.get("estimated", ())),
+                "singular_values": [float(v) for v in d.singular_values] if d else [],
+                "estimated": list(d.estimated) if d else [],
             },
             "noise": {
-                "position": self.details.get("sigma_position"),
-                "heading": self.details.get("sigma_heading"),
+                "position": d.sigma_position if d else None,
+                "heading": d.sigma_heading if d else None,
             },
         }
 
@@ -436,17 +457,21 @@ def calibrate(
         },
         dropped_pairs=_dropped(motions, solution.inliers, ks.across_gaps),
         covariance=np.asarray(unc.covariance, dtype=float).tolist(),
-        details=_details(cost, solution, unc, spec.initial, final, motions),
     )
     # The whole optimisation, for the report's cost plot in the summary's units.
-    result.details.update(
-        evaluated=np.array(points), stages=stages, inlier_cost=inlier_cost, box=box
+    result.details = replace(
+        _details(cost, solution, unc, spec.initial, final, motions),
+        evaluated=np.array(points),
+        stages=stages,
+        inlier_cost=inlier_cost,
+        box=box,
     )
-    if _disagree(cost, final) and unc.at_edge:
+    if _disagree(cost, solution) and unc.at_edge:
         raise InsufficientData(
             f"the solution sits at the edge of the search box ({', '.join(unc.at_edge)}) "
             "and odometry still disagrees with scan matching by "
-            f"{cost.sigma_position * 1e3:.0f} mm and {math.degrees(cost.sigma_heading):.2f} deg "
+            f"{solution.sigma_position * 1e3:.0f} mm and "
+            f"{math.degrees(solution.sigma_heading):.2f} deg "
             "per pair: the initial guess or the bounds are probably wrong"
             + _guess_hints(cost, box, solution.x, spec.initial),
             result,
@@ -464,12 +489,13 @@ DISAGREE_POSITION = 0.05  # robust position noise / median pair travel
 DISAGREE_HEADING = math.radians(1.0)  # robust heading noise, rad per pair
 
 
-def _disagree(cost: PairCost, p: dict[str, float]) -> bool:
-    """Whether odometry and laser motions disagree far beyond any sensor noise at ``p``."""
+def _disagree(cost: PairCost, solution: Solution) -> bool:
+    """Whether odometry and laser motions disagree far beyond any sensor noise at the
+    solution (its robust pair noise against the pairs' travel)."""
     step = float(np.median(np.hypot(cost.laser_motion[:, 0], cost.laser_motion[:, 1])))
     return (
-        cost.sigma_position > DISAGREE_POSITION * max(step, 1e-3)
-        or cost.sigma_heading > DISAGREE_HEADING
+        solution.sigma_position > DISAGREE_POSITION * max(step, 1e-3)
+        or solution.sigma_heading > DISAGREE_HEADING
     )
 
 
@@ -590,11 +616,9 @@ def _choose_spacing(
     short_len = spacing.pair_lengths(odometry, pilot_times, pilot_pairs[pm.ok], p1)
     noise = spacing.NoiseModel.fit(short_err, short_len, long_err, long_len)
     # Good shares comparable with the first pass's (matched and within its chi-square).
-    from scipy.stats import chi2
-
     rows = 3 if settings.use_heading else 2
     white = short_err[:, :rows] / noise.sigmas(short_len)[:, :rows]
-    within = np.sum(white**2, axis=1) < chi2.ppf(settings.solve.trim_probability, rows)
+    within = np.sum(white**2, axis=1) < chi2_quantile(settings.solve.trim_probability, rows)
     shares = (float(within.sum()) / len(pm.ok), float(solution.inliers.sum()) / len(motions.ok))
     rows_out = []
     sets = {}
@@ -667,22 +691,20 @@ def _details(
     initial: dict[str, float],
     final: dict[str, float],
     motions: LaserMotions,
-) -> dict:
+) -> Details:
     """Arrays a report plots: trajectories, per-pair errors, the cost history."""
-    err_before = cost.pair_errors(initial)
-    err_after = cost.pair_errors(final)
-    return {
-        "key_times": motions.key_times,
-        "pairs": cost.pairs,
-        "laser_motion": cost.laser_motion,
-        "odometry": cost.odometry,
-        "errors_before": err_before,
-        "errors_after": err_after,
-        "inliers": solution.inliers,
-        "history": np.asarray(solution.history),
-        "singular_values": unc.singular_values,
-        "estimated": tuple(unc.std),
-        "sigma_position": cost.sigma_position,
-        "sigma_heading": cost.sigma_heading,
-        "match_reasons": motions.reasons,
-    }
+    return Details(
+        key_times=motions.key_times,
+        pairs=cost.pairs,
+        laser_motion=cost.laser_motion,
+        odometry=cost.odometry,
+        errors_before=cost.pair_errors(initial),
+        errors_after=cost.pair_errors(final),
+        inliers=solution.inliers,
+        history=np.asarray(solution.history),
+        singular_values=unc.singular_values,
+        estimated=tuple(unc.std),
+        sigma_position=solution.sigma_position,
+        sigma_heading=solution.sigma_heading,
+        match_reasons=list(motions.reasons),
+    )

@@ -37,6 +37,10 @@ class MatchSettings:
     line_max_distance: float = 0.05
     line_kernel: float = 0.01
     max_iterations: int = 10  # per KISS-ICP stage
+    # A match that fails its checks is tried once more the thorough way (every point, this
+    # many iterations a stage): a far-off guess (a laser mounted backwards, a wheel 10x too
+    # big) needs it, good guesses never pay for it. 0: no second try.
+    fallback_iterations: int = 200
     convergence: float = 1e-6
     inlier_distance: float = 0.05
     min_overlap: float = 0.5
@@ -107,6 +111,11 @@ class PairMatcher:
             convergence_criterion=s.convergence,
             max_num_threads=1,
         )
+        self._thorough = kiss._Registration(
+            max_num_iterations=max(s.fallback_iterations, 1),
+            convergence_criterion=s.convergence,
+            max_num_threads=1,
+        )
 
     def match(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
         s = self.settings
@@ -114,21 +123,44 @@ class PairMatcher:
             return Match(np.asarray(guess, float), 0.0, np.inf, False, "too few points")
         target3 = kiss._Vector3dVector(_as3d(target))
         source3 = kiss._Vector3dVector(_as3d(source))
-        m = to_matrix(guess)
+        lines = Target(target, s.line_neighbours)
         n = len(s.stages)
         per_voxel = s.stage_points_per_voxel or (s.max_points_per_voxel,) * n
         thin = s.stage_source_voxel or (0.0,) * n
+        first = self.polish(
+            lines, source, self._stages(target3, source3, guess, per_voxel, thin, cheap=True)
+        )
+        if first.ok or s.fallback_iterations <= 0:
+            return first
+        every = (s.max_points_per_voxel,) * n
+        pose = self._stages(target3, source3, guess, every, (0.0,) * n, cheap=False)
+        second = self.polish(lines, source, pose)
+        return second if second.ok else first
+
+    def _stages(
+        self,
+        target3: object,
+        source3: object,
+        guess: np.ndarray,
+        per_voxel: tuple[int, ...],
+        thin: tuple[float, ...],
+        cheap: bool,
+    ) -> np.ndarray:
+        """KISS-ICP coarse to fine from ``guess``: the cheap way, or the thorough one."""
+        s = self.settings
+        registration = self._registration if cheap else self._thorough
+        m = to_matrix(guess)
         for k, (voxel, max_correspondence, kernel) in enumerate(s.stages):
             voxel_map = kiss._VoxelHashMap(
                 voxel_size=voxel, max_distance=s.max_range, max_points_per_voxel=per_voxel[k]
             )
             voxel_map._add_points(target3)
             src = source3 if thin[k] <= 0 else kiss._voxel_down_sample(source3, thin[k])
-            m = self._registration._align_points_to_map(
+            m = registration._align_points_to_map(
                 points=src, voxel_map=voxel_map, initial_guess=m,
                 max_correspondance_distance=max_correspondence, kernel=kernel,
             )
-        return self.polish(Target(target, s.line_neighbours), source, from_matrix(m))
+        return from_matrix(m)
 
     def polish(self, target: Target, source: np.ndarray, pose: np.ndarray) -> Match:
         """Point-to-line from ``pose`` and the quality checks (also a warm-started re-match

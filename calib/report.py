@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from calib.calibrate import Result
+from calib.calibrate import Details, Result
 from contract.params import human_unit, joint_clock, laser_pose
 from contract.se2 import compose, conjugate, relative
 
@@ -52,15 +52,22 @@ def summary(result: Result) -> str:
     return "\n".join(lines)
 
 
-def _laser_chain(details: dict, extrinsic: np.ndarray, odo_keys: np.ndarray) -> np.ndarray:
+def _details(result: Result) -> Details:
+    """The result's plot data; a result built without them (e.g. from JSON) has none."""
+    if result.details is None:
+        raise ValueError("this result carries no plot data (details)")
+    return result.details
+
+
+def _laser_chain(details: Details, extrinsic: np.ndarray, odo_keys: np.ndarray) -> np.ndarray:
     """Robot poses at key instants chained from laser motions (odometry fills gaps)."""
     n = len(odo_keys)
-    by_pair = {(int(i), int(j)): k for k, (i, j) in enumerate(details["pairs"])}
-    robot_motion = conjugate(extrinsic, details["laser_motion"])
+    by_pair = {(int(i), int(j)): k for k, (i, j) in enumerate(details.pairs)}
+    robot_motion = conjugate(extrinsic, details.laser_motion)
     poses = [odo_keys[0]]
     for j in range(1, n):
         k = by_pair.get((j - 1, j))
-        if k is not None and details["inliers"][k]:
+        if k is not None and details.inliers[k]:
             step = robot_motion[k]
         else:
             step = relative(odo_keys[j - 1], odo_keys[j])
@@ -83,13 +90,13 @@ def trajectory_figure(result: Result) -> Figure:
     """
     import matplotlib.pyplot as plt
 
-    d = result.details
-    odometry = d["odometry"]
+    d = _details(result)
+    odometry = d.odometry
     panels = []
     for p in (result.initial, result.parameters):
         x = np.array(laser_pose(p))
         full = odometry.sample_poses(p)
-        keys = odometry.poses_at(joint_clock(d["key_times"], p), p)
+        keys = odometry.poses_at(joint_clock(d.key_times, p), p)
         panels.append([full, _laser_chain(d, x, keys)])
     width, height = _fig_extent(panels)
     ratio = width / height
@@ -118,14 +125,14 @@ def residuals_figure(result: Result) -> Figure:
     """Per-pair position and heading errors before and after; the legend above the plots."""
     import matplotlib.pyplot as plt
 
-    d = result.details
+    d = _details(result)
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
-    inl = d["inliers"]
+    inl = d.inliers
     idx = np.arange(len(inl))
-    for err, label in ((d["errors_before"], "before"), (d["errors_after"], "after")):
+    for err, label in ((d.errors_before, "before"), (d.errors_after, "after")):
         axes[0].plot(idx, np.hypot(err[:, 0], err[:, 1]) * 1e3, ".-", ms=3, lw=0.6, label=label)
         axes[1].plot(idx, np.degrees(err[:, 2]), ".-", ms=3, lw=0.6, label=label)
-    after = d["errors_after"]
+    after = d.errors_after
     axes[0].plot(idx[~inl], np.hypot(after[~inl, 0], after[~inl, 1]) * 1e3, "rx", label="outlier")
     axes[0].set_ylabel("position error [mm]")
     axes[0].set_yscale("log")
@@ -139,8 +146,8 @@ def residuals_figure(result: Result) -> Figure:
 
 def evaluation_costs(result: Result) -> np.ndarray:
     """The summary's cost (m^2, the final inlier pairs) at every evaluated point, in order."""
-    d = result.details
-    points, box, cost = d.get("evaluated"), d.get("box"), d.get("inlier_cost")
+    d = _details(result)
+    points, box, cost = d.evaluated, d.box, d.inlier_cost
     if points is None or box is None or cost is None or not len(points):
         return np.array([])
     return np.array([cost.position_cost(box.params(x)) for x in points])
@@ -160,7 +167,7 @@ def cost_figure(result: Result) -> Figure:
                label=f"initial {result.cost_initial:.4g} m^2")
     ax.axhline(result.cost_final, ls="--", lw=0.8, color="C2",
                label=f"calibrated {result.cost_final:.4g} m^2")
-    for name, start in result.details.get("stages", []):
+    for name, start in _details(result).stages:
         ax.axvline(start + 1, color="0.8", lw=0.8)
         ax.annotate(name, (start + 1, 1.0), xycoords=("data", "axes fraction"),
                     xytext=(2, -2), textcoords="offset points", va="top", fontsize=7,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import nlopt
 import numpy as np
@@ -62,6 +62,8 @@ class Solution:
     history: list[float] = field(default_factory=list)
     points: list[np.ndarray] = field(default_factory=list)  # every evaluated x, in order
     stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
+    sigma_position: float = 0.0  # m: the robust pair noise the residuals are whitened by
+    sigma_heading: float = 0.0  # rad
 
     @property
     def dof(self) -> int:
@@ -108,7 +110,9 @@ class Optimiser:
     """Minimise a PairCost over a Box: DIRECT inside the box, then a local polish."""
 
     def __init__(self, cost: PairCost, box: Box, settings: SolveSettings | None = None) -> None:
-        self.cost = cost
+        # Its own copy: the noise it estimates whitens this copy's residuals and goes out in
+        # the Solution, never into the caller's cost.
+        self.cost = replace(cost)
         self.box = box
         self.settings = settings or SolveSettings()
         self.evaluations = 0
@@ -253,7 +257,16 @@ class Optimiser:
     def _solution(self, x: np.ndarray, mask: np.ndarray, jac: np.ndarray) -> Solution:
         residuals = self.cost.residuals(self.box.params(x))[mask]
         return Solution(
-            x, mask, jac, residuals, self.evaluations, self.history, self.points, self.stages
+            x,
+            mask,
+            jac,
+            residuals,
+            self.evaluations,
+            self.history,
+            self.points,
+            self.stages,
+            sigma_position=self.cost.sigma_position,
+            sigma_heading=self.cost.sigma_heading,
         )
 
     def _jacobian(self, x: np.ndarray, mask: np.ndarray, step: float = 1e-6) -> np.ndarray:

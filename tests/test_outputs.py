@@ -8,6 +8,7 @@ import io
 import json
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +191,7 @@ def test_terminal_progress_off_a_terminal_prints_lines(capsys):
 @pytest.fixture(scope="module")
 def short_run(sim_logs, tmp_path_factory):
     """Paths and the Result of one calibration of a short simulated drive."""
-    from agent.commands.calibrate import calibrate
+    from calib.calibrate import calibrate
     from contract.log import load_log
     from drivers.sim.manoeuvre import Spiral
 
@@ -241,7 +242,7 @@ def test_long_straight_drive_fills_its_axes(short_run):
     from calib import report
 
     result = copy.copy(short_run[1])
-    odometry = result.details["odometry"]
+    odometry = result.details.odometry
 
     t0, t1 = odometry.times[0], odometry.times[-1]
 
@@ -256,8 +257,8 @@ def test_long_straight_drive_fills_its_axes(short_run):
         def poses_at(self, t, p):
             return straight(t)
 
-    inliers = np.zeros_like(result.details["inliers"])  # laser chain = odometry's keys
-    result.details = dict(result.details, odometry=Straight(), inliers=inliers)
+    inliers = np.zeros_like(result.details.inliers)  # laser chain = odometry's keys
+    result.details = replace(result.details, odometry=Straight(), inliers=inliers)
     fig = report.trajectory_figure(result)
     fig.canvas.draw()
     assert len(fig.axes) == 2
@@ -279,10 +280,10 @@ def test_cost_plot_is_the_whole_optimisation_in_summary_units(short_run):
     result = short_run[1]
     costs = report.evaluation_costs(result)
     assert len(costs) == result.evaluations  # every evaluation, both passes
-    assert costs[0] == pytest.approx(result.cost_initial, rel=1e-9)  # DIRECT starts at the guess
+    assert costs[0] == pytest.approx(result.cost_initial, rel=1e-9)  # the search starts at the guess
     assert costs[-1] == pytest.approx(result.cost_final, rel=1e-6)  # the last polish ends there
-    stages = [name for name, _ in result.details["stages"]]
-    assert stages[0] == "pass 1: DIRECT" and stages[-1].startswith("pass 2")
+    stages = [name for name, _ in result.details.stages]
+    assert stages[0] == "pass 1: local start" and stages[-1].startswith("pass 2")
     fig = report.cost_figure(result)
     assert fig.axes[0].get_xlim()[1] >= result.evaluations
     assert "m^2" in fig.axes[0].get_ylabel()
@@ -295,7 +296,9 @@ def test_output_failing_after_the_work_keeps_the_result(short_run, tmp_path, mon
 
     paths, result = short_run
     monkeypatch.setattr(command, "check_outputs", lambda args: None)
-    monkeypatch.setattr(command, "calibrate", lambda *a, **k: copy.deepcopy(result))
+    monkeypatch.setattr(  # the command imports the engine when it runs
+        "calib.calibrate.calibrate", lambda *a, **k: copy.deepcopy(result)
+    )
     (tmp_path / "f").write_text("x")
     code = main(
         ["calibrate", str(paths["log"]), "--robot", str(paths["robot"]),
@@ -316,7 +319,9 @@ def test_summary_comes_before_the_files(short_run, tmp_path, monkeypatch, capsys
 
     paths, result = short_run
     order = []
-    monkeypatch.setattr(command, "calibrate", lambda *a, **k: copy.deepcopy(result))
+    monkeypatch.setattr(  # the command imports the engine when it runs
+        "calib.calibrate.calibrate", lambda *a, **k: copy.deepcopy(result)
+    )
     real_save = command.save
     monkeypatch.setattr(
         command, "save", lambda *a: (order.append(capsys.readouterr().out), real_save(*a))[1]
