@@ -37,6 +37,24 @@ class ParameterInfo:
         }.get(self.unit, (1.0, ""))
 
 
+SPIRAL_PAIR = "the calibration spiral pair: inwards one way, then at once outwards the other way"
+
+
+@dataclass(frozen=True)
+class Manoeuvre:
+    """What a model must drive for all its parameters to be observable, as data:
+    ``selfcal manoeuvre`` plans it, the detector and the observability report name it."""
+
+    description: str = SPIRAL_PAIR
+    # Sideways sway during the spirals (holonomic robots): peak lateral speed as a share of
+    # the forward speed, one period every ``sway_period`` m of travel; 0 = none.
+    sway: float = 0.0
+    sway_period: float = 2.0
+    # The spiral pair driven forwards, then once more in reverse (a model whose parameters
+    # differ with the direction of travel); the detector joins the two into one window.
+    reverse: bool = False
+
+
 @dataclass(frozen=True)
 class ModelParams:
     """A steering geometry's joint roles (robot-file ``[joints]`` keys) and parameters."""
@@ -44,6 +62,8 @@ class ModelParams:
     name: str
     joint_roles: tuple[str, ...]
     parameters: tuple[ParameterInfo, ...]
+    manoeuvre: Manoeuvre = Manoeuvre()
+    lateral: bool = False  # the robot can move sideways (its body velocity has a y part)
 
     def all_parameters(self) -> tuple[ParameterInfo, ...]:
         """The model's own parameters, then the laser pose and clock offset every model has."""
@@ -90,7 +110,98 @@ DIFFERENTIAL = ModelParams(
     ),
 )
 
-MODELS: dict[str, ModelParams] = {m.name: m for m in (TRICYCLE, DIFFERENTIAL)}
+_WHEEL_DIAMETER = ParameterInfo("wheel_diameter", positive=True, bound=0.01,
+                                hint="drive a longer distance")
+_WHEELBASE = ParameterInfo("wheelbase", positive=True, bound=0.025,
+                           hint="turn: drive curves of several radii (the calibration spiral)")
+_STEERING_SCALE = ParameterInfo(
+    "steering_scale", unit="", positive=True, default=1.0, bound=0.05,
+    hint="turn with a wide range of steering angles, both ways",
+)
+
+# Car-like: driven rear axle, steered front axle as one virtual (bicycle) steering angle;
+# origin mid rear axle. ``wheel`` is the rear wheel's rotation (one encoder).
+ACKERMANN = ModelParams(
+    "ackermann",
+    ("wheel", "steering"),
+    (
+        _WHEEL_DIAMETER,
+        _WHEELBASE,
+        ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
+                      hint="drive straight and curved, turning both ways"),
+        _STEERING_SCALE,
+    ),
+)
+
+# The same car with an encoder on each rear wheel: the axle's travel is their mean.
+ACKERMANN_DUAL = ModelParams(
+    "ackermann_dual", ("rear_left", "rear_right", "steering"), ACKERMANN.parameters
+)
+
+# Skid-steer, four wheels on two sides: the wheels slip sideways when it turns, so the
+# track that explains its rotation (effective) is wider than the geometric one, and the
+# radii that explain its travel (effective) differ a little from the tyres' own.
+SKID_STEER = ModelParams(
+    "skid_steer",
+    ("front_left", "rear_left", "front_right", "rear_right"),
+    (
+        ParameterInfo("wheel_radius_left", positive=True, bound=0.005,
+                      hint="drive a longer distance, with turns both ways"),
+        ParameterInfo("wheel_radius_right", positive=True, bound=0.005,
+                      hint="drive a longer distance, with turns both ways"),
+        ParameterInfo("effective_track", positive=True, bound=0.1,
+                      hint="turn: drive curves of several radii (the calibration spiral)"),
+    ),
+)
+
+_SWAY = "sway sideways while driving the spiral pair (selfcal manoeuvre plans it)"
+
+# Mecanum, four wheels (rollers at 45 deg), origin at the centre: radius r, half-length
+# plus half-width k, and the share of the lateral speed its rollers really give.
+MECANUM = ModelParams(
+    "mecanum",
+    ("front_left", "front_right", "rear_left", "rear_right"),
+    (
+        ParameterInfo("wheel_radius", positive=True, bound=0.004,
+                      hint="drive a longer distance"),
+        ParameterInfo("half_length_plus_width", positive=True, bound=0.03,
+                      hint="turn: drive curves of several radii (the calibration spiral)"),
+        ParameterInfo("lateral_scale", unit="", positive=True, default=1.0, bound=0.05,
+                      hint=_SWAY),
+    ),
+    Manoeuvre(SPIRAL_PAIR + ", swaying sideways left and right all along", sway=0.4),
+    lateral=True,
+)
+
+# A tricycle whose steering offset differs between forward and reverse driving (backlash
+# in the steering gear, as some AGVs show).
+TRICYCLE_ASYMMETRIC = ModelParams(
+    "tricycle_asymmetric",
+    ("wheel", "steering"),
+    (
+        _WHEEL_DIAMETER,
+        _WHEELBASE,
+        ParameterInfo("steering_offset_forward", unit="rad", bound=math.radians(2.5),
+                      hint="drive the spiral pair forwards"),
+        ParameterInfo("steering_offset_reverse", unit="rad", bound=math.radians(2.5),
+                      hint="drive the spiral pair in reverse as well"),
+        _STEERING_SCALE,
+    ),
+    Manoeuvre(SPIRAL_PAIR + ", forwards and then once more in reverse", reverse=True),
+)
+
+MODELS: dict[str, ModelParams] = {
+    m.name: m
+    for m in (
+        TRICYCLE,
+        DIFFERENTIAL,
+        ACKERMANN,
+        ACKERMANN_DUAL,
+        SKID_STEER,
+        MECANUM,
+        TRICYCLE_ASYMMETRIC,
+    )
+}
 
 
 def model_params(name: str) -> ModelParams:
@@ -126,8 +237,17 @@ def human_unit(name: str) -> tuple[float, str]:
         return 1e3, "mm"
 
 
-def hint(name: str) -> str:
-    """The manoeuvre that makes parameter ``name`` observable."""
+def hint(name: str, model: str | None = None) -> str:
+    """The manoeuvre that makes parameter ``name`` observable; with ``model``, that
+    model's own parameter and, when it needs more than the spiral pair, its manoeuvre."""
+    if model in MODELS:
+        m = MODELS[model]
+        for info in m.all_parameters():
+            if info.name == name:
+                extra = "" if m.manoeuvre.description == SPIRAL_PAIR else (
+                    f" (model {m.name} needs {m.manoeuvre.description})"
+                )
+                return info.hint + extra
     try:
         return parameter(name).hint
     except KeyError:

@@ -92,15 +92,36 @@ def test_differential_rotation_in_place_and_straight():
     assert dx[1] == pytest.approx(1.0) and dth[1] == pytest.approx(0.0, abs=1e-12)
 
 
+def model_inputs(name: str) -> tuple[dict[str, float], np.ndarray]:
+    """Parameters and 250 joint samples (every 0.04 s) of a smooth drive for each model:
+    wheels rolling forwards at varying rates, a steering joint swinging both ways."""
+    from tests.test_geometries import PARAMS
+
+    t = np.arange(0, 10, 0.04)
+    wheel = np.cumsum(np.full(t.size, 0.2))
+    steer = 0.3 * np.sin(t)
+    other = np.cumsum(0.2 + 0.05 * np.sin(t))
+    q = {
+        "tricycle": (wheel, steer),
+        "tricycle_asymmetric": (wheel, steer),
+        "ackermann": (wheel, steer),
+        "ackermann_dual": (wheel, other, steer),
+        "differential": (wheel, other),
+        "skid_steer": (wheel, wheel, other, other),
+        "mecanum": (wheel, other, wheel + 0.1 * np.sin(t), other),
+    }[name]
+    p = {**PARAMS, **TRICYCLE, **DIFFERENTIAL}
+    if name.startswith("ackermann"):  # a car steers less than the reference tricycle
+        p["steering_offset"] = 0.0
+    return p, np.column_stack(q)
+
+
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_every_model_partial_steps_compose_to_the_full_step(name):
     """poses_at at a joint sample equals the integrated pose there; halves compose."""
     m = get_model(name)
-    p = TRICYCLE if name == "tricycle" else DIFFERENTIAL
+    p, q = model_inputs(name)
     t = np.arange(0, 10, 0.04)
-    q = np.column_stack((np.cumsum(np.full(t.size, 0.2)), 0.3 * np.sin(t)))
-    if name == "differential":
-        q = np.column_stack((np.cumsum(np.full(t.size, 0.2)), np.cumsum(0.2 + 0.05 * np.sin(t))))
     odo = Odometry(m, t, q)
     samples = odo.sample_poses(p)
     np.testing.assert_allclose(odo.poses_at(t[5:50], p), samples[5:50], atol=1e-12)

@@ -6,11 +6,26 @@ only its forward kinematics.
 
 from __future__ import annotations
 
+from calib.models.ackermann import Ackermann, AckermannDual
 from calib.models.base import Increments, KinematicModel
 from calib.models.differential import Differential
+from calib.models.mecanum import Mecanum
+from calib.models.skid_steer import SkidSteer
 from calib.models.tricycle import Tricycle
+from calib.models.tricycle_asymmetric import TricycleAsymmetric
 
-MODELS: dict[str, type[KinematicModel]] = {m.params.name: m for m in (Tricycle, Differential)}
+MODELS: dict[str, type[KinematicModel]] = {
+    m.params.name: m
+    for m in (
+        Tricycle,
+        Differential,
+        Ackermann,
+        AckermannDual,
+        SkidSteer,
+        Mecanum,
+        TricycleAsymmetric,
+    )
+}
 
 
 def get_model(name: str) -> KinematicModel:

@@ -1,18 +1,22 @@
-"""Drives made of legs (straights, arcs, spirals, stops) as speed and curvature commands.
+"""Drives made of legs (straights, arcs, spirals, strafes, stops) as motion commands.
 
 A ``Drive`` is a sequence of legs; ``commands(drive, dt)`` turns it into times, speed
-(m/s, negative = reverse) and curvature (1/m, positive = turning left when driving
-forward) at step ``dt``. Speed changes with a limited acceleration and curvature at a
-limited rate, as the actuators would do it; the drive starts and ends at rest. Builders
-below make the calibration manoeuvre and the drives the detector must not mistake for it.
+(m/s, negative = reverse), curvature (1/m, positive = turning left when driving
+forward) and lateral speed (m/s, + = to the left; only holonomic robots, from ``Strafe``
+legs and swaying spirals, else zero) at step ``dt``. Speed changes with a limited
+acceleration and curvature at a limited rate, as the actuators would do it; the drive
+starts and ends at rest. Builders below make the calibration manoeuvre and the drives
+the detector must not mistake for it.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
+
+from contract.params import model_params
 
 CW, CCW = "cw", "ccw"
 
@@ -45,6 +49,19 @@ class Spiral:
     turns: float
     direction: int = -1
     speed: float = 0.25
+    # A holonomic robot sways sideways meanwhile: peak lateral speed as a share of |speed|,
+    # one sine period every ``sway_period`` m of travel (0: no sway).
+    sway: float = 0.0
+    sway_period: float = 2.0
+
+
+@dataclass(frozen=True)
+class Strafe:
+    """Move ``length`` m (> 0) sideways without turning (holonomic robots only);
+    speed + = to the left."""
+
+    length: float
+    speed: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -54,7 +71,7 @@ class Stop:
     seconds: float = 1.0
 
 
-Leg = Straight | Arc | Spiral | Stop
+Leg = Straight | Arc | Spiral | Strafe | Stop
 
 
 def reverse(length: float, speed: float = 0.25) -> Straight:
@@ -91,6 +108,12 @@ class Commands:
     speed: np.ndarray
     curvature: np.ndarray
     leg_times: list[tuple[float, float]] = field(default_factory=list)
+    lateral: np.ndarray | None = None  # m/s, + = left; None: all zero
+
+    @property
+    def sideways(self) -> np.ndarray:
+        """The lateral speed, zeros when there is none."""
+        return np.zeros_like(self.speed) if self.lateral is None else self.lateral
 
     def poses(self) -> np.ndarray:
         """The commanded path (N, 3): x, y, heading from the origin (midpoint steps)."""
@@ -98,15 +121,29 @@ class Commands:
         omega = self.speed * self.curvature
         theta = np.concatenate(([0.0], np.cumsum(0.5 * (omega[1:] + omega[:-1]) * dt)))
         heading = 0.5 * (theta[1:] + theta[:-1])
+        c, s = np.cos(heading), np.sin(heading)
         step = 0.5 * (self.speed[1:] + self.speed[:-1]) * dt
-        x = np.concatenate(([0.0], np.cumsum(step * np.cos(heading))))
-        y = np.concatenate(([0.0], np.cumsum(step * np.sin(heading))))
+        side = 0.5 * (self.sideways[1:] + self.sideways[:-1]) * dt
+        x = np.concatenate(([0.0], np.cumsum(step * c - side * s)))
+        y = np.concatenate(([0.0], np.cumsum(step * s + side * c)))
         return np.column_stack((x, y, theta))
 
 
-def _target(leg: Leg, s: float, psi: float) -> tuple[float, float, bool]:
+def _lateral(leg: Leg, s: float) -> float:
+    """Target lateral speed of a moving leg after travel ``s`` along it."""
+    if isinstance(leg, Strafe):
+        return leg.speed
+    if isinstance(leg, Spiral) and leg.sway:
+        return leg.sway * abs(leg.speed) * math.sin(2 * math.pi * s / leg.sway_period)
+    return 0.0
+
+
+def _target(leg: Leg, s: float, psi: float, k: float) -> tuple[float, float, bool]:
     """Target speed and curvature of a moving leg, and whether it is done, given the
-    signed travel ``s`` along the leg's direction and the path angle ``psi`` so far."""
+    signed travel ``s`` along the leg's direction (sideways for a strafe), the path angle
+    ``psi`` so far and the curvature ``k`` now."""
+    if isinstance(leg, Strafe):
+        return 0.0, k, s >= leg.length
     if isinstance(leg, Straight):
         return leg.speed, 0.0, s >= leg.length
     if isinstance(leg, Arc):
@@ -124,22 +161,26 @@ def commands(drive: Drive, dt: float) -> Commands:
     ts: list[float] = []
     vs: list[float] = []
     ks: list[float] = []
-    state = {"t": 0.0, "v": 0.0, "k": 0.0}
+    us: list[float] = []
+    state = {"t": 0.0, "v": 0.0, "k": 0.0, "u": 0.0}
     dv, dk = drive.accel * dt, drive.max_curvature_rate * dt
 
-    def step(v_target: float, k_target: float) -> tuple[float, float]:
-        """Record one step; the increments of travel and path angle over it."""
+    def step(v_target: float, k_target: float, u_target: float = 0.0) -> tuple[float, ...]:
+        """Record one step; the increments of travel, path angle and sideways travel."""
         ts.append(state["t"])
         vs.append(state["v"])
         ks.append(state["k"])
+        us.append(state["u"])
         ds, dpsi = state["v"] * dt, abs(state["v"] * state["k"]) * dt
+        du = state["u"] * dt
         state["v"] += float(np.clip(v_target - state["v"], -dv, dv))
         state["k"] += float(np.clip(k_target - state["k"], -dk, dk))
+        state["u"] += float(np.clip(u_target - state["u"], -dv, dv))
         state["t"] += dt
-        return ds, dpsi
+        return ds, dpsi, du
 
     def rest(seconds: float) -> None:
-        while abs(state["v"]) > 0.0:
+        while abs(state["v"]) > 0.0 or abs(state["u"]) > 0.0:
             step(0.0, state["k"])
         end = state["t"] + seconds
         while state["t"] < end - 1e-9:
@@ -155,16 +196,17 @@ def commands(drive: Drive, dt: float) -> Commands:
             sign = 1.0 if leg.speed >= 0 else -1.0
             s = psi = 0.0
             while True:
-                v_target, k_target, done = _target(leg, s, psi)
+                v_target, k_target, done = _target(leg, s, psi, state["k"])
                 if done:
                     break
-                ds, dpsi = step(v_target, k_target)
-                s += sign * ds
+                ds, dpsi, du = step(v_target, k_target, _lateral(leg, s))
+                s += sign * (du if isinstance(leg, Strafe) else ds)
                 psi += dpsi
         leg_times.append((start, state["t"]))
     rest(drive.still_time)
     step(0.0, state["k"])
-    return Commands(np.array(ts), np.array(vs), np.array(ks), leg_times)
+    lateral = np.array(us) if any(us) else None
+    return Commands(np.array(ts), np.array(vs), np.array(ks), leg_times, lateral)
 
 
 # ----------------------------------------------------------------------------- builders
@@ -198,6 +240,28 @@ def calibration_manoeuvre(
 ) -> Drive:
     """The calibration manoeuvre from rest to rest."""
     return Drive(calibration_legs(r_max, r_min, turns, speed, handedness))
+
+
+def model_manoeuvre(
+    model: str,
+    r_max: float = 3.0,
+    r_min: float = 0.8,
+    turns: float = 1.58,
+    speed: float = 0.25,
+    handedness: str = CW,
+) -> Drive:
+    """The manoeuvre that makes model ``model``'s parameters observable, from its table in
+    ``contract.params``: the spiral pair, swaying sideways for a holonomic robot, and
+    once more in reverse (after a short stop) for a model that differs by direction."""
+    plan = model_params(model).manoeuvre
+    pair = tuple(
+        replace(leg, sway=plan.sway, sway_period=plan.sway_period)
+        for leg in calibration_legs(r_max, r_min, turns, speed, handedness)
+    )
+    legs: tuple[Leg, ...] = pair
+    if plan.reverse:
+        legs += (Stop(1.0),) + tuple(replace(leg, speed=-abs(speed)) for leg in pair)
+    return Drive(legs)
 
 
 def straight_drive(length: float = 30.0, speed: float = 0.25) -> Drive:

@@ -15,7 +15,7 @@ from typing import TypedDict
 
 import numpy as np
 
-from contract.params import is_angle
+from contract.params import is_angle, model_params
 from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim import drive as legs
@@ -78,6 +78,81 @@ REFERENCE: dict[str, Reference] = {
         },
     },
 }
+
+
+def _reference(joints: dict[str, str], initial: dict[str, float], bounds: dict[str, float],
+               laser_x: float) -> Reference:
+    """A reference robot with the common laser pose (mid, straight ahead) and its box."""
+    return {
+        "joints": joints,
+        "initial": {**initial, "laser_x": laser_x, "laser_y": 0.0, "laser_yaw": 0.0,
+                    "time_offset": 0.0},
+        "bounds": {**bounds, "laser_x": 0.02, "laser_y": 0.02,
+                   "laser_yaw": math.radians(2.5), "time_offset": 0.05},
+    }
+
+
+_CAR = {
+    "wheel_diameter": 0.25,
+    "wheelbase": 0.45,
+    "steering_offset": math.radians(1.0),
+    "steering_scale": 1.0,
+}
+_CAR_BOX = {
+    "wheel_diameter": 0.01,
+    "wheelbase": 0.025,
+    "steering_offset": math.radians(2.5),
+    "steering_scale": 0.05,
+}
+REFERENCE.update(
+    {
+        # A small car-like robot: 25 cm rear wheels, 45 cm wheelbase (29 deg of steering
+        # on the spiral's tightest 0.8 m radius). tan(scale * angle) / wheelbase is nearly
+        # scale * angle / wheelbase, so the two are almost confounded: give one of them.
+        # One encoder: the wheelbase measured (fixed), the steering's offset and scale
+        # estimated; two encoders: the wheelbase estimated, the scale fixed at 1.
+        "ackermann": _reference(
+            {"wheel": "rear_wheel", "steering": "steering"},
+            _CAR,
+            {**_CAR_BOX, "wheelbase": 0.0},
+            0.30,
+        ),
+        "ackermann_dual": _reference(
+            {"rear_left": "rear_left_wheel", "rear_right": "rear_right_wheel",
+             "steering": "steering"},
+            _CAR,
+            {**_CAR_BOX, "steering_scale": 0.0},
+            0.30,
+        ),
+        # Skid-steer: 10 cm wheels, a 0.5 m geometric track; the guess for the effective
+        # track is 1.3 times the geometric one, +- 0.1 m.
+        "skid_steer": _reference(
+            {"front_left": "front_left_wheel", "rear_left": "rear_left_wheel",
+             "front_right": "front_right_wheel", "rear_right": "rear_right_wheel"},
+            {"wheel_radius_left": 0.1, "wheel_radius_right": 0.1, "effective_track": 0.65},
+            {"wheel_radius_left": 0.005, "wheel_radius_right": 0.005, "effective_track": 0.1},
+            0.25,
+        ),
+        # Mecanum: 76 mm wheels, half-length 0.25 + half-width 0.2 m, lateral scale 1 +- 5%.
+        "mecanum": _reference(
+            {"front_left": "front_left_wheel", "front_right": "front_right_wheel",
+             "rear_left": "rear_left_wheel", "rear_right": "rear_right_wheel"},
+            {"wheel_radius": 0.076, "half_length_plus_width": 0.45, "lateral_scale": 1.0},
+            {"wheel_radius": 0.004, "half_length_plus_width": 0.03, "lateral_scale": 0.05},
+            0.25,
+        ),
+        # An AGV tricycle with backlash: 20 cm wheel, 75 cm wheelbase, both offsets near 0.
+        "tricycle_asymmetric": _reference(
+            {"wheel": "drive_wheel", "steering": "steering"},
+            {"wheel_diameter": 0.2, "wheelbase": 0.75, "steering_offset_forward": 0.0,
+             "steering_offset_reverse": 0.0},
+            {"wheel_diameter": 0.01, "wheelbase": 0.025,
+             "steering_offset_forward": math.radians(2.5),
+             "steering_offset_reverse": math.radians(2.5)},
+            0.35,
+        ),
+    }
+)
 START_NS = 1_765_000_000_000_000_000
 
 
@@ -151,11 +226,22 @@ def _people(rng: np.random.Generator, segments: np.ndarray, count: int):
     return at
 
 
-def _commands(config: SimConfig, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    if config.drive is not None:
-        c = legs.commands(config.drive, dt)
-        return c.t, c.speed, c.curvature
-    return commands(config.spiral, dt)
+def _commands(
+    config: SimConfig, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Times, speed, curvature and lateral speed. Without a drive: the spiral, or for a
+    model that needs more (``contract.params`` manoeuvre), that model's manoeuvre with
+    the spiral's radii, turns and speed."""
+    drive_ = config.drive
+    plan = model_params(config.model).manoeuvre
+    if drive_ is None and (plan.sway or plan.reverse) and not config.spiral.straight:
+        sp = config.spiral
+        drive_ = legs.model_manoeuvre(config.model, sp.r_max, sp.r_min, sp.turns, sp.speed)
+    if drive_ is not None:
+        c = legs.commands(drive_, dt)
+        return c.t, c.speed, c.curvature, c.sideways
+    t, v, k = commands(config.spiral, dt)
+    return t, v, k, np.zeros_like(v)
 
 
 def _measured_joints(
@@ -167,17 +253,25 @@ def _measured_joints(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sample times (s) and joints as the sensors report them, at the joint rate."""
     jt = np.arange(0.0, times[-1], 1.0 / config.joint_rate_hz)
-    true_joints = np.column_stack([np.interp(jt, times, joints[:, k]) for k in range(2)])
-    measured = true_joints.copy()
+    roles = list(REFERENCE[config.model]["joints"])
+    true_joints = np.column_stack(
+        [np.interp(jt, times, joints[:, k]) for k in range(len(roles))]
+    )
     tick = 2 * np.pi / config.ticks_per_rev
-    if config.model == "tricycle":
-        measured[:, 0] = np.floor(true_joints[:, 0] / tick) * tick
-        steer = (true_joints[:, 1] - true["steering_offset"]) / true.get("steering_scale", 1.0)
+    measured = np.floor(true_joints / tick) * tick  # encoders
+    if "steering" in roles:  # the steering sensor: offset, scale, noise, resolution
+        k = roles.index("steering")
+        if "steering_offset" in true:
+            offset = np.full(len(jt), true["steering_offset"])
+        else:  # the offset of the direction the wheel rolls (backlash)
+            backwards = np.gradient(true_joints[:, 0]) < 0.0
+            offset = np.where(
+                backwards, true["steering_offset_reverse"], true["steering_offset_forward"]
+            )
+        steer = (true_joints[:, k] - offset) / true.get("steering_scale", 1.0)
         steer += rng.normal(0.0, math.radians(config.steering_sigma_deg), len(jt))
         res = math.radians(config.steering_resolution_deg)
-        measured[:, 1] = np.round(steer / res) * res if res > 0 else steer
-    else:
-        measured = np.floor(true_joints / tick) * tick
+        measured[:, k] = np.round(steer / res) * res if res > 0 else steer
     return jt, measured
 
 
@@ -198,8 +292,8 @@ def simulate_joints(config: SimConfig) -> SimJoints:
     rng = np.random.default_rng(config.seed)
     true = draw_truth(config, rng)
     dt = 1.0 / config.sim_rate_hz
-    times, speed, curvature = _commands(config, dt)
-    _, joints = drive(config.model, true, dt, speed, curvature)
+    times, speed, curvature, lateral = _commands(config, dt)
+    _, joints = drive(config.model, true, dt, speed, curvature, lateral)
     jt, measured = _measured_joints(config, true, rng, times, joints)
     start = START_NS + config.seed * 1_000_000_000
     stamps = start + np.round(jt * 1e9).astype(np.int64)
@@ -212,8 +306,8 @@ def simulate(config: SimConfig) -> SimLog:
     ref = REFERENCE[config.model]
     true = draw_truth(config, rng)
     dt = 1.0 / config.sim_rate_hz
-    times, speed, curvature = _commands(config, dt)
-    poses, joints = drive(config.model, true, dt, speed, curvature)
+    times, speed, curvature, lateral = _commands(config, dt)
+    poses, joints = drive(config.model, true, dt, speed, curvature, lateral)
     # Start somewhere in a world made around the path.
     segments = make_world(poses[:, :2], rng)
     people = _people(rng, segments, config.people)

@@ -20,6 +20,16 @@ TOLERANCE = {
     "laser_y": 0.003,
     "laser_yaw": math.radians(0.1),
     "time_offset": 0.010,
+    # The steering geometries of issue 13, in the same class: 0.1 mm of radius, 2 mm of
+    # length, 0.05 deg of offset; a scale of 0.1% (0.05 deg at 50 deg of steering) and a
+    # lateral scale of 0.2% (its excitation, the sway, is a third of the travel).
+    "steering_scale": 0.001,
+    "steering_offset_forward": math.radians(0.05),
+    "steering_offset_reverse": math.radians(0.05),
+    "effective_track": 0.002,
+    "wheel_radius": 0.0001,
+    "half_length_plus_width": 0.002,
+    "lateral_scale": 0.002,
 }
 
 

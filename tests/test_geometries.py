@@ -1,0 +1,120 @@
+"""Issue 13's steering geometries: forward kinematics, the simulator's true robot, a
+calibration per model on a short simulated manoeuvre, robot files, and plans."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from calib.models import get_model
+from calib.odometry import integrate
+from contract.params import MODELS as TABLES
+from contract.se2 import wrap
+from drivers.sim.robot import drive
+
+NEW = ("ackermann", "ackermann_dual", "skid_steer", "mecanum", "tricycle_asymmetric")
+# True parameters for the kinematics tests (SI, rad).
+PARAMS = {
+    "wheel_diameter": 0.25,
+    "wheelbase": 0.45,
+    "steering_offset": math.radians(1.5),
+    "steering_scale": 1.02,
+    "wheel_radius_left": 0.101,
+    "wheel_radius_right": 0.099,
+    "effective_track": 0.7,
+    "wheel_radius": 0.076,
+    "half_length_plus_width": 0.45,
+    "lateral_scale": 0.95,
+    "steering_offset_forward": math.radians(1.0),
+    "steering_offset_reverse": math.radians(-0.8),
+}
+
+
+def _measured(model: str, joints: np.ndarray, p: dict[str, float]) -> np.ndarray:
+    """The true joints as the sensors report them: a steering joint's measured angle."""
+    roles = TABLES[model].joint_roles
+    if "steering" not in roles:
+        return joints
+    k = roles.index("steering")
+    out = joints.copy()
+    if model == "tricycle_asymmetric":
+        back = np.gradient(joints[:, 0]) < 0
+        offset = np.where(back, p["steering_offset_reverse"], p["steering_offset_forward"])
+    else:
+        offset = p["steering_offset"]
+    out[:, k] = (joints[:, k] - offset) / p.get("steering_scale", 1.0)
+    return out
+
+
+@pytest.mark.parametrize("model", NEW)
+def test_the_simulator_and_the_model_agree_on_a_varied_drive(model):
+    """Commanded motion -> the true robot's joints (simulator) -> the model's increments
+    integrated: the same path (forwards and reverse, turning both ways, sideways)."""
+    dt = 0.01
+    t = np.arange(0.0, 40.0, dt)
+    speed = 0.3 * np.sin(2 * np.pi * t / 40.0) + 0.05  # forwards, then reverse
+    curvature = 0.8 * np.sin(2 * np.pi * t / 13.0)
+    lateral = 0.1 * np.sin(2 * np.pi * t / 7.0) if model == "mecanum" else None
+    poses, joints = drive(model, PARAMS, dt, speed, curvature, lateral)
+    assert joints.shape == (t.size, len(TABLES[model].joint_roles))
+    q = _measured(model, joints, PARAMS)
+    path = integrate(*get_model(model).increments(q[:-1], q[1:], PARAMS))
+    np.testing.assert_allclose(path[:, :2], poses[:, :2], atol=2e-4)
+    np.testing.assert_allclose(wrap(path[:, 2] - poses[:, 2]), 0.0, atol=1e-5)
+
+
+def test_ackermann_known_motions():
+    m = get_model("ackermann")
+    p = dict(PARAMS, steering_offset=0.0, steering_scale=1.0)
+    a = math.radians(20)
+    q0 = np.array([[0.0, 0.0], [0.0, a]])
+    dx, dy, dth = m.increments(q0, q0 + [[4.0, 0.0], [4.0, 0.0]], p)
+    assert dx[0] == pytest.approx(0.5) and dy[0] == 0.0 and dth[0] == 0.0  # D/2 * dphi
+    assert dth[1] == pytest.approx(math.tan(a) / 0.45 * 0.5)  # rear axle: no cos factor
+    assert math.hypot(dx[1], dy[1]) == pytest.approx(0.5)
+    # offset and scale: real = scale * measured + offset
+    p2 = dict(p, steering_offset=0.01, steering_scale=2.0)
+    _, _, dth2 = m.increments(np.array([[0.0, 0.1]]), np.array([[4.0, 0.1]]), p2)
+    assert dth2[0] == pytest.approx(math.tan(0.21) / 0.45 * 0.5)
+    # two rear encoders: the axle's travel is their mean, whatever the turn
+    dual = get_model("ackermann_dual")
+    dx, _, dth = dual.increments(np.array([[0.0, 0.0, a]]), np.array([[3.0, 5.0, a]]), p)
+    assert math.hypot(dx[0], dth[0] * 0) == pytest.approx(
+        math.cos(0.5 * dth[0]) * 0.5, rel=1e-9
+    )
+
+
+def test_skid_steer_known_motions():
+    m = get_model("skid_steer")
+    p = dict(PARAMS, wheel_radius_left=0.1, wheel_radius_right=0.1)
+    spin = np.array([[-2.0, -2.0, 2.0, 2.0]])
+    dx, dy, dth = m.increments(np.zeros((1, 4)), spin, p)
+    assert dx[0] == pytest.approx(0.0, abs=1e-12) and dth[0] == pytest.approx(0.4 / 0.7)
+    # the mean of a side's two wheels counts: one wheel of a side slipping half
+    dx, _, dth = m.increments(np.zeros((1, 4)), np.array([[1.0, 3.0, 2.0, 2.0]]), p)
+    assert dx[0] == pytest.approx(0.2) and dth[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_mecanum_known_motions():
+    m = get_model("mecanum")
+    p = PARAMS
+    z = np.zeros((1, 4))
+    dx, dy, dth = m.increments(z, np.array([[1.0, 1.0, 1.0, 1.0]]), p)
+    assert (dx[0], dy[0], dth[0]) == pytest.approx((0.076, 0.0, 0.0))
+    dx, dy, dth = m.increments(z, np.array([[-1.0, 1.0, 1.0, -1.0]]), p)  # to the left
+    assert (dx[0], dy[0], dth[0]) == pytest.approx((0.0, 0.95 * 0.076, 0.0))
+    dx, dy, dth = m.increments(z, np.array([[-1.0, 1.0, -1.0, 1.0]]), p)  # turn left
+    assert (dx[0], dy[0], dth[0]) == pytest.approx((0.0, 0.0, 0.076 / 0.45))
+
+
+def test_asymmetric_tricycle_uses_the_offset_of_the_direction():
+    m = get_model("tricycle_asymmetric")
+    p = dict(PARAMS, steering_scale=1.0)
+    q0 = np.array([[0.0, 0.2], [0.0, 0.2]])
+    _, _, dth = m.increments(q0, q0 + [[2.0, 0.0], [-2.0, 0.0]], p)
+    assert dth[0] == pytest.approx(math.sin(0.2 + math.radians(1.0)) / 0.45 * 0.25)
+    assert dth[1] == pytest.approx(-math.sin(0.2 - math.radians(0.8)) / 0.45 * 0.25)
