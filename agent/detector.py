@@ -21,6 +21,13 @@ completes the manoeuvre, and ``feed`` returns a ``Detection`` once. A stop of 0.
 complete outward half (the robot has finished); a stop of up to ``max_pause`` s elsewhere
 (at the reversal, say) is tolerated, a longer one ends the attempt: the issue's "without
 stopping" is read as "no stop longer than max_pause". ``finish()`` closes the stream.
+
+A model whose manoeuvre drives the pair forwards and then in reverse (its parameters
+differ by direction: ``contract.params`` ``Manoeuvre.reverse``) gets one Detection
+spanning both: a pair waits for a pair driven the other way while a candidate is under
+way, and comes alone after ``PAIR_WAIT_S`` without one (or ``PAIR_HOLD_S`` in all): its
+calibration then says what to drive.
+A holonomic robot's sideways motion counts as travel (chunks of the body's |motion|).
 """
 
 from __future__ import annotations
@@ -42,6 +49,8 @@ _HALF_SHARE = 0.75
 _SLICES = 8  # a half's turn in eighths: ratio from the first to the last, steady in each
 _STOP_TIME = 0.5  # s: a stop this long after a complete outward half ends the manoeuvre
 _MAX_CHUNKS = 4000  # a candidate keeps at most this many chunks (hours of circling)
+PAIR_WAIT_S = 30.0  # s without a candidate after which a pair waits no more for its reverse
+PAIR_HOLD_S = 600.0  # s a pair waits at most for its reverse
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,7 @@ class Detection:
     turn_in: float
     turn_out: float
     travel: float
+    direction: int = 1  # +1 driven forwards, -1 in reverse, 0 both (a joined window)
 
     def window_with_margin(self, margin_s: float) -> tuple[int, int]:
         """The window widened by ``margin_s`` on each side (ns)."""
@@ -118,12 +128,59 @@ class ManoeuvreDetector:
         self._part: _Chunk | None = None
         self._still = 0.0
         self._paused = self._stopped = False
+        self._both_ways = self.model.params.manoeuvre.reverse
+        self._pending: Detection | None = None  # a pair waiting for its reverse pair
+        self._busy_ns = 0  # the last sample at which a candidate was under way
         self._reset()
 
     # ------------------------------------------------------------------ public
 
     def feed(self, stamp_ns: int, positions: np.ndarray) -> Detection | None:
         """Take one joint sample; a Detection when a manoeuvre has just been completed."""
+        return self._paired(self._feed(stamp_ns, positions), int(stamp_ns))
+
+    def finish(self) -> Detection | None:
+        """The end of the joint stream: a manoeuvre complete so far, if any."""
+        found = self._paired(self._close(), None)
+        if found is None and self._pending is not None:  # no reverse pair came
+            found, self._pending = self._pending, None
+        return found
+
+    def _paired(self, found: Detection | None, now: int | None) -> Detection | None:
+        """For a model driven both ways: join a pair with the following reverse one."""
+        if not self._both_ways:
+            return found
+        pending = self._pending
+        if found is not None:
+            self._pending = found
+            if pending is None:
+                return None
+            if pending.direction != found.direction:
+                self._pending = None
+                return Detection(
+                    start_ns=pending.start_ns,
+                    end_ns=found.end_ns,
+                    handedness=pending.handedness,
+                    turn_in=pending.turn_in + found.turn_in,
+                    turn_out=pending.turn_out + found.turn_out,
+                    travel=pending.travel + found.travel,
+                    direction=0,
+                )
+            return pending  # two pairs the same way: the first comes alone
+        if pending is None:
+            return None
+        if now is not None and self._phase != IDLE:
+            self._busy_ns = now
+        if (
+            now is None
+            or now - max(pending.end_ns, self._busy_ns) > PAIR_WAIT_S * 1e9
+            or now - pending.end_ns > PAIR_HOLD_S * 1e9
+        ):
+            self._pending = None
+            return pending
+        return None
+
+    def _feed(self, stamp_ns: int, positions: np.ndarray) -> Detection | None:
         q = np.asarray(positions, dtype=float)
         last, self._last = self._last, (int(stamp_ns), q)
         if last is None:
@@ -164,8 +221,7 @@ class ManoeuvreDetector:
             found = found or self._pause()
         return found
 
-    def finish(self) -> Detection | None:
-        """The end of the joint stream: a manoeuvre complete so far, if any."""
+    def _close(self) -> Detection | None:
         found = self._flush() or self._pause()
         self._last = None
         return found
@@ -313,6 +369,7 @@ class ManoeuvreDetector:
             turn_in=turn_in,
             turn_out=turn_out,
             travel=travel,
+            direction=self._dir,
         )
 
 

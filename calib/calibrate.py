@@ -302,7 +302,7 @@ def calibrate(
         )
     if not unc.observable:
         hints = "; ".join(
-            f"{n}: {hint(n)}" for n in unc.unobservable
+            f"{n}: {hint(n, spec.model)}" for n in unc.unobservable
         )
         raise InsufficientData(
             f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result

@@ -3,9 +3,7 @@ calibration per model on a short simulated manoeuvre, robot files, and plans."""
 
 from __future__ import annotations
 
-import json
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -67,8 +67,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from agent.detector import ManoeuvreDetector
+    from contract.params import model_params
     from contract.robotfile import RobotFileError, load_robot
-    from drivers.sim.drive import calibration_manoeuvre, commands
+    from drivers.sim.drive import commands, model_manoeuvre
     from drivers.sim.simulate import SimConfig, simulate_joints
 
     try:
@@ -82,8 +83,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"bad option: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
-    drive = calibration_manoeuvre(args.r_max, args.r_min, args.turns, args.speed, args.handedness)
+    needs = model_params(spec.model).manoeuvre
+    drive = model_manoeuvre(
+        spec.model, args.r_max, args.r_min, args.turns, args.speed, args.handedness
+    )
     cmd = commands(drive, args.dt)
+    moving = np.hypot(cmd.speed, cmd.sideways)
     poses = cmd.poses()
     every = max(1, round(PATH_DT / args.dt))
     plan: dict = {
@@ -97,23 +102,41 @@ def run(args: argparse.Namespace) -> int:
             "turns": args.turns,
             "speed": args.speed,
             "handedness": args.handedness,
+            "description": needs.description,
+            "sway": needs.sway,
+            "sway_period": needs.sway_period,
+            "reverse": needs.reverse,
             "accel": drive.accel,
             "max_curvature_rate": drive.max_curvature_rate,
         },
         "dt": args.dt,
         "duration": float(cmd.t[-1]),
-        "travel": float(np.sum(np.abs(cmd.speed)) * args.dt),
+        "travel": float(np.sum(moving) * args.dt),
         "t": _rounded(cmd.t),
         "speed": _rounded(cmd.speed),
         "curvature": _rounded(cmd.curvature),
     }
-    if spec.model == "tricycle":
+    if cmd.lateral is not None:
+        plan["lateral_speed"] = _rounded(cmd.lateral)
+        plan["lateral_note"] = (
+            "sideways speed of the robot origin (m/s, + = left) beside the forward speed; "
+            "the rotation rate is speed * curvature"
+        )
+    if "steering" in spec.joints:  # tricycles and cars: the bicycle angle from curvature
         p = spec.initial
         real = np.arctan(p["wheelbase"] * cmd.curvature)
-        plan["steering"] = _rounded((real - p["steering_offset"]) / p["steering_scale"])
+        if "steering_offset" in p:
+            offset = np.full_like(real, p["steering_offset"])
+            formula = "steering_offset"
+        else:  # the offset of the direction driven
+            offset = np.where(
+                cmd.speed < 0.0, p["steering_offset_reverse"], p["steering_offset_forward"]
+            )
+            formula = "steering_offset_forward (steering_offset_reverse when speed < 0)"
+        plan["steering"] = _rounded((real - offset) / p["steering_scale"])
         plan["steering_note"] = (
             "measured steering joint angle to command (rad): "
-            "(atan(wheelbase * curvature) - steering_offset) / steering_scale, "
+            f"(atan(wheelbase * curvature) - {formula}) / steering_scale, "
             "with the parameters above (the robot file's [initial])"
         )
     lo, hi = poses[:, :2].min(axis=0), poses[:, :2].max(axis=0)

@@ -252,15 +252,20 @@ def model_manoeuvre(
 ) -> Drive:
     """The manoeuvre that makes model ``model``'s parameters observable, from its table in
     ``contract.params``: the spiral pair, swaying sideways for a holonomic robot, and
-    once more in reverse (after a short stop) for a model that differs by direction."""
+    for a model that differs by direction, after a short stop, the pair retraced in
+    reverse gear (inwards again, then outwards: a second pair, on the same floor)."""
     plan = model_params(model).manoeuvre
     pair = tuple(
         replace(leg, sway=plan.sway, sway_period=plan.sway_period)
         for leg in calibration_legs(r_max, r_min, turns, speed, handedness)
     )
     legs: tuple[Leg, ...] = pair
-    if plan.reverse:
-        legs += (Stop(1.0),) + tuple(replace(leg, speed=-abs(speed)) for leg in pair)
+    if plan.reverse:  # back along the same path: the pair retraced in reverse gear
+        back = tuple(
+            replace(leg, r_start=leg.r_end, r_end=leg.r_start, speed=-abs(speed))
+            for leg in pair[::-1]
+        )
+        legs += (Stop(1.0),) + back
     return Drive(legs)
 
 

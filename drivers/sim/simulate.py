@@ -380,12 +380,35 @@ def write_log(sim: SimLog, path: str | Path, laser_poses: np.ndarray | None = No
 
 def robot_toml(sim: SimLog, robot_id: str, laser_topic: str = 'scan = "/scan"') -> str:
     """A robot file with the reference initial guess and box for the simulated robot."""
-    ref = REFERENCE[sim.config.model]
+    return reference_robot_toml(
+        sim.config.model,
+        robot_id,
+        laser_topic,
+        initial=sim.initial,
+        bounds=sim.bounds,
+        time_offset=sim.config.estimate_time_offset,
+    )
+
+
+def reference_robot_toml(
+    model: str,
+    robot_id: str,
+    laser_topic: str = 'scan = "/scan"',
+    *,
+    initial: dict[str, float] | None = None,
+    bounds: dict[str, float] | None = None,
+    time_offset: bool = False,
+) -> str:
+    """A robot file of model ``model``'s reference robot: its [joints], the initial guess
+    and box (the reference's unless given), the time offset estimated or not."""
+    ref = REFERENCE[model]
+    initial = dict(ref["initial"]) if initial is None else initial
+    bounds = dict(ref["bounds"]) if bounds is None else bounds
 
     def entries(values: dict[str, float]) -> list[str]:
         out = []
         for name, value in values.items():
-            if name == "time_offset" and not sim.config.estimate_time_offset:
+            if name == "time_offset" and not time_offset:
                 continue
             if is_angle(name):
                 out.append(f"{name}_deg = {math.degrees(value)!r}")
@@ -396,13 +419,13 @@ def robot_toml(sim: SimLog, robot_id: str, laser_topic: str = 'scan = "/scan"') 
     lines = [
         "[robot]",
         f'id = "{robot_id}"',
-        f'model = "{sim.config.model}"',
+        f'model = "{model}"',
         "[joints]",
         *(f'{role} = "{name}"' for role, name in ref["joints"].items()),
         "[initial]",
-        *entries(sim.initial),
+        *entries(initial),
         "[bounds]",
-        *entries(sim.bounds),
+        *entries(bounds),
         "[topics]",
         laser_topic,
         'joints = "/joint_states"',
