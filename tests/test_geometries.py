@@ -3,16 +3,26 @@ calibration per model on a short simulated manoeuvre, robot files, and plans."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 
+from agent.cli import main
+from calib.calibrate import InsufficientData, calibrate
 from calib.models import get_model
 from calib.odometry import integrate
+from contract.log import load_log
 from contract.params import MODELS as TABLES
+from contract.robotfile import load_robot
 from contract.se2 import wrap
+from drivers.sim.drive import calibration_manoeuvre
+from drivers.sim.manoeuvre import Spiral
 from drivers.sim.robot import drive
+from drivers.sim.scanner import ScannerModel
+from drivers.sim.simulate import reference_robot_toml
+from drivers.sim.truth import TOLERANCE, errors, load_truth
 
 NEW = ("ackermann", "ackermann_dual", "skid_steer", "mecanum", "tricycle_asymmetric")
 # True parameters for the kinematics tests (SI, rad).
@@ -116,3 +126,115 @@ def test_asymmetric_tricycle_uses_the_offset_of_the_direction():
     _, _, dth = m.increments(q0, q0 + [[2.0, 0.0], [-2.0, 0.0]], p)
     assert dth[0] == pytest.approx(math.sin(0.2 + math.radians(1.0)) / 0.45 * 0.25)
     assert dth[1] == pytest.approx(-math.sin(0.2 - math.radians(0.8)) / 0.45 * 0.25)
+
+
+# ------------------------------------------------------------------ calibration, end to end
+
+# Short manoeuvres (1.2 turns a half, 720 beams), with range noise, a walking person and
+# 1% outlier beams: about 10 s a calibration on one core.
+SHORT = dict(
+    people=1,
+    scanner=ScannerModel(range_sigma=0.01, outlier_rate=0.01, beams=720),
+    spiral=Spiral(turns=1.2),
+)
+CALIBRATIONS = [
+    ("ackermann", 3),
+    ("ackermann", 4),
+    ("skid_steer", 3),
+    ("skid_steer", 4),
+    ("mecanum", 3),
+    ("tricycle_asymmetric", 3),
+]
+
+
+def _calibrate(paths):
+    spec = load_robot(paths["robot"])
+    return spec, calibrate(load_log(paths["log"], spec), spec)
+
+
+@pytest.mark.parametrize(("model", "seed"), CALIBRATIONS)
+def test_simulated_manoeuvre_calibrates_within_tolerance(sim_logs, model, seed):
+    """The model's own manoeuvre (contract.params), simulated and calibrated from the
+    written log and robot file: every parameter within the tricycle's accuracy class."""
+    paths = sim_logs(model=model, seed=seed, **SHORT)
+    spec, result = _calibrate(paths)
+    truth = load_truth(paths["truth"])
+    errs = errors(result.parameters, truth, list(spec.estimated))
+    assert set(errs) == set(spec.estimated) and len(errs) >= 6
+    bad = {n: e for n, e in errs.items() if abs(e) > TOLERANCE[n]}
+    assert not bad, f"outside tolerance: {bad}"
+    assert result.observable and result.cost_final < 0.1 * result.cost_initial
+
+
+@pytest.mark.parametrize(
+    ("model", "unobservable", "advice"),
+    [
+        ("mecanum", "lateral_scale", "sway sideways"),
+        ("tricycle_asymmetric", "steering_offset_reverse", "in reverse"),
+    ],
+)
+def test_the_spiral_pair_alone_is_not_enough_and_the_report_says_what_to_drive(
+    sim_logs, model, unobservable, advice
+):
+    plain = calibration_manoeuvre(turns=1.0)
+    paths = sim_logs(
+        model=model, seed=5, drive=plain, scanner=ScannerModel(beams=360), people=0
+    )
+    spec = load_robot(paths["robot"])
+    with pytest.raises(InsufficientData, match="unobservable") as info:
+        calibrate(load_log(paths["log"], spec), spec)
+    assert info.value.result.unobservable == (unobservable,)
+    assert advice in str(info.value) and TABLES[model].manoeuvre.description in str(info.value)
+
+
+# ------------------------------------------------------------------ robot files and plans
+
+
+@pytest.mark.parametrize("model", NEW)
+def test_each_model_robot_file_loads_and_a_missing_key_exits_2(
+    tmp_path, shared_data, capsys, model
+):
+    text = reference_robot_toml(model, f"r_{model}")
+    good = tmp_path / "good.robot.toml"
+    good.write_text(text)
+    spec = load_robot(good)
+    assert spec.model == model and tuple(spec.joints) == TABLES[model].joint_roles
+    assert set(spec.initial) == {p.name for p in TABLES[model].all_parameters()}
+    role = TABLES[model].joint_roles[-1]
+    first = TABLES[model].parameters[0].name
+    cases = {
+        "joint": (f'{role} = "{spec.joints[role]}"\n', f"[joints] {role}"),
+        "parameter": (
+            f"{first} = {spec.initial[first]!r}\n",
+            f"[initial] {first} is required for model {model}",
+        ),
+    }
+    log = shared_data / "sample_tricycle.mcap"
+    for cut, expected in cases.values():
+        bad = tmp_path / "bad.robot.toml"
+        bad.write_text(text.replace(cut, "", 1))
+        rc = main(["calibrate", str(log), "--robot", str(bad), "--output", str(tmp_path / "o")])
+        assert rc == 2
+        assert expected in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("model", NEW)
+def test_selfcal_manoeuvre_writes_a_plan_for_each_model(tmp_path, model):
+    robot = tmp_path / "robot.toml"
+    robot.write_text(reference_robot_toml(model, f"r_{model}"))
+    out = tmp_path / "plan.json"
+    assert main(["manoeuvre", "--robot", str(robot), "--output", str(out)]) == 0
+    plan = json.loads(out.read_text())
+    needs = TABLES[model].manoeuvre
+    assert plan["model"] == model and plan["manoeuvre"]["description"] == needs.description
+    assert ("steering" in plan) == ("steering" in TABLES[model].joint_roles)
+    assert ("lateral_speed" in plan) == (needs.sway > 0)
+    check = plan["detector_check"]
+    assert check["fires"]
+    if model == "mecanum":  # it sways both ways all along
+        lateral = np.array(plan["lateral_speed"])
+        assert lateral.max() > 0.08 and lateral.min() < -0.08
+    if needs.reverse:  # one window over the pair forwards and the pair in reverse
+        assert min(plan["speed"]) < -0.2
+        assert check["end"] - check["start"] > 0.9 * plan["duration"]
+        assert 60 < check["travel"] < 90
