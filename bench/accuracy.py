@@ -1,12 +1,15 @@
 """Accuracy against simulator truth: Monte Carlo over seeds and conditions, and repeatability.
 
-    python bench/accuracy.py [--seeds N] [--jobs J]
+    python bench/accuracy.py [--seeds N] [--jobs J] [--geometries-only]
 
 Conditions: both models x range noise (5, 10, 20 mm) x clutter (a walking person and 1%
 outlier beams) off/on x time offset off/on (estimated when on). Per parameter: mean error,
 std, worst case, share within the issue's tolerance, and how often the truth lies inside
 the reported 2-sigma interval. Repeatability: 5 runs of ONE true robot (different seeds,
 so different room, noise and person), the std per parameter beside the reference's.
+Steering geometries (issue 13): each further model's own manoeuvre (``contract.params``),
+3 seeds, all with a walking person and 1% outlier beams, range noise 5/10/20 mm, the
+time offset estimated on the middle seed.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ from drivers.sim.simulate import REFERENCE  # noqa: E402
 
 MODELS = ("tricycle", "differential")
 NOISE = (0.005, 0.01, 0.02)
+GEOMETRIES = ("ackermann", "ackermann_dual", "skid_steer", "mecanum", "tricycle_asymmetric")
+GEOMETRY_SEEDS = 3
 # The reference's repeatability (METHOD.md, std over 5 runs of the real robot), SI and rad.
 REFERENCE_STD = {
     "wheel_diameter": 0.00164,
@@ -58,6 +63,46 @@ def grid(seeds: int, first_seed: int = 100) -> list[Case]:
             cases.append(Case(sim_config(model, seed, noise, clutter, offset)))
             seed += 1
     return cases
+
+
+def geometry_cases(seeds: int = GEOMETRY_SEEDS, first_seed: int = 500) -> list[Case]:
+    """Each further model, ``seeds`` runs with clutter: noise 5/10/20 mm in turn, the time
+    offset estimated on every odd run."""
+    return [
+        Case(sim_config(m, first_seed + 10 * i + k, NOISE[k % 3], True, k % 2 == 1))
+        for i, m in enumerate(GEOMETRIES)
+        for k in range(seeds)
+    ]
+
+
+def geometries(records: list[dict]) -> dict:
+    """Per-model summaries of the geometry runs."""
+    out: dict = {"records": records, "by_model": {}}
+    for model in GEOMETRIES:
+        rs = [r for r in records if r["case"]["model"] == model]
+        if rs:
+            out["by_model"][model] = {
+                "runs": len(rs),
+                "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
+                "summary": summarise(rs),
+                "mean_wall_s": sum(r["wall_s"] for r in rs) / len(rs),
+            }
+    return out
+
+
+def geometries_report(geo: dict) -> str:
+    parts = []
+    for model, m in geo["by_model"].items():
+        worst = max(m["summary"].items(), key=lambda kv: kv[1]["worst"] / kv[1]["tolerance"])
+        parts.append(
+            f"\nAccuracy, {model}: {m['runs']} runs (clutter on, noise 5/10/20 mm), "
+            f"{len(m['failures'])} failed, worst {worst[0]} "
+            f"{worst[1]['worst'] / worst[1]['tolerance']:.2f} of its tolerance, "
+            f"{m['mean_wall_s']:.0f} s a run"
+        )
+        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
+        parts += [f"  failed: {f}" for f in m["failures"]]
+    return "\n".join(parts)
 
 
 def condition(record: dict) -> str:
@@ -158,20 +203,38 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=2, help="seeds per condition")
     ap.add_argument("--runs", type=int, default=5, help="repeatability runs")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--geometries-only", action="store_true",
+                    help="only the further steering geometries (issue 13)")
     args = ap.parse_args(argv)
+    if args.geometries_only:
+        print(geometries_report(run_geometries(args.jobs)))
+        return 0
     print(report(run(args.seeds, args.runs, args.jobs)))
     return 0
 
 
+def run_geometries(jobs: int, seeds: int = GEOMETRY_SEEDS) -> dict:
+    """The further geometries' runs; logs stay in memory."""
+    records = parallel(calibrate_case, [(c, None, None) for c in geometry_cases(seeds)], jobs)
+    geo = geometries(records)
+    save_json("geometries", geo)
+    return geo
+
+
 def run(seeds: int, runs: int, jobs: int) -> dict:
-    """The grid and the repeatability runs in one process pool; logs stay in memory."""
+    """The grid, the repeatability runs and the further geometries in one process pool;
+    logs stay in memory."""
     grid_cases, rep_cases = grid(seeds), repeatability_cases(runs)
-    records = parallel(calibrate_case, [(c, None, None) for c in grid_cases + rep_cases], jobs)
+    geo_cases = geometry_cases()
+    cases = grid_cases + rep_cases + geo_cases
+    records = parallel(calibrate_case, [(c, None, None) for c in cases], jobs)
     mc = monte_carlo(records[: len(grid_cases)], seeds)
-    rep = repeatability(records[len(grid_cases) :])
+    rep = repeatability(records[len(grid_cases) : len(grid_cases) + len(rep_cases)])
+    geo = geometries(records[len(grid_cases) + len(rep_cases) :])
     save_json("accuracy", mc)
     save_json("repeatability", rep)
-    return {"monte_carlo": mc, "repeatability": rep}
+    save_json("geometries", geo)
+    return {"monte_carlo": mc, "repeatability": rep, "geometries": geo}
 
 
 def report(result: dict) -> str:
@@ -202,6 +265,8 @@ def report(result: dict) -> str:
         parts.append(table(("range noise", "worst err/tol", "min in tol", "truth in 2σ"), rows))
     parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
     parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
+    if result.get("geometries"):
+        parts.append(geometries_report(result["geometries"]))
     return "\n".join(parts)
 
 

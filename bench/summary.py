@@ -34,6 +34,10 @@ def main() -> int:
             print(f"<!-- {name}: {data['context']['time']}, commit {data['context']['commit']} -->")
     if acc and rep:
         print(accuracy.report({"monte_carlo": acc, "repeatability": rep}), "\n")
+    geo = _load("geometries")
+    if geo:
+        print(f"<!-- geometries: {geo['context']['time']}, commit {geo['context']['commit']} -->")
+        print(accuracy.geometries_report(geo), "\n")
     if sens:
         print(sensitivity.report(sens["scans"], sens["censi"]), "\n")
     if spd:
