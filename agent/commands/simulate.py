@@ -43,8 +43,10 @@ def _name(text: str) -> str:
 
 
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", choices=("tricycle", "differential"), default="tricycle",
-                   help="steering geometry")
+    from contract.params import MODELS  # a small table, no engine
+
+    p.add_argument("--model", choices=tuple(MODELS), default="tricycle",
+                   help="steering geometry (its own manoeuvre: docs/models.md)")
     p.add_argument("--seed", type=_number(int, 0, None), default=1,
                    help="random seed (>= 0): the true robot, noise and people")
     p.add_argument("--people", type=_number(int, 0, 50), default=1,
