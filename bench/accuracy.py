@@ -1,6 +1,6 @@
 """Accuracy against simulator truth: Monte Carlo over seeds and conditions, and repeatability.
 
-    python bench/accuracy.py [--seeds N] [--jobs J]
+    python bench/accuracy.py [--seeds N] [--jobs J] [--geometries-only]
 
 Conditions: both models x range noise (5, 10, 20 mm) x clutter (a walking person and 1%
 outlier beams) off/on x time offset off/on (estimated when on). Per parameter: mean error,
@@ -46,6 +46,9 @@ REFERENCE_STD = {
     "laser_yaw": math.radians(0.56),
 }
 
+GEOMETRIES = ("ackermann", "ackermann_dual", "skid_steer", "mecanum", "tricycle_asymmetric")
+GEOMETRY_SEEDS = 3
+
 
 def grid(seeds: int, first_seed: int = 100) -> list[Case]:
     """All conditions, ``seeds`` seeds each (distinct seeds, so distinct true robots)."""
@@ -58,6 +61,46 @@ def grid(seeds: int, first_seed: int = 100) -> list[Case]:
             cases.append(Case(sim_config(model, seed, noise, clutter, offset)))
             seed += 1
     return cases
+
+
+def geometry_cases(seeds: int = GEOMETRY_SEEDS, first_seed: int = 500) -> list[Case]:
+    """Each further model, ``seeds`` runs with clutter: noise 5/10/20 mm in turn, the time
+    offset estimated on every odd run."""
+    return [
+        Case(sim_config(m, first_seed + 10 * i + k, NOISE[k % 3], True, k % 2 == 1))
+        for i, m in enumerate(GEOMETRIES)
+        for k in range(seeds)
+    ]
+
+
+def geometries(records: list[dict]) -> dict:
+    """Per-model summaries of the geometry runs."""
+    out: dict = {"records": records, "by_model": {}}
+    for model in GEOMETRIES:
+        rs = [r for r in records if r["case"]["model"] == model]
+        if rs:
+            out["by_model"][model] = {
+                "runs": len(rs),
+                "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
+                "summary": summarise(rs),
+                "mean_wall_s": sum(r["wall_s"] for r in rs) / len(rs),
+            }
+    return out
+
+
+def geometries_report(geo: dict) -> str:
+    parts = []
+    for model, m in geo["by_model"].items():
+        worst = max(m["summary"].items(), key=lambda kv: kv[1]["worst"] / kv[1]["tolerance"])
+        parts.append(
+            f"\nAccuracy, {model}: {m['runs']} runs (clutter on, noise 5/10/20 mm), "
+            f"{len(m['failures'])} failed, worst {worst[0]} "
+            f"{worst[1]['worst'] / worst[1]['tolerance']:.2f} of its tolerance, "
+            f"{m['mean_wall_s']:.0f} s a run"
+        )
+        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
+        parts += [f"  failed: {f}" for f in m["failures"]]
+    return "\n".join(parts)
 
 
 def urg_grid(seeds: int, first_seed: int = 500) -> list[Case]:
@@ -186,12 +229,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--urg-seeds", type=int, default=2, help="seeds per 240-degree condition")
     ap.add_argument("--urg-only", action="store_true", help="only the 240-degree scanner")
+    ap.add_argument("--geometries-only", action="store_true",
+                    help="only the further steering geometries (issue 13)")
     args = ap.parse_args(argv)
+    if args.geometries_only:
+        print(geometries_report(run_geometries(args.jobs)))
+        return 0
     if args.urg_only:
         print(urg_report(run_urg(args.urg_seeds, args.jobs)))
         return 0
     print(report(run(args.seeds, args.runs, args.jobs, args.urg_seeds)))
     return 0
+
+
+def run_geometries(jobs: int, seeds: int = GEOMETRY_SEEDS) -> dict:
+    """The further geometries' runs; logs stay in memory."""
+    records = parallel(calibrate_case, [(c, None, None) for c in geometry_cases(seeds)], jobs)
+    geo = geometries(records)
+    save_json("geometries", geo)
+    return geo
 
 
 def run_urg(seeds: int, jobs: int) -> dict:
@@ -217,16 +273,19 @@ def urg_report(urg: dict) -> str:
 def run(seeds: int, runs: int, jobs: int, urg_seeds: int = 2) -> dict:
     """The grids and the repeatability runs in one process pool; logs stay in memory."""
     grid_cases, rep_cases, urg_cases = grid(seeds), repeatability_cases(runs), urg_grid(urg_seeds)
-    items = [(c, None, None) for c in grid_cases + rep_cases + urg_cases]
+    geo_cases = geometry_cases()
+    items = [(c, None, None) for c in grid_cases + rep_cases + urg_cases + geo_cases]
     records = parallel(calibrate_case, items, jobs)
-    n_grid, n_rep = len(grid_cases), len(rep_cases)
+    n_grid, n_rep, n_urg = len(grid_cases), len(rep_cases), len(urg_cases)
     mc = monte_carlo(records[:n_grid], seeds)
     rep = repeatability(records[n_grid : n_grid + n_rep])
-    urg = urg_summary(records[n_grid + n_rep :], urg_seeds)
+    urg = urg_summary(records[n_grid + n_rep : n_grid + n_rep + n_urg], urg_seeds)
+    geo = geometries(records[n_grid + n_rep + n_urg :])
     save_json("accuracy", mc)
     save_json("repeatability", rep)
     save_json("accuracy_urg", urg)
-    return {"monte_carlo": mc, "repeatability": rep, "urg": urg}
+    save_json("geometries", geo)
+    return {"monte_carlo": mc, "repeatability": rep, "urg": urg, "geometries": geo}
 
 
 def report(result: dict) -> str:
@@ -259,6 +318,8 @@ def report(result: dict) -> str:
         parts.append(urg_report(result["urg"]))
     parts.append(f"\nRepeatability, {rep['model']}: {len(rep['records'])} runs, one true robot")
     parts.append(table(REPEAT_HEADERS, repeatability_rows(rep)))
+    if result.get("geometries"):
+        parts.append(geometries_report(result["geometries"]))
     return "\n".join(parts)
 
 

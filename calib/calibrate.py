@@ -477,7 +477,7 @@ def calibrate(
             result,
         )
     if not unc.observable:
-        hints = "; ".join(f"{n}: {hint(n)}" for n in unc.unobservable)
+        hints = "; ".join(f"{n}: {hint(n, spec.model)}" for n in unc.unobservable)
         raise InsufficientData(
             f"not exciting enough: unobservable {list(unc.unobservable)} ({hints})", result
         )

@@ -280,7 +280,7 @@ def test_cost_plot_is_the_whole_optimisation_in_summary_units(short_run):
     result = short_run[1]
     costs = report.evaluation_costs(result)
     assert len(costs) == result.evaluations  # every evaluation, both passes
-    assert costs[0] == pytest.approx(result.cost_initial, rel=1e-9)  # the search starts at the guess
+    assert costs[0] == pytest.approx(result.cost_initial, rel=1e-9)  # starts at the guess
     assert costs[-1] == pytest.approx(result.cost_final, rel=1e-6)  # the last polish ends there
     stages = [name for name, _ in result.details.stages]
     assert stages[0] == "pass 1: local start" and stages[-1].startswith("pass 2")
