@@ -40,8 +40,9 @@ def test_fake_process_serves_a_driver_and_stops_on_sigterm(shared_data):
         got = []
         for scan in client.scans():
             got.append(scan)
-            if len(got) == 3:
+            if len(got) == 3:  # answers already held for stamping may still come: stop here
                 client.stop()
+                break
         assert len(got) == 3 and got[0].ranges.shape == (1440,)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=5)
