@@ -119,6 +119,11 @@ class Result:
     covariance: list[list[float]] = field(default_factory=list)  # of the estimated, SI
     details: Details | None = None  # arrays for plots, not serialised
 
+    def with_reading(self, read_s: float, elapsed_s: float) -> Result:
+        """The same result timed as its user waited for it: log reading first, then the
+        whole run (``elapsed_s`` from before the log was read)."""
+        return replace(self, timing={"read_s": read_s, **self.timing}, elapsed_s=elapsed_s)
+
     def to_json(self) -> dict:
         d = self.details
         return {

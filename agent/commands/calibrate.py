@@ -240,8 +240,7 @@ def run(args: argparse.Namespace) -> int:
         if progress:
             progress.close()
     # The time a user waits: log reading included.
-    result.timing = {"read_s": read_s, **result.timing}
-    result.elapsed_s = time.perf_counter() - started
+    result = result.with_reading(read_s, time.perf_counter() - started)
     if not args.quiet:
         print(summary(result), flush=True)
     extra = {
