@@ -95,13 +95,14 @@ class WorkerProcess:
         env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC")}
         env.setdefault("MPLCONFIGDIR", str(job.dir / "mpl"))
         self._out = open(job.output_file, "wb")  # noqa: SIM115 - closed in finish()
+        # The worker lowers its own priority first thing: a preexec_fn would run Python in
+        # a child forked from this multi-threaded process, which can deadlock.
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "agent.worker", str(job.job_file)],
+            [sys.executable, "-m", "agent.worker", str(job.job_file), "--nice", str(nice)],
             stdin=subprocess.DEVNULL,
             stdout=self._out,
             stderr=subprocess.STDOUT,
             env=env,
-            preexec_fn=(lambda: os.nice(nice)) if nice > 0 else None,  # noqa: PLW1509
         )
 
     def poll(self) -> int | None:
@@ -204,10 +205,16 @@ def _plots(result: Any, job: Job) -> str | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m agent.worker JOB.json [--nice N]``."""
     argv = sys.argv[1:] if argv is None else argv
+    nice = 0
+    if len(argv) == 3 and argv[1] == "--nice" and argv[2].isdigit():
+        nice, argv = int(argv[2]), argv[:1]
     if len(argv) != 1:
-        print("usage: python -m agent.worker JOB.json", file=sys.stderr)
+        print("usage: python -m agent.worker JOB.json [--nice N]", file=sys.stderr)
         return 2
+    if nice > 0:
+        os.nice(nice)  # below the drivers and the recorder
     return run_job(Job.from_file(Path(argv[0])))
 
 
