@@ -119,6 +119,9 @@ def scan_motions(
 
 
 Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start, warm
+# Fewer pairs than this are matched in this process: starting the fork server and its
+# workers (about half a second) costs more than it saves (a 2.5-minute log has ~75 pairs).
+MIN_PARALLEL_TASKS = 150
 _matcher: PairMatcher | None = None
 
 
@@ -136,17 +139,22 @@ def _init_worker(settings: MatchSettings) -> None:
 
 
 def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
-    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1
-    (forked: the scans are not re-read; each process matches a run of pairs)."""
+    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1.
+
+    The processes come from a fork server (a clean, single-threaded process that has
+    imported this module once), never forked from the caller: a caller with threads
+    (progress bars, a Zenoh session, drivers) would hand a child a lock some thread held.
+    Each task carries its two scans' points (tens of kB), so nothing is read again."""
     workers = min(settings.workers, len(tasks))
-    if workers <= 1:
+    if workers <= 1 or len(tasks) < MIN_PARALLEL_TASKS:
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
     import multiprocessing
 
     chunk = max(1, min(8, len(tasks) // (4 * workers)))
-    context = multiprocessing.get_context("fork")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])
     with context.Pool(workers, initializer=_init_worker, initargs=(settings,)) as pool:
         yield from pool.imap(_match_one, tasks, chunksize=chunk)
 

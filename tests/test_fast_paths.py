@@ -94,16 +94,33 @@ def test_fast_joint_state_decoder_equals_the_generic_one(tmp_path, names):
             assert decode_joint_state(record.data + bytes(8)) is None
 
 
-def test_parallel_matching_equals_matching_in_process(shared_data):
+def test_parallel_matching_equals_matching_in_process(shared_data, monkeypatch):
+    """Also while another thread holds a lock: the workers come from a fork server, never
+    forked from this (multi-threaded) process, so they cannot inherit the held lock."""
+    import threading
     from dataclasses import replace
 
+    from calib import motions
     from calib.calibrate import Settings, calibrate
     from contract.log import load_log
     from contract.robotfile import load_robot
 
+    monkeypatch.setattr(motions, "MIN_PARALLEL_TASKS", 1)  # this short log in parallel too
     spec = load_robot(shared_data / "sample_tricycle.robot.toml")
     log = load_log(shared_data / "sample_tricycle.mcap", spec)
     settings = Settings()
     one = calibrate(log, spec, settings)
-    two = calibrate(log, spec, replace(settings, match=replace(settings.match, workers=2)))
+    held, release = threading.Lock(), threading.Event()
+
+    def hold() -> None:
+        with held:
+            release.wait(120)
+
+    holder = threading.Thread(target=hold, daemon=True)
+    holder.start()
+    try:
+        two = calibrate(log, spec, replace(settings, match=replace(settings.match, workers=2)))
+    finally:
+        release.set()
+        holder.join()
     assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
