@@ -422,7 +422,7 @@ def calibrate(
             )
             keys_info["elapsed_s"] = time.perf_counter() - chosen_at
         # The same key instants: re-polish pass 1's matches (warm start); new ones: match.
-        same = np.array_equal(first_keys, ks.keys)
+        same = np.array_equal(first_keys, ks.keys) and settings.match.warm_refine
         motions, cost, solution = one_pass(
             ks, box.params(solution.x), solution.x, motions if same else None
         )

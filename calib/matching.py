@@ -36,6 +36,12 @@ class MatchSettings:
     line_neighbours: int = 6
     line_max_distance: float = 0.05
     line_kernel: float = 0.01
+    # The Cauchy scale is at least this many robust sigmas (1.4826 MAD) of the current
+    # residuals (0: line_kernel fixed). A scale below the range noise (20 mm noise against
+    # 10 mm) uses only the points that happen to lie near their line: a noisier match, and
+    # a polish that converges slowly, so that 10 iterations leave part of the KISS-ICP
+    # stages' offset (about 0.4 mm along the motion, from the coarse stages) in the match.
+    line_kernel_sigmas: float = 2.0
     max_iterations: int = 10  # per KISS-ICP stage
     # A match that fails its checks is tried once more the thorough way (every point, this
     # many iterations a stage): a far-off guess (a laser mounted backwards, a wheel 10x too
@@ -49,6 +55,9 @@ class MatchSettings:
     # Processes matching pairs in parallel (1: in this process). The CLI uses every core;
     # the agent's low-priority worker keeps 1 so as to leave a core to the drivers.
     workers: int = 1
+    # The refining pass (scans deskewed with the first solution, same key instants):
+    # True re-polishes each pair from its first match; False matches again from odometry.
+    warm_refine: bool = True
 
 
 @dataclass(frozen=True)
@@ -199,7 +208,10 @@ class PairMatcher:
             # d(moved)/d(theta) = perpendicular of (moved - translation)
             rel = p - pose[:2]
             jac = np.column_stack((n[:, 0], n[:, 1], n[:, 0] * -rel[:, 1] + n[:, 1] * rel[:, 0]))
-            w = 1.0 / (1.0 + (r / s.line_kernel) ** 2)  # Cauchy weights
+            kernel = s.line_kernel
+            if s.line_kernel_sigmas > 0:
+                kernel = max(kernel, s.line_kernel_sigmas * 1.4826 * float(np.median(np.abs(r))))
+            w = 1.0 / (1.0 + (r / kernel) ** 2)  # Cauchy weights
             a = jac.T @ (jac * w[:, None])
             step = np.linalg.solve(a + 1e-9 * np.eye(3), -(jac.T @ (w * r)))
             pose += step
