@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -20,6 +19,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from agent.argtypes import positive_float, positive_int
 from agent.outputs import (
     OutputError,
     atomic_write,
@@ -36,28 +36,6 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT, EXIT_OUTPUT = 0, 2, 3, 4
 
 # Files written beside the result when asked for: option dest -> what it holds.
 EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
-
-
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    """An argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
-    return value
 
 
 def register(sub: argparse._SubParsersAction) -> None:

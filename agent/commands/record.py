@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from agent.argtypes import positive_float
 from agent.outputs import OutputError, check_file
 from drivers.source import LogMessage, Source
 
@@ -49,20 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", type=Path, required=True, help="robot file with [nav350]/[can]")
     p.add_argument("--output", type=Path, required=True, help="MCAP log to write")
     p.add_argument(
-        "--seconds", type=_seconds, help="stop after this long (default: at Ctrl-C or SIGTERM)"
+        "--seconds",
+        type=positive_float,
+        help="stop after this long, s (default: at Ctrl-C or SIGTERM)",
     )
     p.set_defaults(func=run)
-
-
-def _seconds(text: str) -> float:
-    """An argparse type: a finite duration > 0, in s."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
-    return value
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,38 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from agent.argtypes import number
 from agent.outputs import OutputError, check_directory
 
 if TYPE_CHECKING:
     from drivers.sim.simulate import SimConfig
-
-
-def _number(kind: type, low: float | None, high: float | None, strict_low: bool = False):
-    """An argparse type: a finite ``kind`` within [low, high] (low excluded if strict_low)."""
-
-    def parse(text: str) -> int | float:
-        try:
-            value = kind(text)
-        except ValueError:
-            what = "an integer" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"must be finite, got {text}")
-        if low is not None and (value <= low if strict_low else value < low):
-            raise argparse.ArgumentTypeError(
-                f"must be {'>' if strict_low else '>='} {low:g}, got {text}"
-            )
-        if high is not None and value > high:
-            raise argparse.ArgumentTypeError(f"must be <= {high:g}, got {text}")
-        return value
-
-    parse.__name__ = kind.__name__
-    return parse
 
 
 def _name(text: str) -> str:
@@ -49,22 +26,22 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--model", choices=tuple(MODELS), default="tricycle",
                    help="steering geometry (its own manoeuvre: docs/models.md)")
-    p.add_argument("--seed", type=_number(int, 0, None), default=1,
+    p.add_argument("--seed", type=number(int, 0, None), default=1,
                    help="random seed (>= 0): the true robot, noise and people")
-    p.add_argument("--people", type=_number(int, 0, 50), default=1,
+    p.add_argument("--people", type=number(int, 0, 50), default=1,
                    help="people walking through the room (0-50)")
-    p.add_argument("--time-offset", type=_number(float, -1.0, 1.0), default=0.0,
+    p.add_argument("--time-offset", type=number(float, -1.0, 1.0), default=0.0,
                    help="laser minus joint clock, s (-1 to 1)")
     p.add_argument("--estimate-time-offset", action="store_true",
                    help="put time_offset in the robot file's box")
-    p.add_argument("--time-offset-bound", type=_number(float, 0.0, 1.0, strict_low=True),
+    p.add_argument("--time-offset-bound", type=number(float, 0.0, 1.0, strict_low=True),
                    default=0.05, help="time_offset's search half-width, s (> 0, at most 1)")
     p.add_argument("--scanner", choices=("nav350", "urg04lx"), default="nav350",
                    help="360 deg 1440 beams 8 Hz, or 240 deg 682 beams 10 Hz with scans "
                    "60-140 ms apart")
-    p.add_argument("--range-sigma", type=_number(float, 0.0, 1.0), default=0.01,
+    p.add_argument("--range-sigma", type=number(float, 0.0, 1.0), default=0.01,
                    help="range noise, m (0 to 1)")
-    p.add_argument("--turns", type=_number(float, 0.0, 20.0, strict_low=True), default=1.58,
+    p.add_argument("--turns", type=number(float, 0.0, 20.0, strict_low=True), default=1.58,
                    help="turns per spiral (> 0, at most 20)")
     p.add_argument("--straight", action="store_true", help="drive straight only (unobservable)")
 
