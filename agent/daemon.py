@@ -26,7 +26,8 @@ from agent.notify import Notifier, Watchdog
 from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
-from agent.store import StateStore, iso, new_id, utc_now
+from agent.store import StateStore, new_id
+from agent.times import iso, utc_now
 from agent.worker import Job, WorkerProcess
 from contract.params import laser_pose
 from contract.robotfile import RobotSpec

@@ -7,6 +7,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from agent.times import iso, iso_ns
+
 if TYPE_CHECKING:  # --version reads selfcal_version() and must not import numpy
     from contract.arrays import LogData
     from contract.robotfile import RobotSpec
@@ -34,13 +36,6 @@ def sha256_of(path: str | Path) -> str:
             while chunk := f.read(1 << 20):
                 digest.update(chunk)
     return digest.hexdigest()
-
-
-def iso(stamp_ns: int | None = None, when: datetime | None = None) -> str:
-    """A UTC ISO-8601 time from ns since the epoch, or from a datetime."""
-    if when is None:
-        when = datetime.fromtimestamp((stamp_ns or 0) * 1e-9, tz=UTC)
-    return when.astimezone(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def data_span(log: LogData) -> tuple[int, int]:
@@ -74,13 +69,13 @@ def provenance(
         "initial": dict(spec.initial),
         "bounds": dict(spec.bounds),
         "data": {
-            "start": iso(start_ns),
-            "end": iso(end_ns),
+            "start": iso_ns(start_ns),
+            "end": iso_ns(end_ns),
             "start_ns": start_ns,
             "end_ns": end_ns,
             "duration_s": (end_ns - start_ns) * 1e-9,
         },
-        "run": {"started": iso(when=started), "finished": iso(when=finished)},
+        "run": {"started": iso(started), "finished": iso(finished)},
     }
     if settings is not None:
         out["settings"] = settings

@@ -11,8 +11,10 @@ import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import datetime
 from typing import Any, Literal
+
+from agent.times import parse_iso
 
 SCHEMA = 1
 MAX_REQUEST_BYTES = 1024
@@ -167,11 +169,10 @@ def parse_trigger(
 
 def parse_time(text: str) -> datetime:
     """An ISO 8601 instant; naive times are taken as UTC. Raises ValueError."""
-    try:
-        when = datetime.fromisoformat(text.replace(" ", "+"))
+    try:  # a "+" of an offset arrives as a space from the selector's URL-style parameters
+        return parse_iso(text.replace(" ", "+"))
     except ValueError:
         raise ValueError(f"since must be an ISO 8601 time, got {text!r}") from None
-    return when if when.tzinfo else when.replace(tzinfo=UTC)
 
 
 def parse_history_parameters(

@@ -19,32 +19,18 @@ import os
 import secrets
 import tomllib
 from dataclasses import dataclass
-from datetime import UTC, datetime
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from agent.exports import calibration_toml, degree_keys, ros_params_yaml
 from agent.outputs import atomic_write
+from agent.times import iso, parse_iso, utc_now
 from contract.robotfile import RobotSpec
 
 log = logging.getLogger(__name__)
 
 TRIGGERS = ("manoeuvre", "startup", "request")
-
-
-def utc_now() -> datetime:
-    return datetime.now(UTC)
-
-
-def iso(t: datetime) -> str:
-    """ISO 8601 UTC with a Z, to the millisecond."""
-    return t.astimezone(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
-
-
-def parse_iso(text: str) -> datetime:
-    """An ISO 8601 time; naive times are taken as UTC. ValueError when unreadable."""
-    t = datetime.fromisoformat(text.replace("Z", "+00:00"))
-    return t if t.tzinfo else t.replace(tzinfo=UTC)
 
 
 def new_id(now: datetime | None = None) -> str:

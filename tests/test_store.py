@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from agent.store import StateStore, new_id, parse_iso
+from agent.store import StateStore, new_id
+from agent.times import parse_iso
 from contract.robotfile import load_robot
 
 
