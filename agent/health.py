@@ -30,8 +30,7 @@ class DriverHealth:
         now = self.clock()
         self.messages += count
         self.last_s = now
-        self._recent.append(now)
-        self._recent.extend([now] * (count - 1))
+        self._recent.extend([now] * count)
         self._trim(now)
 
     def _trim(self, now: float) -> None:

@@ -79,12 +79,7 @@ def geometries(records: list[dict]) -> dict:
     for model in GEOMETRIES:
         rs = [r for r in records if r["case"]["model"] == model]
         if rs:
-            out["by_model"][model] = {
-                "runs": len(rs),
-                "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
-                "summary": summarise(rs),
-                "mean_wall_s": sum(r["wall_s"] for r in rs) / len(rs),
-            }
+            out["by_model"][model] = model_summary(rs)
     return out
 
 
@@ -119,13 +114,18 @@ def urg_summary(records: list[dict], seeds: int) -> dict:
     out: dict = {"seeds_per_condition": seeds, "records": records, "by_model": {}}
     for model in MODELS:
         rs = [r for r in records if r["case"]["model"] == model]
-        out["by_model"][model] = {
-            "runs": len(rs),
-            "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
-            "summary": summarise(rs),
-            "mean_wall_s": sum(r["wall_s"] for r in rs) / max(len(rs), 1),
-        }
+        out["by_model"][model] = model_summary(rs)
     return out
+
+
+def model_summary(rs: list[dict]) -> dict:
+    """One model's runs: count, failures (with their conditions), summary, mean wall time."""
+    return {
+        "runs": len(rs),
+        "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
+        "summary": summarise(rs),
+        "mean_wall_s": sum(r["wall_s"] for r in rs) / max(len(rs), 1),
+    }
 
 
 def condition(record: dict) -> str:
@@ -143,18 +143,13 @@ def monte_carlo(records: list[dict], seeds: int) -> dict:
     out: dict = {"seeds_per_condition": seeds, "records": records, "by_model": {}}
     for model in MODELS:
         rs = [r for r in records if r["case"]["model"] == model]
-        out["by_model"][model] = {
-            "runs": len(rs),
-            "failures": [condition(r) + ": " + r["failure"] for r in rs if r["failure"]],
-            "summary": summarise(rs),
-            "by_noise": {
-                f"{n * 1e3:.0f}mm": summarise(
-                    [r for r in rs if r["case"]["scanner"]["range_sigma"] == n]
-                )
-                for n in NOISE
-            },
-            "mean_wall_s": sum(r["wall_s"] for r in rs) / max(len(rs), 1),
+        by_noise = {
+            f"{n * 1e3:.0f}mm": summarise(
+                [r for r in rs if r["case"]["scanner"]["range_sigma"] == n]
+            )
+            for n in NOISE
         }
+        out["by_model"][model] = {**model_summary(rs), "by_noise": by_noise}
     return out
 
 
