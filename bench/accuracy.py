@@ -36,7 +36,7 @@ from drivers.sim.simulate import REFERENCE  # noqa: E402
 
 MODELS = ("tricycle", "differential")
 NOISE = (0.005, 0.01, 0.02)
-# The reference's repeatability (METHOD.md, std over 5 runs of the real robot), SI and rad.
+# The reference's repeatability (docs/method.md, std over 5 runs of the real robot), SI and rad.
 REFERENCE_STD = {
     "wheel_diameter": 0.00164,
     "wheelbase": 0.00546,

@@ -25,7 +25,6 @@ from drivers.nav350.config import Nav350Config  # noqa: E402
 from drivers.nav350.source import Nav350Source  # noqa: E402
 
 TARGET_PERCENT = 5.0
-SAMPLE = ROOT.parent / "shared" / "data" / "sample_tricycle.mcap"
 
 
 def start_fake(framing: str, log: Path | None) -> tuple[subprocess.Popen, int]:
@@ -80,7 +79,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--framing", choices=["cola-a", "cola-b", "both"], default="both")
-    p.add_argument("--log", type=Path, default=SAMPLE if SAMPLE.exists() else None)
+    p.add_argument("--log", type=Path, default=None,
+                   help="an MCAP log whose scans the fake serves (default: its simulated world)")
     args = p.parse_args()
     framings = ["cola-a", "cola-b"] if args.framing == "both" else [args.framing]
     results = [measure(f, args.seconds, args.log) for f in framings]

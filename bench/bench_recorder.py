@@ -5,7 +5,7 @@ a bounded queue like ``drivers.source``'s) produce joints at 25 Hz, NAV350-like 
 1440 beams at 8 Hz and raw CAN frames at 50 Hz; the main loop drains them and calls
 ``SegmentRecorder.write(msg, received_ns=<when the driver produced it>)`` and ``tick()``,
 as the daemon does. The same run is made twice: alone, then while ``calib.calibrate``
-loops on the shared sample (``sample_tricycle.mcap``; a numpy loop if the data is missing)
+loops on the sample tricycle (``drivers.sim.samples``, simulated by that process first)
 in another process at ``nice 10``.
 
 Figures: messages produced, written and dropped (driver queue + recorder), the driver to
@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import queue
 import subprocess
 import sys
@@ -51,22 +50,16 @@ LOAD = """
 import os, sys, time
 os.nice(10)
 sys.path.insert(0, {root!r})
-data = {data!r}
-if os.path.exists(os.path.join(data, "sample_tricycle.mcap")):
-    from calib.calibrate import calibrate
-    from contract.log import load_log
-    from contract.robotfile import load_robot
-    spec = load_robot(os.path.join(data, "sample_tricycle.robot.toml"))
-    log = load_log(os.path.join(data, "sample_tricycle.mcap"), spec)
-    print("load: calib.calibrate on sample_tricycle", flush=True)
-    while True:
-        calibrate(log, spec)
-else:
-    import numpy as np
-    print("load: sample data missing, numpy matrix products instead", flush=True)
-    a = np.random.default_rng(0).standard_normal((400, 400))
-    while True:
-        a = a @ a.T / 400.0
+from calib.calibrate import calibrate
+from contract.log import load_log
+from contract.robotfile import load_robot
+from drivers.sim.samples import ensure_sample
+paths = ensure_sample({data!r}, "sample_tricycle")
+spec = load_robot(paths["robot"])
+log = load_log(paths["log"], spec)
+print("load: calib.calibrate on sample_tricycle", flush=True)
+while True:
+    calibrate(log, spec)
 """
 
 
@@ -200,9 +193,9 @@ def main(argv: list[str] | None = None) -> int:
         "--chunk-s", type=float, default=0.05, help="chunk write-out period (default 0.05)"
     )
     args = parser.parse_args(argv)
-    data = os.environ.get("SELFCAL_DATA", str(ROOT.parent / "shared" / "data"))
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
+        data = str(Path(tmp) / "samples")  # the sample tricycle, simulated by the load
         results["alone"] = run(args.seconds, Path(tmp) / "alone", args.chunk_s)
         load = subprocess.Popen(
             [sys.executable, "-c", LOAD.format(root=str(ROOT), data=data)],

@@ -35,7 +35,7 @@ from drivers.sim.truth import TOLERANCE, errors
 BENCH = Path(__file__).resolve().parent
 REPO = BENCH.parent
 RESULTS = BENCH / "results"
-DATA = Path(os.environ.get("SELFCAL_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+DATA = Path(os.environ.get("SELFCAL_DATA", REPO / "tests" / "data"))  # the real logs
 DEFAULT_TURNS = 1.58
 
 

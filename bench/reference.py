@@ -2,7 +2,7 @@
 
     python bench/reference.py [--evaluations 10] [--seed 1]
 
-Reference (Sousa et al., METHOD.md): pairs start -> j, scans not deskewed, EVERY cost
+Reference (Sousa et al., docs/method.md): pairs start -> j, scans not deskewed, EVERY cost
 evaluation re-runs ICP on every pair with the guess from the current parameters,
 position-only cost, NLopt DIRECT. Both sides use the same KISS-ICP matcher and key
 instants, so only the formulation differs. The published budget is 200 evaluations (about

@@ -1,7 +1,6 @@
 """Shared fixtures: the sample data folder and simulated calibration logs (made once).
 
-Under CI (environment variable ``CI`` set, not "0"/"false") a skipped test is a failed
-one, and missing sample data fails loudly instead of skipping.
+Under CI (environment variable ``CI`` set, not "0"/"false") a skipped test is a failed one.
 """
 
 from __future__ import annotations
@@ -18,36 +17,27 @@ def in_ci() -> bool:
     return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
 
 
-def _find_shared_data() -> Path:
-    """``$SELFCAL_SHARED_DATA``, else the first ``shared/data`` beside the repository or a
-    folder above it (a git worktree lives deeper than the main checkout)."""
-    env = os.environ.get("SELFCAL_SHARED_DATA")
-    if env:
-        return Path(env)
-    for parent in REPO.parents:
-        candidate = parent / "shared" / "data"
-        if candidate.is_dir():
-            return candidate
-    return REPO.parent / "shared" / "data"
-
-
-SHARED_DATA = _find_shared_data()
+REAL_DATA = REPO / "tests" / "data"  # real logs carried by the project (tests/data/README.md)
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        message = f"sample data not found at {SHARED_DATA} (set SELFCAL_SHARED_DATA)"
-        if in_ci():
-            pytest.fail(message, pytrace=False)
-        pytest.skip(message)
-    return SHARED_DATA
+def sample_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One folder with every sample: the real logs of ``tests/data`` and the simulated
+    samples (``drivers.sim.samples``, fixed seeds), simulated once per test session."""
+    from drivers.sim.samples import ensure_samples
+
+    folder = tmp_path_factory.mktemp("sample_data")
+    for path in sorted(REAL_DATA.iterdir()):
+        if path.is_file() and path.name != "README.md":
+            (folder / path.name).symlink_to(path)
+    ensure_samples(folder)
+    return folder
 
 
 @pytest.fixture(scope="session")
-def sample_tricycle(shared_data: Path) -> str:
+def sample_tricycle(sample_data: Path) -> str:
     """The sample tricycle log (a path string, as python-can and the drivers take it)."""
-    return str(shared_data / "sample_tricycle.mcap")
+    return str(sample_data / "sample_tricycle.mcap")
 
 
 @pytest.hookimpl(hookwrapper=True)

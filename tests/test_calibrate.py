@@ -28,17 +28,17 @@ def assert_within_tolerance(spec, result, truth):
 
 
 @pytest.mark.parametrize("name", ["sample_tricycle", "sample_differential"])
-def test_shared_simulated_samples(shared_data, name):
-    spec, result = run(shared_data / f"{name}.mcap", shared_data / f"{name}.robot.toml")
-    assert_within_tolerance(spec, result, load_truth(shared_data / f"{name}.truth.json"))
+def test_simulated_samples_within_tolerance(sample_data, name):
+    spec, result = run(sample_data / f"{name}.mcap", sample_data / f"{name}.robot.toml")
+    assert_within_tolerance(spec, result, load_truth(sample_data / f"{name}.truth.json"))
     assert result.observable and result.cost_final < 0.1 * result.cost_initial
 
 
-def test_real_censi_log_matches_published_calibration(shared_data):
+def test_real_censi_log_matches_published_calibration(sample_data):
     spec, result = run(
-        shared_data / "censi_lstraight.mcap", shared_data / "censi_lstraight.robot.toml"
+        sample_data / "censi_lstraight.mcap", sample_data / "censi_lstraight.robot.toml"
     )
-    pub = json.loads((shared_data / "censi_lstraight.published.json").read_text())
+    pub = json.loads((sample_data / "censi_lstraight.published.json").read_text())
     for (name, value), sd in zip(
         pub["published"].items(), pub["published_std_from_covariance"], strict=True
     ):
@@ -79,10 +79,10 @@ def test_straight_line_only_is_unobservable(sim_logs):
     assert "turn" in str(info.value)
 
 
-def test_no_motion_is_insufficient(shared_data, tmp_path):
+def test_no_motion_is_insufficient(sample_data, tmp_path):
     from contract.arrays import JointSamples, LogData
 
-    spec = load_robot(shared_data / "sample_tricycle.robot.toml")
+    spec = load_robot(sample_data / "sample_tricycle.robot.toml")
     stamps = np.arange(0, 200) * 40_000_000
     still = LogData(JointSamples(stamps, spec.joint_names(), np.zeros((200, 2))))
     with pytest.raises(InsufficientData, match="barely moved"):

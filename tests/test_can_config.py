@@ -122,7 +122,7 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
     assert isinstance(src.config, CanConfig)
 
 
-def test_source_needs_a_can_section(shared_data: Path) -> None:
-    spec = load_robot(shared_data / "sample_differential.robot.toml")
+def test_source_needs_a_can_section(sample_data: Path) -> None:
+    spec = load_robot(sample_data / "sample_differential.robot.toml")
     with pytest.raises(CanConfigError, match=re.escape("[can] section is required")):
         source_from_robot(spec)

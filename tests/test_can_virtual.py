@@ -182,19 +182,19 @@ gear_ratio = 20
 """
 
 
-def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, shared_data) -> None:
+def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, sample_data) -> None:
     from contract.robotfile import load_robot
     from drivers.can.config import DIFFERENTIAL_DBC
     from drivers.can.source import source_from_robot
 
     robot = tmp_path / "robot.toml"
     channel = f"selfcal-{uuid.uuid4().hex}"
-    text = (shared_data / "sample_differential.robot.toml").read_text()
+    text = (sample_data / "sample_differential.robot.toml").read_text()
     robot.write_text(text + DIFF_CAN.format(channel=channel, dbc=DIFFERENTIAL_DBC.name))
     (tmp_path / DIFFERENTIAL_DBC.name).write_text(DIFFERENTIAL_DBC.read_text())
     spec = load_robot(robot)
     stamps, left, right = joint_arrays(
-        str(shared_data / "sample_differential.mcap"), ("left_wheel", "right_wheel")
+        str(sample_data / "sample_differential.mcap"), ("left_wheel", "right_wheel")
     )
     stamps, left, right = stamps[PART], left[PART], right[PART]
     assert abs(left[-1] - left[0]) > 10 * TICK and abs(right[-1] - right[0]) > 10 * TICK

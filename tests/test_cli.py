@@ -12,14 +12,14 @@ from agent.cli import main
 from drivers.sim.truth import load_truth
 
 
-def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys):
+def test_calibrate_sample_writes_result_and_report(sample_data, tmp_path, capsys):
     out = tmp_path / "result.json"
     code = main(
         [
             "calibrate",
-            str(shared_data / "sample_tricycle.mcap"),
+            str(sample_data / "sample_tricycle.mcap"),
             "--robot",
-            str(shared_data / "sample_tricycle.robot.toml"),
+            str(sample_data / "sample_tricycle.robot.toml"),
             "--output",
             str(out),
             "--report",
@@ -38,7 +38,7 @@ def test_calibrate_sample_writes_result_and_report(shared_data, tmp_path, capsys
     timing = result["timing"]
     assert set(timing) == {"read_s", "match_s", "optimise_s"}
     assert result["elapsed_s"] >= sum(timing.values()) > 0
-    truth = load_truth(shared_data / "sample_tricycle.truth.json")
+    truth = load_truth(sample_data / "sample_tricycle.truth.json")
     # radians in the file (the robot file and the summary speak degrees)
     assert abs(result["parameters"]["steering_offset"] - truth["steering_offset"]) < 1e-3
     for png in ("trajectories.png", "residuals.png", "cost.png"):
@@ -51,34 +51,34 @@ def calibrate_cli(log, robot, out) -> int:
     return main(["calibrate", str(log), "--robot", str(robot), "--output", str(out)])
 
 
-def edited_robot(shared_data, tmp_path, old: str, new: str):
+def edited_robot(sample_data, tmp_path, old: str, new: str):
     """The sample tricycle's robot file with one edit, written to tmp_path."""
-    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+    text = (sample_data / "sample_tricycle.robot.toml").read_text()
     assert old in text
     robot = tmp_path / "r.toml"
     robot.write_text(text.replace(old, new))
     return robot
 
 
-def test_bad_robot_file_exit_2_names_the_key(shared_data, tmp_path, capsys):
-    robot = edited_robot(shared_data, tmp_path, "wheelbase =", "wheelbse =")
+def test_bad_robot_file_exit_2_names_the_key(sample_data, tmp_path, capsys):
+    robot = edited_robot(sample_data, tmp_path, "wheelbase =", "wheelbse =")
     out = tmp_path / "o.json"
-    assert calibrate_cli(shared_data / "sample_tricycle.mcap", robot, out) == 2
+    assert calibrate_cli(sample_data / "sample_tricycle.mcap", robot, out) == 2
     assert "wheelbse" in capsys.readouterr().err
     assert not out.exists()
 
 
-def test_wrong_joint_names_exit_2(shared_data, tmp_path, capsys):
-    robot = edited_robot(shared_data, tmp_path, '"front_wheel"', '"drive_wheel"')
+def test_wrong_joint_names_exit_2(sample_data, tmp_path, capsys):
+    robot = edited_robot(sample_data, tmp_path, '"front_wheel"', '"drive_wheel"')
     out = tmp_path / "o.json"
-    assert calibrate_cli(shared_data / "sample_tricycle.mcap", robot, out) == 2
+    assert calibrate_cli(sample_data / "sample_tricycle.mcap", robot, out) == 2
     assert "drive_wheel" in capsys.readouterr().err
 
 
-def test_unreadable_log_exit_2(shared_data, tmp_path, capsys):
+def test_unreadable_log_exit_2(sample_data, tmp_path, capsys):
     log = tmp_path / "x.mcap"
     log.write_bytes(b"garbage")
-    robot = shared_data / "sample_tricycle.robot.toml"
+    robot = sample_data / "sample_tricycle.robot.toml"
     assert calibrate_cli(log, robot, tmp_path / "o.json") == 2
     assert "x.mcap" in capsys.readouterr().err
 

@@ -94,7 +94,7 @@ def test_fast_joint_state_decoder_equals_the_generic_one(tmp_path, names):
             assert decode_joint_state(record.data + bytes(8)) is None
 
 
-def test_parallel_matching_equals_matching_in_process(shared_data, monkeypatch):
+def test_parallel_matching_equals_matching_in_process(sample_data, monkeypatch):
     """Also while another thread holds a lock: the workers come from a fork server, never
     forked from this (multi-threaded) process, so they cannot inherit the held lock."""
     import threading
@@ -106,8 +106,8 @@ def test_parallel_matching_equals_matching_in_process(shared_data, monkeypatch):
     from contract.robotfile import load_robot
 
     monkeypatch.setattr(motions, "MIN_PARALLEL_TASKS", 1)  # this short log in parallel too
-    spec = load_robot(shared_data / "sample_tricycle.robot.toml")
-    log = load_log(shared_data / "sample_tricycle.mcap", spec)
+    spec = load_robot(sample_data / "sample_tricycle.robot.toml")
+    log = load_log(sample_data / "sample_tricycle.mcap", spec)
     settings = Settings()
     one = calibrate(log, spec, settings)
     held, release = threading.Lock(), threading.Event()

@@ -192,7 +192,7 @@ def test_the_spiral_pair_alone_is_not_enough_and_the_report_says_what_to_drive(
 
 @pytest.mark.parametrize("model", NEW)
 def test_each_model_robot_file_loads_and_a_missing_key_exits_2(
-    tmp_path, shared_data, capsys, model
+    tmp_path, sample_data, capsys, model
 ):
     text = reference_robot_toml(model, f"r_{model}")
     good = tmp_path / "good.robot.toml"
@@ -209,7 +209,7 @@ def test_each_model_robot_file_loads_and_a_missing_key_exits_2(
             f"[initial] {first} is required for model {model}",
         ),
     }
-    log = shared_data / "sample_tricycle.mcap"
+    log = sample_data / "sample_tricycle.mcap"
     for cut, expected in cases.values():
         bad = tmp_path / "bad.robot.toml"
         bad.write_text(text.replace(cut, "", 1))

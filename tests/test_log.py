@@ -100,7 +100,10 @@ def test_missing_file(tmp_path):
         read_log(tmp_path / "none.mcap", joint_names=tuple(NAMES))
 
 
-def test_sample_logs_read(shared_data):
-    data = read_log(shared_data / "sample_tricycle.mcap", joint_names=("front_wheel", "steering"))
-    assert data.scans.ranges.shape == (1240, 1440)
+def test_sample_logs_read(sample_data):
+    data = read_log(sample_data / "sample_tricycle.mcap", joint_names=("front_wheel", "steering"))
+    truth = np.load(sample_data / "sample_tricycle.truth_traj.npz")
+    assert data.scans.ranges.shape == (len(truth["scan_stamp_ns"]), 1440)  # every scan written
+    assert np.array_equal(data.scans.stamps_ns, truth["scan_stamp_ns"])
+    assert np.array_equal(data.joints.stamps_ns, truth["joint_stamp_ns"])
     assert data.scans.time_increment * 1440 == pytest.approx(0.125, rel=1e-3)

@@ -41,8 +41,8 @@ def _joints_of(plan: dict) -> tuple[np.ndarray, np.ndarray]:
         ("sample_differential.robot.toml", ("--handedness", "ccw", "--r-max", "2.5")),
     ],
 )
-def test_plan_is_recognised_by_the_detector(shared_data, tmp_path, robot, options):
-    rc, plan = _plan(tmp_path, shared_data / robot, *options)
+def test_plan_is_recognised_by_the_detector(sample_data, tmp_path, robot, options):
+    rc, plan = _plan(tmp_path, sample_data / robot, *options)
     assert rc == 0 and plan["schema"] == 1
     assert plan["robot"] == robot.removesuffix(".robot.toml")
     n = len(plan["t"])
@@ -78,17 +78,17 @@ def test_plan_is_recognised_by_the_detector(shared_data, tmp_path, robot, option
         (("--dt", "nan"), "--dt must be a positive number"),
     ],
 )
-def test_bad_options_exit_2(shared_data, tmp_path, capsys, options, message):
-    rc, plan = _plan(tmp_path, shared_data / "sample_tricycle.robot.toml", *options)
+def test_bad_options_exit_2(sample_data, tmp_path, capsys, options, message):
+    rc, plan = _plan(tmp_path, sample_data / "sample_tricycle.robot.toml", *options)
     assert rc == 2 and plan is None
     assert message in capsys.readouterr().err
 
 
-def test_bad_robot_file_exits_2(shared_data, tmp_path, capsys):
+def test_bad_robot_file_exits_2(sample_data, tmp_path, capsys):
     assert _plan(tmp_path, tmp_path / "missing.toml")[0] == 2
     assert "no such robot file" in capsys.readouterr().err
     robot = tmp_path / "r.robot.toml"
-    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+    text = (sample_data / "sample_tricycle.robot.toml").read_text()
     robot.write_text(text + "[agent.detector]\nmin_turns = 0\n")
     assert _plan(tmp_path, robot)[0] == 2
     assert "[agent.detector] min_turns must be > 0" in capsys.readouterr().err

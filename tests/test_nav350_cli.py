@@ -8,13 +8,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_fake_process_serves_a_driver_and_stops_on_sigterm(shared_data):
+def test_fake_process_serves_a_driver_and_stops_on_sigterm(sample_data):
     cmd = [
         sys.executable,
         "-m",
@@ -25,14 +27,15 @@ def test_fake_process_serves_a_driver_and_stops_on_sigterm(shared_data):
         "--framing",
         "cola-b",
         "--log",
-        str(shared_data / "sample_tricycle.mcap"),
+        str(sample_data / "sample_tricycle.mcap"),
         "--rate",
         "16",
     ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
-        assert "listening on 127.0.0.1:" in line and "1240 scans" in line
+        scans = len(np.load(sample_data / "sample_tricycle.truth_traj.npz")["scan_stamp_ns"])
+        assert "listening on 127.0.0.1:" in line and f"{scans} scans" in line
         port = int(line.split("127.0.0.1:")[1].split()[0])
         client = Nav350Client(
             Nav350Config(host="127.0.0.1", port=port, framing="cola-b", scan_rate=16.0)

@@ -44,8 +44,8 @@ def test_bad_tables_name_the_key(table, message):
     assert str(info.value).startswith("[nav350]")
 
 
-def test_source_from_robot_reads_section_and_topics(shared_data, tmp_path):
-    text = (shared_data / "sample_tricycle.robot.toml").read_text()
+def test_source_from_robot_reads_section_and_topics(sample_data, tmp_path):
+    text = (sample_data / "sample_tricycle.robot.toml").read_text()
     text = text.replace('scan = "/scan"', 'scan = "/front_scan"\nlaser_pose = "/nav_pose"')
     text += '\n[nav350]\nhost = "10.0.0.5"\nframing = "cola-b"\nframe_id = "nav"\n'
     (tmp_path / "r.toml").write_text(text)
@@ -55,8 +55,8 @@ def test_source_from_robot_reads_section_and_topics(shared_data, tmp_path):
     assert (src.scan_topic, src.pose_topic) == ("/front_scan", "/nav_pose")
 
 
-def test_robot_file_without_host_fails_clearly(shared_data, tmp_path):
-    text = (shared_data / "sample_tricycle.robot.toml").read_text() + "\n[nav350]\nport = 2111\n"
+def test_robot_file_without_host_fails_clearly(sample_data, tmp_path):
+    text = (sample_data / "sample_tricycle.robot.toml").read_text() + "\n[nav350]\nport = 2111\n"
     (tmp_path / "r.toml").write_text(text)
     with pytest.raises(Nav350ConfigError, match="host is required"):
         source_from_robot(load_robot(tmp_path / "r.toml"))

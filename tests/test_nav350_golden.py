@@ -1,5 +1,6 @@
-"""Golden telegrams (tests/golden/nav350.py, written from NAV350.md by hand): the driver
-parses them to the documented values, the writer and the fake produce exactly them.
+"""Golden telegrams (tests/golden/nav350.py, written by hand from the device's telegram
+listing): the driver parses them to the documented values, the writer and the fake produce
+exactly them.
 
 The fake and the client share one writer and parser, so a protocol error in both would
 pass every round trip; these bytes come from the protocol description instead.

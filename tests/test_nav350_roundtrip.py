@@ -30,8 +30,8 @@ MDEG = math.radians(0.001)
 
 
 @pytest.fixture(scope="module")
-def replay(shared_data) -> ReplaySource:
-    return ReplaySource.from_log(shared_data / "sample_tricycle.mcap")
+def replay(sample_data) -> ReplaySource:
+    return ReplaySource.from_log(sample_data / "sample_tricycle.mcap")
 
 
 def beam_angles(msg: dict) -> np.ndarray:
@@ -88,7 +88,7 @@ def test_log_to_laserscan_at_8_hz(replay, framing):
 
 @pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
 def test_whole_log_through_the_telegrams(replay, framing):
-    """All 1240 scans: encode as the fake does, parse as the driver does."""
+    """Every scan of the sample: encode as the fake does, parse as the driver does."""
     scans = replay.scans
     for k in range(len(scans.stamps_ns)):
         fs = replay.scan(k)

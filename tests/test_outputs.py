@@ -130,8 +130,8 @@ def test_ros_params_round_trip():
     assert ros_params_yaml({}) == '"/**":\n  ros__parameters:\n'
 
 
-def test_calibration_toml_reads_back_as_the_robot_file(shared_data):
-    robot = shared_data / "sample_tricycle.robot.toml"
+def test_calibration_toml_reads_back_as_the_robot_file(sample_data):
+    robot = sample_data / "sample_tricycle.robot.toml"
     spec = load_robot(robot)
     doc = tomllib.loads(robot.read_text())
     text = calibration_toml(PARAMS | {"unknown": 1.0}, spec, degree_keys(doc))

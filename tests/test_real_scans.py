@@ -45,10 +45,10 @@ PARTS = ("whole", "segment 1", "segment 2")
 
 
 @pytest.fixture(scope="module")
-def mines(shared_data):
+def mines(sample_data):
     """mines_rover calibrated whole and per segment (split at its gap), default settings."""
-    spec = load_robot(shared_data / "mines_rover.robot.toml")
-    log = load_log(shared_data / "mines_rover.mcap", spec)
+    spec = load_robot(sample_data / "mines_rover.robot.toml")
+    log = load_log(sample_data / "mines_rover.mcap", spec)
     stamps = log.joints.stamps_ns
     k = int(np.argmax(np.diff(stamps)))
     logs = (log, log.between(stamps[0], stamps[k]), log.between(stamps[k + 1], stamps[-1]))

@@ -41,9 +41,9 @@ channel = "can0"
 
 
 @pytest.fixture()
-def robot_sensors(shared_data):
+def robot_sensors(sample_data):
     """A fake NAV350 replaying the sample's scans and a socketcand bus with its joints."""
-    sample = shared_data / "sample_tricycle.mcap"
+    sample = sample_data / "sample_tricycle.mcap"
     stop = threading.Event()
     with FakeNav350(ReplaySource.from_log(sample)) as nav, SocketcandServer() as server:
         stamps, wheel, steering = joint_arrays(str(sample))

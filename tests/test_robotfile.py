@@ -60,8 +60,8 @@ def test_optional_parameters_estimated_when_initial_and_bounds_given(tmp_path):
     assert "time_offset" in spec.estimated and "steering_scale" not in spec.estimated
 
 
-def test_sample_robot_files_parse(shared_data):
-    for path in shared_data.glob("*.robot.toml"):
+def test_sample_robot_files_parse(sample_data):
+    for path in sample_data.glob("*.robot.toml"):
         spec = load_robot(path)
         assert spec.estimated
 

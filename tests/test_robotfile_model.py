@@ -13,11 +13,12 @@ import pytest
 
 from contract.robotfile import RobotFileError, load_robot
 from drivers.can.config import DIFFERENTIAL_DBC, REFERENCE_DBC
-from tests.conftest import SHARED_DATA
+from drivers.sim.simulate import reference_robot_toml
 
 ROOT = Path(__file__).resolve().parents[1]
-TRI = (SHARED_DATA / "sample_tricycle.robot.toml").read_text()
-DIFF = (SHARED_DATA / "sample_differential.robot.toml").read_text()
+# The sample robots' files (drivers.sim.samples writes these for its logs).
+TRI = reference_robot_toml("tricycle", "sample_tricycle")
+DIFF = reference_robot_toml("differential", "sample_differential")
 DIFF_CAN = f"""
 [can]
 interface = "virtual"
@@ -258,12 +259,12 @@ def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("case", [1, 18, 26, 30])  # unknown key, negative, missing, bad path
 @pytest.mark.parametrize("command", ["calibrate", "record"])
-def test_cli_exits_2_naming_the_key(tmp_path, command, case):
+def test_cli_exits_2_naming_the_key(tmp_path, sample_data, command, case):
     base, extra, expected = BAD[case]
     robot = _write(tmp_path, base + extra)
     args = ["--robot", str(robot), "--output", str(tmp_path / "out")]
     if command == "calibrate":
-        args = [str(SHARED_DATA / "sample_tricycle.mcap"), *args]
+        args = [str(sample_data / "sample_tricycle.mcap"), *args]
     done = _cli([command, *args], tmp_path)
     assert done.returncode == 2, done.stderr
     for line in expected:
@@ -299,7 +300,8 @@ def test_angles_that_look_like_degrees_warn_and_the_cli_prints_them(tmp_path):
         "write steering_offset_deg = -56.72",
         "[initial] laser_yaw_deg = 400.0 is more than a full turn",
     ]
-    assert load_robot(SHARED_DATA / "sample_tricycle.robot.toml").warnings == []
+    (tmp_path / "plain").mkdir()
+    assert load_robot(_write(tmp_path / "plain", TRI)).warnings == []
     done = _cli(["record", "--robot", str(robot), "--output", "x.mcap"], tmp_path)
     assert done.returncode == 2  # no driver configured, but the warnings came first
     assert "warning" in done.stderr and "steering_offset_deg = -56.72" in done.stderr

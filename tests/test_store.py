@@ -15,8 +15,8 @@ from contract.robotfile import load_robot
 
 
 @pytest.fixture()
-def spec(shared_data):
-    return load_robot(shared_data / "sample_tricycle.robot.toml")
+def spec(sample_data):
+    return load_robot(sample_data / "sample_tricycle.robot.toml")
 
 
 def _entry(spec, accepted=True, **params):

@@ -33,7 +33,7 @@ class Reference(TypedDict):
     bounds: dict[str, float]
 
 
-# The reference robots' initial guess and box (METHOD.md for the tricycle).
+# The reference robots' initial guess and box (docs/method.md for the tricycle).
 REFERENCE: dict[str, Reference] = {
     "tricycle": {
         "joints": {"wheel": "front_wheel", "steering": "steering"},

@@ -1,5 +1,6 @@
-"""NAV350 telegrams written out byte by byte from ../shared/NAV350.md, not by the project's
-writer: what a device sends and expects. CoLa-B lengths and XOR checksums were worked out
+"""NAV350 telegrams written out byte by byte from the device's telegram listing (SICK's
+NAV350 telegram listing, CoLa-A and CoLa-B), not by the project's writer: what a device
+sends and expects. CoLa-B lengths and XOR checksums were worked out
 with plain ``len`` and ``functools.reduce`` (the tests check them again the same way)."""
 
 from __future__ import annotations
