@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 from contract.robotfile import RobotSpec
@@ -20,4 +19,4 @@ def agent_settings(spec: RobotSpec, state_dir: Path | None = None) -> AgentSpec:
     root = Path(state_dir).resolve()
     raw = spec.sections.get("agent", {})
     log_dir = a.log_dir if "log_dir" in raw else root / "logs"
-    return replace(a, state_dir=root, log_dir=log_dir)
+    return a.model_copy(update={"state_dir": root, "log_dir": log_dir})

@@ -150,9 +150,9 @@ class WorkerProcess:
 
 def run_job(job: Job) -> int:
     """Calibrate the job's window; write the result JSON; return the exit code."""
+    from agent.robotfile import RobotFileError, load_robot
     from calib.calibrate import InsufficientData, calibrate, settings_from_table
     from contract.log import LogError, load_log
-    from contract.robotfile import RobotFileError, load_robot
 
     last = [0.0]
 

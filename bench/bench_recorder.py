@@ -55,7 +55,7 @@ data = {data!r}
 if os.path.exists(os.path.join(data, "sample_tricycle.mcap")):
     from calib.calibrate import calibrate
     from contract.log import load_log
-    from contract.robotfile import load_robot
+    from agent.robotfile import load_robot
     spec = load_robot(os.path.join(data, "sample_tricycle.robot.toml"))
     log = load_log(os.path.join(data, "sample_tricycle.mcap"), spec)
     print("load: calib.calibrate on sample_tricycle", flush=True)

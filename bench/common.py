@@ -22,11 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from agent.robotfile import RobotSpec, load_robot, parse_robot
 from calib.calibrate import InsufficientData, Result, Settings, calibrate
 from contract.arrays import JointSamples, LogData, Scans
 from contract.log import read_log
 from contract.params import human_unit
-from contract.robotfile import RobotSpec, load_robot, parse_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.scanner import ScannerModel
 from drivers.sim.simulate import SimConfig, SimLog, robot_toml, simulate, write

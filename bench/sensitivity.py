@@ -37,7 +37,7 @@ from bench.common import (  # noqa: E402
     with_settings,
 )
 from calib.calibrate import Settings  # noqa: E402
-from contract.sections import PAIRINGS  # noqa: E402
+from contract.choices import PAIRINGS  # noqa: E402
 from drivers.sim.truth import TOLERANCE  # noqa: E402
 
 TURNS = (0.75, 1.0, 1.58)

@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from agent.robotfile import load_robot
 from calib.calibrate import Settings, calibrate
 from contract.log import read_log
-from contract.robotfile import load_robot
 
 
 class StageClock:

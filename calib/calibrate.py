@@ -20,21 +20,24 @@ from calib.solve import Box, Optimiser, Solution, SolveSettings, chi2_quantile
 from calib.uncertainty import EDGE, Uncertainty, assess
 from contract.arrays import LogData
 from contract.params import hint, is_angle, joint_clock
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotSpec, calibration_overrides
+from contract.sections import CalibrationOptions
 
 Progress = Callable[[str, int, int], None]
+OPTIONS = CalibrationOptions()
 
 
 @dataclass(frozen=True)
 class Settings:
     """Engine settings; the defaults are the ones measured best (see bench/)."""
 
-    segment_length: float = 0.5  # m of travel between key instants
-    segment_angle: float = 0.5  # rad of rotation between key instants
-    pairing: str = "consecutive"
-    use_heading: bool = True
-    deskew: bool = True
-    refine_matches: bool = True  # deskew + match again with the first solution
+    # The [calibration] options, their defaults written once (contract.sections).
+    segment_length: float = OPTIONS.segment_length  # m of travel between key instants
+    segment_angle: float = OPTIONS.segment_angle  # rad of rotation between key instants
+    pairing: str = OPTIONS.pairing
+    use_heading: bool = OPTIONS.use_heading
+    deskew: bool = OPTIONS.deskew
+    refine_matches: bool = OPTIONS.refine_matches  # deskew + match again with the first solution
     min_pairs: int = 10
     # "information": the refining pass's key spacing is chosen from the data among
     # calib.spacing.CANDIDATES (segment_length is the first pass's and the default);
@@ -48,8 +51,6 @@ class Settings:
 def settings_from_table(table: dict, base: Settings | None = None) -> Settings:
     """Settings from a ``[calibration]`` table (or command-line overrides in its keys),
     checked by the robot file's model; RobotFileError names the key."""
-    from contract.robotcheck import calibration_overrides
-
     return _fixed_if_given(replace(base or Settings(), **calibration_overrides(table)), table)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-STRATEGIES = ("consecutive", "first", "mixed")
+from contract.choices import PAIRINGS as STRATEGIES
 
 
 def key_instants(

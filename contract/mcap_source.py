@@ -146,7 +146,9 @@ class FastDecoderFactory(_Factory):
     def __init__(self) -> None:
         self._generic = DecoderFactory()
 
-    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable | None:
+    def decoder_for(
+        self, message_encoding: str, schema: Schema | None
+    ) -> Callable[[bytes], Any] | None:
         generic = self._generic.decoder_for(message_encoding, schema)
         fast = _FAST.get(schema.name) if schema is not None else None
         if generic is None or fast is None:

@@ -101,7 +101,7 @@ def quaternion_z(yaw: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2.0), "w": math.cos(yaw / 2.0)}
 
 
-def joint_state_message(stamp: int, names: list[str], positions: list[float]) -> dict:
+def joint_state_message(stamp: int, names: list[str], positions: list[float]) -> dict[str, Any]:
     """A ``sensor_msgs/msg/JointState`` dict (positions only) stamped ``stamp`` ns."""
     return {
         "header": {"stamp": ros_time(stamp), "frame_id": ""},
@@ -124,7 +124,7 @@ def laser_scan_message(
     range_max: float,
     frame_id: str = "laser",
     intensities: np.ndarray | None = None,
-) -> dict:
+) -> dict[str, Any]:
     """A ``sensor_msgs/msg/LaserScan`` dict stamped ``stamp`` ns (no return = inf)."""
     n = len(ranges)
     return {
@@ -141,7 +141,9 @@ def laser_scan_message(
     }
 
 
-def pose_stamped_message(stamp: int, x: float, y: float, yaw: float, frame_id: str = "map") -> dict:
+def pose_stamped_message(
+    stamp: int, x: float, y: float, yaw: float, frame_id: str = "map"
+) -> dict[str, Any]:
     """A ``geometry_msgs/msg/PoseStamped`` dict of a planar pose (m, rad)."""
     return {
         "header": {"stamp": ros_time(stamp), "frame_id": frame_id},
@@ -152,19 +154,19 @@ def pose_stamped_message(stamp: int, x: float, y: float, yaw: float, frame_id: s
     }
 
 
-def string_message(text: str) -> dict:
+def string_message(text: str) -> dict[str, Any]:
     """A ``std_msgs/msg/String`` dict."""
     return {"data": text}
 
 
-def event_message(event: dict[str, Any]) -> dict:
+def event_message(event: dict[str, Any]) -> dict[str, Any]:
     """An agent event (a JSON object) as a ``std_msgs/msg/String`` for ``/selfcal/events``."""
     return string_message(json.dumps(event, sort_keys=True, allow_nan=False))
 
 
 def transform_message(
     stamp: int, parent: str, child: str, x: float, y: float, yaw: float
-) -> dict:
+) -> dict[str, Any]:
     """A planar ``geometry_msgs/msg/TransformStamped`` dict: ``child``'s pose in ``parent``."""
     return {
         "header": {"stamp": ros_time(stamp), "frame_id": parent},
@@ -176,6 +178,6 @@ def transform_message(
     }
 
 
-def tf_message(transforms: list[dict]) -> dict:
+def tf_message(transforms: list[dict[str, Any]]) -> dict[str, Any]:
     """A ``tf2_msgs/msg/TFMessage`` dict (for ``/tf_static``: the laser on the robot)."""
     return {"transforms": list(transforms)}

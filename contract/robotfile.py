@@ -1,22 +1,32 @@
 """The robot file (TOML): RobotSpec, its one error type, and loading.
 
 Values are SI; a key ending in ``_deg`` is given in degrees and stored in radians under
-the name without the suffix. Every section is validated when the file is loaded
-(``contract.robotcheck``, imported only then); paths in the file resolve against the
-robot file's folder. Warnings (suspicious but valid values) are in ``RobotSpec.warnings``.
+the name without the suffix. Every section is validated when the file is loaded: the
+contract checks its own sections (``contract.sections``, ``contract.parameters``); a
+driver's section is checked by the reader the caller passes for it (the agent composes
+the whole file: ``agent.robotfile``). Paths in the file resolve against the robot file's
+folder. Warnings (suspicious but valid values) are in ``RobotSpec.warnings``.
 """
 
 from __future__ import annotations
 
+import re
 import tomllib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
+from contract.schema import Problems, Section, Text, check, table
+from contract.sections import AgentSpec, CalibrationOptions, GatesSpec, Topics, ZenohSpec
 
-if TYPE_CHECKING:
-    from contract.sections import AgentSpec, CanSpec, Nav350Config, ZenohSpec
+# A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
+SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]
+CONTRACT_SECTIONS = ("robot", "joints", "initial", "bounds", "topics", "calibration")
+RAW_SECTIONS = ("nav350", "can", "calibration", "agent", "zenoh")  # kept as given, too
+ENDPOINT = re.compile(r"[a-z][a-z0-9+-]*/(\[[0-9A-Fa-f:.]+\]|[^/\s:\[\]]+):(\d{1,5})([?#].*)?\Z")
 
 
 class RobotFileError(ValueError):
@@ -31,28 +41,10 @@ class RobotFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class Topics:
-    joints: str = "/joint_states"
-    scan: str | None = "/scan"
-    laser_pose: str | None = None
-
-
-def _default_agent() -> AgentSpec:
-    from contract.sections import AgentSpec
-
-    return AgentSpec()
-
-
-def _default_zenoh() -> ZenohSpec:
-    from contract.sections import ZenohSpec
-
-    return ZenohSpec()
-
-
-@dataclass(frozen=True)
 class RobotSpec:
     """A validated robot file: model, joints by role, initial guess and box (SI), and the
-    typed ``[calibration]`` overrides, ``[can]``, ``[nav350]``, ``[agent]``, ``[zenoh]``."""
+    typed ``[calibration]`` overrides, ``[agent]``, ``[zenoh]`` and the drivers' sections
+    (``can``, ``nav350``: the models their drivers own)."""
 
     robot_id: str
     model: str
@@ -62,10 +54,10 @@ class RobotSpec:
     topics: Topics = Topics()
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)  # raw tables, as given
     calibration: dict[str, Any] = field(default_factory=dict)  # engine settings overridden
-    can: CanSpec | None = None
-    nav350: Nav350Config | None = None
-    agent: AgentSpec = field(default_factory=_default_agent)
-    zenoh: ZenohSpec = field(default_factory=_default_zenoh)
+    can: Any = None  # drivers.can.section.CanSpec
+    nav350: Any = None  # drivers.nav350.config.Nav350Config
+    agent: AgentSpec = AgentSpec()
+    zenoh: ZenohSpec = ZenohSpec()
     warnings: list[str] = field(default_factory=list)
     path: Path | None = None  # the robot file, when loaded from one
     base_dir: Path = field(default_factory=Path.cwd)  # where relative paths resolved
@@ -100,19 +92,194 @@ class RobotSpec:
         return [values[n] for n in (self.estimated if names is None else names)]
 
 
-def parse_robot(doc: dict[str, Any], base_dir: str | Path | None = None) -> RobotSpec:
+class RobotSection(Section):
+    """``[robot]``: the robot's id and its steering geometry."""
+
+    id: Text
+    model: Text
+
+
+def calibration_overrides(given: object) -> dict[str, Any]:
+    """The engine settings a ``[calibration]`` table (or the command line) overrides;
+    ``given`` is the raw value (absent: None; not a table: RobotFileError)."""
+    problems = Problems()
+    options = _calibration(problems, given)
+    if problems:
+        raise RobotFileError("\n".join(problems), list(problems))
+    return options
+
+
+def _calibration(problems: Problems, given: object) -> dict[str, Any]:
+    t = table(problems, ("calibration",), given) or {}
+    options = check(CalibrationOptions, problems, ("calibration",), t)
+    return {} if options is None else options.model_dump(include=set(t))
+
+
+def _topics(problems: Problems, given: object) -> Topics:
+    t = table(problems, ("topics",), given) or {}
+    values = check(_TopicNames, problems, ("topics",), t)
+    named = {} if values is None else values.model_dump(include=set(t))
+    for key, value in list(named.items()):
+        if not value.startswith("/"):
+            problems.add(
+                ("topics",), f"{key} must be a topic name starting with '/', got {value!r}"
+            )
+            del named[key]
+    pose = named.get("laser_pose")
+    return Topics(
+        joints=named.get("joints", Topics().joints),
+        scan=named.get("scan", None if pose else Topics().scan),
+        laser_pose=pose,
+    )
+
+
+class _TopicNames(Section):
+    scan: Text = "/scan"
+    joints: Text = "/joint_states"
+    laser_pose: Text = "/laser_pose"
+
+
+def _agent(
+    problems: Problems, given: object, model: ModelParams | None, base_dir: Path,
+    warnings: list[str],
+) -> AgentSpec:
+    """``[agent]`` with its sub-tables, paths resolved (defaults where it has problems)."""
+    agent = dict(table(problems, ("agent",), given) or {})
+    gates = agent.get("gates")
+    sigma_given: Any = None
+    if isinstance(gates, dict):
+        sigma_given = gates.get("max_sigma")
+        agent["gates"] = {k: v for k, v in gates.items() if k != "max_sigma"}
+    spec = check(AgentSpec, problems, ("agent",), agent, context={"base_dir": base_dir})
+    path = ("agent", "gates", "max_sigma")
+    sigma_t = table(problems, path, sigma_given) or {}
+    sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
+    spec = spec or AgentSpec()
+    gates_spec: GatesSpec = spec.gates.model_copy(update={"max_sigma": sigma})
+    return spec.model_copy(update={"gates": gates_spec})
+
+
+def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSpec:
+    """``[zenoh]``: mode, endpoints ``proto/host:port``, a JSON5 config file that exists."""
+    z = table(problems, ("zenoh",), given) or {}
+    spec = check(ZenohSpec, problems, ("zenoh",), z, context={"base_dir": base_dir})
+    if spec is None:
+        return ZenohSpec()
+    for key in ("listen", "connect"):
+        for i, endpoint in enumerate(getattr(spec, key)):
+            m = ENDPOINT.match(endpoint)
+            if m is None or int(m.group(2)) > 65535:
+                problems.add(
+                    ("zenoh",),
+                    f"{key}[{i}] must look like proto/host:port "
+                    f"(e.g. tcp/127.0.0.1:7447), got {endpoint!r}",
+                )
+    return spec
+
+
+def check_robot(
+    doc: dict[str, Any],
+    base_dir: Path,
+    path: Path | None = None,
+    readers: Mapping[str, SectionReader] | None = None,
+) -> RobotSpec:
+    """Validate a parsed robot file; RobotFileError lists every problem, one per line.
+    ``readers`` check the drivers' sections (``can``, ``nav350``) by name."""
+    readers = dict(readers or {})
+    known = (*CONTRACT_SECTIONS, *readers, "agent", "zenoh")
+    problems = Problems()
+    warnings: list[str] = []
+    if not isinstance(doc, dict):
+        raise RobotFileError(f"a robot file is a TOML document, got {type(doc).__name__}")
+    for key in doc:
+        if key not in known:
+            problems.append(f"unknown section [{key}]; known: {sorted(known)}")
+    if "robot" not in doc:
+        problems.add(("robot",), "section is required")
+    robot_t = table(problems, ("robot",), doc.get("robot")) if "robot" in doc else None
+    robot = check(RobotSection, problems, ("robot",), robot_t) if robot_t is not None else None
+    model = None
+    if robot is not None:
+        try:
+            model = model_params(robot.model)
+        except ValueError as exc:
+            problems.add(("robot",), f"model: {exc}")
+    joints: dict[str, str] = {}
+    initial: dict[str, float] = {}
+    bounds: dict[str, float] = {}
+    if model is not None:
+        joints = _joints(problems, doc, model)
+        initial_t = table(problems, ("initial",), doc.get("initial"))
+        bounds_t = table(problems, ("bounds",), doc.get("bounds"))
+        if "initial" not in doc:
+            problems.add(("initial",), "section is required")
+        initial, bounds = initial_and_bounds(
+            problems, warnings, initial_t, bounds_t, model, has_initial="initial" in doc
+        )
+    topics = _topics(problems, doc.get("topics"))
+    calibration = _calibration(problems, doc.get("calibration"))
+    drivers: dict[str, Any] = {}
+    for name, reader in readers.items():
+        if name in doc:
+            drivers[name], more = reader(doc[name], model, base_dir)
+            problems.extend(more)
+    agent = _agent(problems, doc.get("agent"), model, base_dir, warnings)
+    zenoh = _zenoh(problems, doc.get("zenoh"), base_dir)
+    if problems:
+        raise RobotFileError("\n".join(problems), list(problems))
+    assert robot is not None and model is not None
+    return RobotSpec(
+        robot_id=robot.id,
+        model=model.name,
+        joints=joints,
+        initial=initial,
+        bounds=bounds,
+        topics=topics,
+        sections={k: doc[k] for k in RAW_SECTIONS if k in doc},
+        calibration=calibration,
+        can=drivers.get("can"),
+        nav350=drivers.get("nav350"),
+        agent=agent,
+        zenoh=zenoh,
+        warnings=warnings,
+        path=path,
+        base_dir=base_dir,
+    )
+
+
+def _joints(problems: Problems, doc: dict[str, Any], model: ModelParams) -> dict[str, str]:
+    """``[joints]``: the JointState name of each of the model's joint roles."""
+    if "joints" not in doc:
+        problems.add(("joints",), "section is required")
+        return {}
+    given = table(problems, ("joints",), doc.get("joints")) or {}
+    out: dict[str, str] = {}
+    for role, name in given.items():
+        if role not in model.joint_roles:
+            problems.add(("joints",), f"unknown key {role!r}; known: {sorted(model.joint_roles)}")
+        elif not isinstance(name, str) or not name:
+            problems.add(("joints",), f"{role} must be a non-empty string, got {name!r}")
+        else:
+            out[role] = name
+    for role in model.joint_roles:
+        if role not in given:
+            problems.add(("joints",), f"{role} is required for model {model.name}")
+    return out
+
+
+def parse_robot(
+    doc: dict[str, Any],
+    base_dir: str | Path | None = None,
+    readers: Mapping[str, SectionReader] | None = None,
+) -> RobotSpec:
     """Validate a parsed TOML document; relative paths resolve against ``base_dir``
     (default: the current directory)."""
-    from contract.robotcheck import check_robot
-
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
-    return check_robot(doc, base)
+    return check_robot(doc, base, readers=readers)
 
 
-def load_robot(path: str | Path) -> RobotSpec:
+def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotSpec:
     """Read and validate a robot file; RobotFileError names the file and each bad key."""
-    from contract.robotcheck import check_robot
-
     path = Path(path)
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -121,7 +288,7 @@ def load_robot(path: str | Path) -> RobotSpec:
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise RobotFileError(f"{path}: not valid TOML: {exc}") from None
     try:
-        return check_robot(doc, path.resolve().parent, path)
+        return check_robot(doc, path.resolve().parent, path, readers)
     except RobotFileError as exc:
         lines = exc.errors
         text = lines[0] if len(lines) == 1 else f"{len(lines)} problems:\n  " + "\n  ".join(lines)

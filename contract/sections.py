@@ -1,178 +1,144 @@
-"""Typed values of the robot file's driver and agent sections (SI units, radians, Paths).
+"""The robot file's sections the contract owns, as typed models (SI units, radians, Paths).
 
-Plain frozen dataclasses, filled by ``contract.robotcheck`` when the file is loaded; the
-drivers, the engine and the daemon read them from ``RobotSpec`` and validate nothing.
-Defaults of ``[can]`` describe the reference tricycle (``drivers/can/reference.dbc``).
+``[topics]``, ``[calibration]``, ``[agent]`` (with ``[agent.detector]``, ``[agent.gates]``)
+and ``[zenoh]``: each key's type, default and bound written once, as a field (see
+``contract.schema``). The drivers own ``[can]`` and ``[nav350]``; the agent composes the
+whole file (``agent.robotfile``).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
-DEFAULT_BUS: dict[str, Any] = {"interface": "socketcan", "channel": "can0", "bitrate": 500_000}
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-
-# [calibration] pairing strategies (calib.pairs.STRATEGIES; a test keeps them equal).
-PAIRINGS = ("consecutive", "first", "mixed")
-
-@dataclass(frozen=True)
-class CounterSignal:
-    """A cumulative wheel encoder: a raw counter signal, wrapping at ``counter_bits`` bits."""
-
-    message: str = "TractionTPDO1"
-    signal: str = "PositionActual"
-    counts_per_rev: float = 8192.0  # per motor revolution
-    gear_ratio: float = 20.0  # motor revolutions per wheel revolution
-    counter_bits: int | None = None  # None: the DBC signal's length
-    kind = "counter"
-
-    @property
-    def rad_per_count(self) -> float:
-        return 2.0 * math.pi / (self.counts_per_rev * self.gear_ratio)
+from contract.choices import PAIRINGS, PairingName
+from contract.schema import Number, Section, Texts, resolve
 
 
-@dataclass(frozen=True)
-class AngleSignal:
-    """An angle: the DBC's physical value in ``unit``, times ``scale``; optional status."""
-
-    message: str = "SteeringTPDO1"
-    signal: str = "SteeringAngle"
-    unit: str = "deg"
-    scale: float = 1.0  # e.g. -1 for a sensor counting the other way
-    status_signal: str | None = "SteeringStatus"
-    status_ok: int = 0
-    kind = "angle"
-
-    @property
-    def rad_per_unit(self) -> float:
-        return ANGLE_UNITS[self.unit] * self.scale
+def _base_dir(info: ValidationInfo) -> Path:
+    context = info.context or {}
+    return Path(context.get("base_dir") or Path.cwd())
 
 
-JointSignal = CounterSignal | AngleSignal
+def as_path(value: object, info: ValidationInfo, *, must_exist: bool = False) -> object:
+    """A path key: a non-empty string resolved against the robot file's folder."""
+    if isinstance(value, Path) or value is None:
+        return value
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"must be a non-empty string, got {value!r}")
+    path = resolve(_base_dir(info), value)
+    if must_exist and not path.is_file():
+        raise ValueError(f"{value!r}: no such file {path}")
+    return path
 
 
-def _reference_joints() -> dict[str, JointSignal]:
-    return {"wheel": CounterSignal(), "steering": AngleSignal()}
+class Topics(Section):
+    """``[topics]``: where the log's streams are (no laser_pose: scans on ``scan``)."""
+
+    joints: str = "/joint_states"
+    scan: str | None = "/scan"
+    laser_pose: str | None = None
 
 
-@dataclass(frozen=True)
-class CanSpec:
-    """``[can]``: python-can Bus arguments, the DBC, and one signal per joint role."""
+class CalibrationOptions(Section):
+    """``[calibration]``: the engine settings a robot file (or the command line) may set;
+    the defaults are the ones measured best (see bench/)."""
 
-    bus: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_BUS))
-    dbc: Path | None = None  # None: the driver's reference DBC
-    joints: dict[str, JointSignal] = field(default_factory=_reference_joints)
-    policy: str = "pair"  # "pair" (all joints fresh within max_skew) or a joint role
-    max_skew: float = 0.02  # s: readings this close make one sample
-    max_age: float = 0.2  # s: a joint older than this is stale
-    frames_topic: str | None = "/can/frames"
-
-    @property
-    def roles(self) -> tuple[str, ...]:
-        return tuple(self.joints)
-
-    @property
-    def wheel(self) -> CounterSignal:
-        """The tricycle's wheel counter (role ``wheel``)."""
-        return self.joints["wheel"]  # type: ignore[return-value]
-
-    @property
-    def steering(self) -> AngleSignal:
-        """The tricycle's steering angle (role ``steering``)."""
-        return self.joints["steering"]  # type: ignore[return-value]
-
-    def with_bus(self, **kwargs: Any) -> CanSpec:
-        return replace(self, bus={**self.bus, **kwargs})
+    segment_length: Number = Field(0.5, gt=0.0)  # m of travel between key instants
+    segment_angle: Number = Field(0.5, gt=0.0)  # rad of rotation between key instants
+    pairing: PairingName = "consecutive"
+    use_heading: bool = True
+    deskew: bool = True
+    refine_matches: bool = True  # deskew + match again with the first solution
 
 
-DEFAULT_PORTS = {"cola-a": 2111, "cola-b": 2112}
-DEFAULT_PASSWORD = 0xF4724744
-
-
-@dataclass(frozen=True)
-class Nav350Config:
-    """``[nav350]``: how to reach and drive one NAV350 (times in s, lengths in m)."""
-
-    host: str
-    port: int = 2111
-    framing: str = "cola-a"
-    access_level: int = 3
-    password: int = DEFAULT_PASSWORD
-    layer: int = 0
-    frame_id: str = "laser"
-    pose_frame_id: str = "map"
-    connect_timeout: float = 3.0
-    reply_timeout: float = 5.0
-    startup_timeout: float = 10.0
-    backoff_initial: float = 0.1
-    backoff_max: float = 1.0
-    scan_rate: float = 8.0
-    range_min: float = 0.05
-    range_max: float = 250.0
-    max_frame_bytes: int = 1 << 16
-
-    @property
-    def scan_period(self) -> float:
-        return 1.0 / self.scan_rate
-
-
-@dataclass(frozen=True)
-class DetectorSpec:
+class DetectorSpec(Section):
     """``[agent.detector]``: when a drive counts as the calibration manoeuvre."""
 
-    max_speed: float = 0.4  # m/s, mean speed of any chunk
-    min_turns: float = 1.0  # turns (of 2 pi) per half, on average over the two halves
-    min_travel: float = 10.0  # m over the whole manoeuvre
-    min_radius_ratio: float = 2.0  # radius of the first / last eighth of a half's turn
-    min_steady_change: float = 0.03  # the radius changes by this fraction every eighth
-    radius_tolerance: float = 0.2  # a chunk may go against the trend by this fraction
-    max_radius: float = 8.0  # m; straighter than this is not turning
-    min_radius: float = 0.2  # m; tighter than this is turning on the spot
-    max_pause: float = 2.0  # s standing still (or without samples) inside the manoeuvre
-    max_reversal_travel: float = 2.0  # m between the halves while the steering swings over
-    chunk_length: float = 0.2  # m of travel per radius estimate
-    chunk_angle: float = 0.5  # rad of turn per radius estimate at most
+    max_speed: Number = Field(0.4, gt=0.0)  # m/s, mean speed of any chunk
+    min_turns: Number = Field(1.0, gt=0.0)  # turns (of 2 pi) per half, on average
+    min_travel: Number = Field(10.0, gt=0.0)  # m over the whole manoeuvre
+    min_radius_ratio: Number = Field(2.0, gt=1.0)  # radius of a half's first / last eighth
+    min_steady_change: Number = Field(0.03, ge=0.0)  # the radius changes this much an eighth
+    radius_tolerance: Number = Field(0.2, ge=0.0)  # a chunk may go against the trend this much
+    max_radius: Number = Field(8.0, gt=0.0)  # m; straighter than this is not turning
+    min_radius: Number = Field(0.2, gt=0.0)  # m; tighter than this is turning on the spot
+    max_pause: Number = Field(2.0, gt=0.0)  # s standing still inside the manoeuvre
+    max_reversal_travel: Number = Field(2.0, gt=0.0)  # m between the halves
+    chunk_length: Number = Field(0.2, gt=0.0)  # m of travel per radius estimate
+    chunk_angle: Number = Field(0.5, gt=0.0)  # rad of turn per radius estimate at most
+
+    @model_validator(mode="after")
+    def _radii(self) -> DetectorSpec:
+        if self.min_radius >= self.max_radius:
+            raise ValueError("min_radius must be < max_radius")
+        return self
 
 
-@dataclass(frozen=True)
-class GatesSpec:
+class GatesSpec(Section):
     """``[agent.gates]``: when a calibration result is accepted."""
 
-    max_rejected_fraction: float = 0.3
-    max_sigma: dict[str, float] = field(default_factory=dict)  # parameter -> SI (rad)
-    min_cost_reduction: float = 0.0  # final cost must not exceed initial minus this share
-    max_jump_sigma: float = 6.0
-    min_cost_gain_for_jump: float = 0.5
+    max_rejected_fraction: Number = Field(0.3, ge=0.0, le=1.0)
+    max_sigma: dict[str, float] = Field(default_factory=dict)  # parameter -> SI (rad)
+    min_cost_reduction: Number = Field(0.0, ge=0.0, le=1.0)  # final <= initial minus this
+    max_jump_sigma: Number = Field(6.0, gt=0.0)
+    min_cost_gain_for_jump: Number = Field(0.5, ge=0.0)
 
 
-@dataclass(frozen=True)
-class AgentSpec:
+class AgentSpec(Section):
     """``[agent]``: the daemon's directories, recording, triggers, worker and gates."""
 
     state_dir: Path = Path("/var/lib/selfcal")
-    log_dir: Path = Path("/var/lib/selfcal/logs")
-    disk_budget_mb: float = 2000.0
-    segment_s: float = 60.0
-    flush_s: float = 1.0
+    log_dir: Path = Path("/var/lib/selfcal/logs")  # default: state_dir / "logs"
+    disk_budget_mb: Number = Field(2000.0, gt=0.0)
+    segment_s: Number = Field(60.0, gt=0.0)
+    flush_s: Number = Field(1.0, gt=0.0)
     calibrate_on_startup: bool = False
-    window_margin_s: float = 5.0
-    max_request_s: float = 1800.0  # the longest window a trigger may ask
-    worker_nice: int = 10
-    worker_timeout_s: float = 600.0
+    window_margin_s: Number = Field(5.0, ge=0.0)
+    max_request_s: Number = Field(1800.0, gt=0.0)  # the longest window a trigger may ask
+    worker_nice: int = Field(10, ge=0, le=19)
+    worker_timeout_s: Number = Field(600.0, gt=0.0)
     detector: DetectorSpec = DetectorSpec()
     gates: GatesSpec = GatesSpec()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _logs_beside_the_state(cls, data: Any, info: ValidationInfo) -> Any:
+        if isinstance(data, dict) and "log_dir" not in data:
+            state = data.get("state_dir", cls.model_fields["state_dir"].default)
+            if isinstance(state, str | Path) and str(state):
+                data = {**data, "log_dir": Path(str(as_path(state, info))) / "logs"}
+        return data
 
-@dataclass(frozen=True)
-class ZenohSpec:
+    @field_validator("state_dir", "log_dir", mode="before")
+    @classmethod
+    def _path(cls, value: object, info: ValidationInfo) -> object:
+        return as_path(value, info)
+
+
+class ZenohSpec(Section):
     """``[zenoh]``: the session the agent's API opens."""
 
-    mode: str = "peer"
-    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    connect: tuple[str, ...] = ()
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: Texts = ("tcp/127.0.0.1:7447",)
+    connect: Texts = ()
     config: Path | None = None  # a zenoh JSON5 file
     multicast_scouting: bool = False
+
+    @field_validator("config", mode="before")
+    @classmethod
+    def _config_file(cls, value: object, info: ValidationInfo) -> object:
+        return as_path(value, info, must_exist=True)
+
+
+__all__ = [
+    "PAIRINGS",
+    "AgentSpec",
+    "CalibrationOptions",
+    "DetectorSpec",
+    "GatesSpec",
+    "Topics",
+    "ZenohSpec",
+]

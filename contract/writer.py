@@ -40,7 +40,7 @@ class LogWriter:
             self._schemas[name] = self._writer.register_msgdef(name, schema_text(name))
         return self._schemas[name]
 
-    def write(self, topic: str, schema_name: str, message: dict, stamp: int) -> None:
+    def write(self, topic: str, schema_name: str, message: dict[str, Any], stamp: int) -> None:
         """Write one message (a dict in the ROS 2 layout) logged at ``stamp`` ns."""
         self._writer.write_message(
             topic, self.schema(schema_name), message, log_time=stamp, publish_time=stamp
@@ -69,11 +69,11 @@ class LogWriter:
         it, so its inner writer is called (an AttributeError on an older mcap, never a
         silent no-op). This does not fsync: the caller who owns the file does.
         """
-        self._writer._writer.flush()
+        self._writer._writer.flush()  # type: ignore[no-untyped-call]
         self._file.flush()
 
     def close(self) -> None:
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]
         if self._own:
             self._file.close()
 

@@ -18,9 +18,9 @@ import pytest
 
 from agent.daemon import Agent
 from agent.requests import TriggerRequest
+from agent.robotfile import load_robot
 from agent.settings import agent_settings
 from contract.log import read_log
-from contract.robotfile import load_robot
 from drivers.sim import drive as legs
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 from tests.agent_rig import ReplaySource, demo_drive, log_messages

@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 from agent import rig
+from agent.robotfile import load_robot
 from contract.log import read_log, topic_messages
-from contract.robotfile import load_robot
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 
 ROBOT = "e2e"

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from agent.robotfile import load_robot
 from calib.calibrate import InsufficientData, calibrate
 from contract.log import load_log, read_log
-from contract.robotfile import load_robot
 from drivers.sim.manoeuvre import Spiral
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from contract.robotfile import load_robot
+from agent.robotfile import load_robot
 from drivers.can.config import (
     REFERENCE_DBC,
     CanConfig,

@@ -183,7 +183,7 @@ gear_ratio = 20
 
 
 def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, shared_data) -> None:
-    from contract.robotfile import load_robot
+    from agent.robotfile import load_robot
     from drivers.can.config import DIFFERENTIAL_DBC
     from drivers.can.source import source_from_robot
 

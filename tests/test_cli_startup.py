@@ -15,7 +15,10 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-HEAVY = ("numpy", "scipy", "kiss_icp", "matplotlib", "zenoh", "mcap", "nlopt", "can", "calib")
+HEAVY = (
+    "numpy", "scipy", "kiss_icp", "matplotlib", "zenoh", "mcap", "nlopt", "can", "calib",
+    "pydantic",
+)
 
 PROBE = """
 import json, sys

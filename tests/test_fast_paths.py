@@ -100,10 +100,10 @@ def test_parallel_matching_equals_matching_in_process(shared_data, monkeypatch):
     import threading
     from dataclasses import replace
 
+    from agent.robotfile import load_robot
     from calib import motions
     from calib.calibrate import Settings, calibrate
     from contract.log import load_log
-    from contract.robotfile import load_robot
 
     monkeypatch.setattr(motions, "MIN_PARALLEL_TASKS", 1)  # this short log in parallel too
     spec = load_robot(shared_data / "sample_tricycle.robot.toml")

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from agent.cli import main
+from agent.robotfile import load_robot
 from calib.calibrate import InsufficientData, calibrate
 from calib.models import get_model
 from calib.odometry import integrate
 from contract.log import load_log
 from contract.params import MODELS as TABLES
-from contract.robotfile import load_robot
 from contract.se2 import wrap
 from drivers.sim.drive import calibration_manoeuvre
 from drivers.sim.manoeuvre import Spiral

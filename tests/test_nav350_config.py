@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from contract.robotfile import RobotFileError, load_robot
+from agent.robotfile import RobotFileError, load_robot
 from drivers.nav350.config import Nav350ConfigError, config_from_table
 from drivers.nav350.source import Nav350Source, source_from_robot
 

@@ -31,7 +31,7 @@ from agent.outputs import (
     write_with_fallback,
 )
 from agent.progress import LineProgress, TerminalProgress
-from contract.robotfile import load_robot, parse_robot
+from agent.robotfile import load_robot, parse_robot
 
 # --- outputs -------------------------------------------------------------------------
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from agent.robotfile import load_robot
 from calib.calibrate import calibrate
 from contract.log import read_log
-from contract.robotfile import load_robot
 from contract.se2 import compose
 from drivers.sim.simulate import SimConfig, robot_toml, simulate, write_log
 from drivers.sim.truth import TOLERANCE, errors

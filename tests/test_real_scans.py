@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
+from agent.robotfile import load_robot
 from calib.calibrate import InsufficientData, calibrate
 from calib.pairs import make_pairs, split_at_gaps
 from calib.spacing import NoiseModel, choose
 from contract.log import load_log
-from contract.robotfile import load_robot
 from drivers.sim.scanner import ScannerModel
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 

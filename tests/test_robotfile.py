@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from contract.robotfile import RobotFileError, load_robot, parse_robot
+from agent.robotfile import RobotFileError, load_robot, parse_robot
 
 GOOD = """
 [robot]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import math
 import os
 import subprocess
@@ -11,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from contract.robotfile import RobotFileError, load_robot
+from agent.robotfile import RobotFileError, load_robot
 from drivers.can.config import DIFFERENTIAL_DBC, REFERENCE_DBC
 from tests.conftest import SHARED_DATA
 
@@ -356,34 +355,3 @@ def test_tricycle_general_form_takes_the_reference_defaults(tmp_path):
     spec = load_robot(_write(tmp_path, text))
     assert spec.can is not None and spec.can.steering.rad_per_unit == pytest.approx(-math.pi / 180)
     assert spec.can.steering.message == "SteeringTPDO1" and spec.can.wheel.gear_ratio == 20
-
-
-def test_calibration_pairings_match_the_engine():
-    from calib.pairs import STRATEGIES
-    from contract.sections import PAIRINGS
-
-    assert PAIRINGS == STRATEGIES
-
-
-def test_contract_imports_nothing_of_calib_drivers_or_agent():
-    for path in (ROOT / "contract").glob("*.py"):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module:
-                names = [node.module]
-            for name in names:
-                assert name.split(".")[0] not in ("calib", "drivers", "agent"), (path, name)
-
-
-def test_help_does_not_import_the_validator():
-    code = (
-        "import sys\nfrom agent.cli import main\ntry:\n    main(['--help'])\n"
-        "except SystemExit:\n    pass\n"
-        "print('contract.robotcheck' in sys.modules)"
-    )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert done.stdout.strip().splitlines()[-1] == "False"

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from agent.robotfile import load_robot
 from agent.store import StateStore, new_id
 from agent.times import parse_iso
-from contract.robotfile import load_robot
 
 
 @pytest.fixture()

@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from agent.journal import setup_logging
 
     setup_logging(args.log_level)
-    from contract.robotfile import RobotFileError, load_robot
+    from agent.robotfile import RobotFileError, load_robot
 
     try:
         spec = load_robot(args.robot)

@@ -39,7 +39,7 @@ EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from contract.sections import PAIRINGS  # calib.pairs.STRATEGIES, without numpy
+    from contract.choices import PAIRINGS  # calib.pairs.STRATEGIES, without numpy
 
     p = sub.add_parser("calibrate", help="calibrate odometry and laser pose from an MCAP log")
     p.add_argument(
@@ -178,11 +178,11 @@ def _settings_dict(settings: Settings) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from agent.progress import TerminalProgress
     from agent.provenance import provenance
+    from agent.robotfile import RobotFileError, load_robot
     from calib.calibrate import InsufficientData, calibrate
     from calib.report import summary
     from contract.log import load_log
     from contract.mcap_source import LogError
-    from contract.robotfile import RobotFileError, load_robot
 
     started_at = datetime.now(UTC)
     started = time.perf_counter()

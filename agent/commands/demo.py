@@ -135,8 +135,8 @@ def _report(
     codes: dict[str, int],
 ) -> int:
     """Print the result beside the truth, keep its JSON and plots; the exit code."""
+    from agent.robotfile import load_robot
     from contract.params import human_unit
-    from contract.robotfile import load_robot
     from drivers.sim.truth import TOLERANCE, errors, table
 
     spec = load_robot(sim["robot"])

@@ -47,7 +47,7 @@ def register(subparsers: Any) -> None:
 
 
 def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, str]]:
-    from contract.robotfile import load_robot
+    from agent.robotfile import load_robot
     from drivers.can.config import CanConfigError, parse_can_section, with_dbc
 
     names = tuple(args.joints.split(","))

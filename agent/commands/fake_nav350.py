@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from drivers.nav350.config import DEFAULT_PORTS
+    from drivers.nav350.defaults import DEFAULT_PORTS
 
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
     p.add_argument("--port", type=int, help="TCP port, 0 = any free (default 2111 / 2112)")
@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from contract.mcap_source import LogError
-    from drivers.nav350.config import DEFAULT_PORTS
+    from drivers.nav350.defaults import DEFAULT_PORTS
     from drivers.nav350.fake import FakeNav350
     from drivers.nav350.scansource import ReplaySource, WorldSource
 

@@ -61,8 +61,8 @@ def _write_ready(path: Path, info: dict) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from agent.robotfile import RobotFileError, load_robot
     from contract.mcap_source import LogError
-    from contract.robotfile import RobotFileError, load_robot
     from drivers.can.config import CanConfigError
     from drivers.sim.virtual_robot import VirtualRobot
 

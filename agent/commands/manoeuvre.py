@@ -67,8 +67,8 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from agent.detector import ManoeuvreDetector
+    from agent.robotfile import RobotFileError, load_robot
     from contract.params import model_params
-    from contract.robotfile import RobotFileError, load_robot
     from drivers.sim.drive import commands, model_manoeuvre
     from drivers.sim.simulate import SimConfig, simulate_joints
 

@@ -58,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from agent.recording import record, sources_for
-    from contract.robotfile import RobotFileError, load_robot
+    from agent.robotfile import RobotFileError, load_robot
 
     try:
         check_file(args.output)

@@ -1,15 +1,13 @@
 """The CAN driver's configuration: the validated ``[can]`` model, the reference DBC, and
 the check of the configured messages and signals against a DBC.
 
-The robot file's ``[can]`` section is validated when the file is loaded
-(``contract.robotcheck``) into a ``CanConfig`` (``contract.sections.CanSpec``): python-can
-Bus arguments, the DBC path, and one signal per joint role (a ``CounterSignal`` for a
-wheel, an ``AngleSignal`` for steering). Defaults describe the reference tricycle.
+The robot file's ``[can]`` section is validated when the file is loaded into a
+``CanConfig`` (``drivers.can.section.CanSpec``): python-can Bus arguments, the DBC path,
+and one signal per joint role. Defaults describe the reference tricycle.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,14 +16,11 @@ from cantools.database import Database
 
 from contract.params import model_params
 from contract.robotfile import RobotFileError
-from contract.sections import ANGLE_UNITS, DEFAULT_BUS, AngleSignal, CanSpec, CounterSignal
+from drivers.can.section import DEFAULT_BUS, AngleSignal, CanSpec, CounterSignal, check_can
 
 REFERENCE_DBC = Path(__file__).with_name("reference.dbc")
 DIFFERENTIAL_DBC = Path(__file__).with_name("differential.dbc")
-STEERING_UNITS = ANGLE_UNITS
 CanConfig = CanSpec
-WheelSignal = CounterSignal
-SteeringSignal = AngleSignal
 CanConfigError = RobotFileError  # one error type for every robot-file problem
 
 __all__ = [
@@ -47,8 +42,6 @@ def parse_can_section(
 ) -> CanConfig:
     """Validate a raw ``[can]`` table for ``model`` (the loader does this for robot files);
     a relative ``dbc`` is taken from ``base_dir`` (default: the current directory)."""
-    from contract.robotcheck import check_can
-
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
     config, problems = check_can(table, model_params(model), base)
     if config is None:
@@ -58,7 +51,7 @@ def parse_can_section(
 
 def with_dbc(config: CanConfig) -> CanConfig:
     """The config with its DBC path filled in (None: the reference DBC)."""
-    return config if config.dbc is not None else replace(config, dbc=REFERENCE_DBC)
+    return config if config.dbc is not None else config.model_copy(update={"dbc": REFERENCE_DBC})
 
 
 def dbc_path(config: CanConfig) -> Path:

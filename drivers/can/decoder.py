@@ -19,8 +19,8 @@ from typing import Any
 import can
 from cantools.database import Database
 
-from contract.sections import AngleSignal, CounterSignal, JointSignal
 from drivers.can.config import CanConfig
+from drivers.can.section import AngleSignal, CounterSignal, JointSignal
 from drivers.unwrap import CounterUnwrapper
 
 log = logging.getLogger(__name__)

@@ -17,8 +17,8 @@ import numpy as np
 from cantools.database import Database
 
 from contract.log import read_log
-from contract.sections import AngleSignal, CounterSignal
 from drivers.can.config import CanConfig
+from drivers.can.section import AngleSignal, CounterSignal
 from drivers.pacing import paced
 
 VELOCITY_SIGNAL = "VelocityActual"

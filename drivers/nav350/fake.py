@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from drivers.nav350.cola import DEFAULT_MAX_FRAME, make_framer
+from drivers.nav350.defaults import PASSWORDS
 from drivers.nav350.scansource import FakeScan, ScanSource
 from drivers.nav350.telegrams import (
     FIELDS,
@@ -51,7 +52,6 @@ from drivers.nav350.telegrams import (
 
 log = logging.getLogger("drivers.nav350.fake")
 
-PASSWORDS = {2: 0xB21ACE26, 3: 0xF4724744}  # SOPAS maintenance, authorised client
 FAULT_KINDS = (
     "drop",  # close the connection instead of answering
     "delay",  # seconds=...: answer that much later

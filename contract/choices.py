@@ -1,0 +1,9 @@
+"""Names the command line offers before anything heavy is imported (``selfcal --help``)."""
+
+from __future__ import annotations
+
+import typing
+
+# [calibration] pairing strategies, the first the default (calib.pairs implements them).
+PairingName = typing.Literal["consecutive", "first", "mixed"]
+PAIRINGS: tuple[str, ...] = typing.get_args(PairingName)
