@@ -2,7 +2,9 @@
 
 Each command module exposes ``register(subparsers)``, which adds its parser and sets
 ``func`` to a callable taking the parsed args and returning the exit code.
-Exit codes: 0 done, 2 bad input, 3 data not sufficient to calibrate.
+Exit codes (``agent.states.ExitCode``): 0 done; 1 refused by the agent (trigger) or an
+internal error; 2 bad input; 3 data not sufficient (no manoeuvre, no data recorded); 4 an
+output not written (calibrate) or no answer from the agent (trigger, watch).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import os
 import shutil
 import sys
 import tempfile
+
+from agent.states import ExitCode
 
 COMMANDS = (
     "agent.commands.calibrate",
@@ -96,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             "(a bug: set SELFCAL_DEBUG=1 for the traceback and report it)",
             file=sys.stderr,
         )
-        return 1
+        return ExitCode.INTERNAL_ERROR
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from agent.notify import Notifier, Watchdog
 from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
+from agent.states import AgentState, Phase, Trigger, WorkerExit
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from agent.worker import Job, WorkerProcess
@@ -94,7 +95,7 @@ class Agent:
         self.detector = self._new_detector()
         self.notifier = notifier or Notifier()
         self.watchdog = Watchdog(self.notifier)
-        self.state, self.since = "starting", utc_now()
+        self.state, self.since = AgentState.STARTING, utc_now()
         self.last_error: str | None = None
         self.armed: tuple[str, str] | None = None  # (job id, trigger) of an armed detector
         self.pending: _Pending | None = None
@@ -110,7 +111,7 @@ class Agent:
         self._publish_transform()
         self.fleet = fleet(self) if fleet else None
         if settings.calibrate_on_startup:
-            self.armed = (new_id(), "startup")
+            self.armed = (new_id(), Trigger.STARTUP)
             log.info("calibrate_on_startup: waiting for the calibration manoeuvre")
 
     # ------------------------------------------------------------------ parts
@@ -127,7 +128,7 @@ class Agent:
         log.error("%s", message)
         self.recorder.event("error", message=message)
 
-    def _set_state(self, state: str) -> None:
+    def _set_state(self, state: AgentState) -> None:
         if state == self.state:
             return
         log.info("state %s -> %s", self.state, state)
@@ -155,12 +156,12 @@ class Agent:
             now = self.clock_ns()
             job = new_id()
             start = now - int(request.seconds * 1e9)
-            self.pending = _Pending(job, "request", start, now, self.recorder.pin(start, now))
+            self.pending = _Pending(job, Trigger.REQUEST, start, now, self.recorder.pin(start, now))
             return TriggerReply(True, f"calibrating the last {request.seconds:g} s", job)
         if request.action == "arm":
             if self.armed is not None:
                 return TriggerReply(True, "already waiting for the manoeuvre", self.armed[0])
-            self.armed = (new_id(), "request")
+            self.armed = (new_id(), Trigger.REQUEST)
             self.detector = self._new_detector()
             self.recorder.event("armed", job=self.armed[0])
             return TriggerReply(True, "waiting for the calibration manoeuvre", self.armed[0])
@@ -182,7 +183,7 @@ class Agent:
                 return TriggerReply(False, f"calibration {request.id} was not accepted", None)
             if busy:
                 return TriggerReply(False, f"a calibration is running ({self._job()})", None)
-            self._apply(entry, "request")
+            self._apply(entry, Trigger.REQUEST)
             return TriggerReply(True, f"calibration {request.id} applied", request.id)
         return TriggerReply(False, f"unknown action {request.action!r}", None)
 
@@ -213,7 +214,7 @@ class Agent:
         if self.worker is not None or self.pending is not None:
             self._error("manoeuvre detected while a calibration runs: ignored")
             return
-        job, trigger = self.armed if self.armed else (new_id(), "manoeuvre")
+        job, trigger = self.armed if self.armed else (new_id(), Trigger.MANOEUVRE)
         self.armed = None
         start, end = detection.window_with_margin(self.settings.window_margin_s)
         self.pending = _Pending(job, trigger, start, end, self.recorder.pin(start, end))
@@ -248,11 +249,11 @@ class Agent:
             worker.cancel()
             job = worker.job
             pending = _Pending(job.id, job.trigger, job.start_ns, job.end_ns)
-            self._finish_job(pending, None, -1, reason, job.logs)
+            self._finish_job(pending, None, WorkerExit.CANCELLED, reason, job.logs)
         elif self.pending is not None:
             pending, self.pending = self.pending, None
             self.worker_pin = pending.pin
-            self._finish_job(pending, None, -1, reason)
+            self._finish_job(pending, None, WorkerExit.CANCELLED, reason)
 
     def _poll_worker(self) -> None:
         if self.worker is None:
@@ -281,7 +282,7 @@ class Agent:
             self.recorder.unpin(self.worker_pin)
             self.worker_pin = None
         body = {k: v for k, v in (result or {}).items() if k not in ("exit", "error")}
-        if code == 0 and result is not None:
+        if code == WorkerExit.OK and result is not None:
             reasons = evaluate(body, self.store.current, self.settings.gates)
         else:
             reasons = [error or f"calibration failed (exit {code})"]
@@ -309,14 +310,14 @@ class Agent:
             self.fleet.publish_calibration(entry)
         self.outcome_until = time.monotonic() + OUTCOME_SHOWN_S
         if entry["accepted"]:
-            phase = "done"
-        elif code == -1:
-            phase = "cancelled"
+            phase = Phase.DONE
+        elif code == WorkerExit.CANCELLED:
+            phase = Phase.CANCELLED
         else:
-            phase = "rejected" if code == 0 else "failed"
+            phase = Phase.REJECTED if code == WorkerExit.OK else Phase.FAILED
         self.last_outcome = {"job": pending.job_id, "action": "calibrate", "phase": phase,
                              "message": "; ".join(reasons)}
-        self._set_state("applied" if entry["accepted"] else "rejected")
+        self._set_state(AgentState.APPLIED if entry["accepted"] else AgentState.REJECTED)
 
     def _apply(self, entry: dict[str, Any], by: str) -> None:
         self.store.apply(entry, by)
@@ -354,18 +355,19 @@ class Agent:
                 faults[source.name] = fault
         return faults
 
-    def _next_state(self, faults: dict[str, str]) -> str:
+    def _next_state(self, faults: dict[str, str]) -> AgentState:
         if self.worker is not None or self.pending is not None:
-            return "calibrating"
-        if self.state in ("applied", "rejected") and time.monotonic() < self.outcome_until:
+            return AgentState.CALIBRATING
+        shown = (AgentState.APPLIED, AgentState.REJECTED)
+        if self.state in shown and time.monotonic() < self.outcome_until:
             return self.state
         if not any(h.messages for h in self.health.values()):
-            return "waiting_for_data"
+            return AgentState.WAITING_FOR_DATA
         if faults:
-            return "fault"
-        if self.detector.progress.get("phase", "idle") != "idle":
-            return "manoeuvre"
-        return "recording"
+            return AgentState.FAULT
+        if self.detector.progress.get("phase", Phase.IDLE) != Phase.IDLE:
+            return AgentState.MANOEUVRE
+        return AgentState.RECORDING
 
     def step(self) -> None:
         """One turn of the main loop."""
@@ -409,7 +411,7 @@ class Agent:
         """Start the drivers and loop until ``stop`` is set; close the log and return 0."""
         for source in self.sources:
             source.start()
-        self._set_state("waiting_for_data")
+        self._set_state(AgentState.WAITING_FOR_DATA)
         try:
             while not stop.is_set():
                 self.step()
@@ -419,7 +421,7 @@ class Agent:
 
     def shutdown(self) -> None:
         self.notifier.stopping()
-        self._set_state("stopping")
+        self._set_state(AgentState.STOPPING)
         if self.worker is not None or self.pending is not None:
             self._cancel_job("the agent stopped")
         for source in self.sources:
@@ -448,7 +450,7 @@ class Agent:
             progress = {
                 "job": self.worker.job.id,
                 "action": "calibrate",
-                "phase": "calibrating",
+                "phase": Phase.CALIBRATING,
                 "fraction": done / total if done is not None and total else None,
                 "message": f"{work.get('stage', 'starting')} {done or 0}/{total or '?'}",
             }
@@ -456,10 +458,10 @@ class Agent:
             progress = {
                 "job": self.pending.job_id,
                 "action": "calibrate",
-                "phase": "waiting",
+                "phase": Phase.WAITING,
                 "message": "waiting for the window's data to be on disk",
             }
-        elif self.state == "manoeuvre" or self.armed:
+        elif self.state == AgentState.MANOEUVRE or self.armed:
             manoeuvre = self.detector.progress
             progress = {
                 "job": self.armed[0] if self.armed else None,

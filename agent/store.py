@@ -30,7 +30,6 @@ from contract.robotfile import RobotSpec
 
 log = logging.getLogger(__name__)
 
-TRIGGERS = ("manoeuvre", "startup", "request")
 
 
 def new_id(now: datetime | None = None) -> str:

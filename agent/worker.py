@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.outputs import atomic_write
+from agent.states import WorkerExit
 
 PROGRESS_EVERY_S = 0.5
 
@@ -174,21 +175,21 @@ def run_job(job: Job) -> int:
         settings = settings_from_table(spec.sections.get("calibration", {}))
         log = load_log(list(job.logs), spec).between(job.start_ns, job.end_ns)
     except (RobotFileError, LogError, OSError) as exc:
-        write({"exit": 2, "error": str(exc)})
-        return 2
+        write({"exit": WorkerExit.BAD_INPUT, "error": str(exc)})
+        return WorkerExit.BAD_INPUT
     try:
         result = calibrate(log, spec, settings, progress)
     except InsufficientData as exc:
         payload = exc.result.to_json() if exc.result is not None else {}
         if exc.result is not None:
             payload["report"] = _plots(exc.result, job)
-        write({**payload, "exit": 3, "error": str(exc)})
-        return 3
+        write({**payload, "exit": WorkerExit.INSUFFICIENT, "error": str(exc)})
+        return WorkerExit.INSUFFICIENT
     payload = result.to_json()
     payload["elapsed_s"] = time.perf_counter() - started
     payload["report"] = _plots(result, job)
-    write({**payload, "exit": 0, "error": None})
-    return 0
+    write({**payload, "exit": WorkerExit.OK, "error": None})
+    return WorkerExit.OK
 
 
 def _plots(result: Any, job: Job) -> str | None:

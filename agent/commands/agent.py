@@ -8,6 +8,8 @@ import sys
 import threading
 from pathlib import Path
 
+from agent.states import ExitCode
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -55,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         sources = sources_for(spec)
     except (RobotFileError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     for warning in getattr(spec, "warnings", ()):
         print(f"selfcal: warning: {warning}", file=sys.stderr)
     if not sources:
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
             "selfcal: bad input: the robot file configures no driver ([nav350], [can])",
             file=sys.stderr,
         )
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         import zenoh
 
@@ -78,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         config = session_config(zenoh_table)
     except ValueError as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
 
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -27,12 +27,12 @@ from agent.outputs import (
     check_file,
     write_with_fallback,
 )
+from agent.states import ExitCode
 
 if TYPE_CHECKING:
     from calib.calibrate import Result, Settings
     from contract.robotfile import RobotSpec
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INSUFFICIENT, EXIT_OUTPUT = 0, 2, 3, 4
 
 # Files written beside the result when asked for: option dest -> what it holds.
 EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
@@ -121,11 +121,6 @@ def result_json(result: Result, extra: dict[str, Any] | None = None) -> str:
     return json.dumps(doc, indent=2) + "\n"
 
 
-def write_result(result: Result, path: Path, extra: dict[str, Any] | None = None) -> None:
-    """Write the result JSON atomically (kept for callers of the old helper)."""
-    atomic_write(path, result_json(result, extra))
-
-
 def check_outputs(args: argparse.Namespace) -> None:
     """Raise OutputError naming the first requested output that cannot be written."""
     check_file(args.output)
@@ -190,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         check_outputs(args)
     except OutputError as exc:
         print(f"selfcal: bad output: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     try:
         spec = load_robot(args.robot)
         warn(spec)
@@ -199,21 +194,21 @@ def run(args: argparse.Namespace) -> int:
         read_s = time.perf_counter() - started
     except (RobotFileError, LogError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     except OSError as exc:
         print(f"selfcal: bad input: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     progress = None if args.quiet else TerminalProgress()
     try:
         result = calibrate(log, spec, settings, progress)
-        code = EXIT_OK
+        code = ExitCode.OK
     except InsufficientData as exc:
         if progress:
             progress.close()
         print(f"selfcal: data not sufficient to calibrate: {exc}", file=sys.stderr)
         if exc.result is None:
-            return EXIT_INSUFFICIENT
-        result, code = exc.result, EXIT_INSUFFICIENT
+            return ExitCode.INSUFFICIENT
+        result, code = exc.result, ExitCode.INSUFFICIENT
     finally:
         if progress:
             progress.close()
@@ -245,7 +240,7 @@ def save(
         else:
             print(f"selfcal: {error}, and no fallback file either; the result:", file=sys.stderr)
             sys.stdout.write(text)
-    if code == EXIT_OK:
+    if code == ExitCode.OK:
         for path, body in _exports(args, result, spec).items():
             try:
                 atomic_write(path, body)
@@ -263,6 +258,6 @@ def save(
                 f"selfcal: cannot write the plots in {args.report} ({exc.strerror or exc})",
                 file=sys.stderr,
             )
-    if failed and code == EXIT_OK:
-        return EXIT_OUTPUT
+    if failed and code == ExitCode.OK:
+        return ExitCode.OUTPUT
     return code

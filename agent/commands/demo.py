@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from agent.states import ExitCode
+
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.timeout <= 0:
         print("selfcal: bad input: --timeout must be positive", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     out = args.output_dir.resolve()
     state = out / "state"
     for stale in (state, out / "report"):
@@ -96,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if entry is None:
         print(f"no calibration result within {args.timeout:g} s; see {out / 'agent.out'}",
               file=sys.stderr)
-        return 1
+        return ExitCode.REFUSED
     return _report(entry, sim, truth, out, codes)
 
 
@@ -170,5 +172,5 @@ def _report(
     print(f"result: {result_path}; agent state and logs: {out / 'state'}")
     if codes.get("agent") != 0:
         print(f"the agent exited with {codes.get('agent')}", file=sys.stderr)
-        return 1
+        return ExitCode.REFUSED
     return 0 if entry.get("accepted") and ok else 1

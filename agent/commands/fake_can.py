@@ -17,6 +17,8 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from agent.states import ExitCode
+
 if TYPE_CHECKING:
     from drivers.can.config import CanConfig
     from drivers.can.socketcand import SocketcandServer
@@ -110,10 +112,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.log is None and args.candump is None:
         print("fake-can: give --log and/or --candump", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     if not args.speed > 0:
         print(f"fake-can: --speed must be positive, got {args.speed}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         config, names = _config(args)
         load_dbc(config)
@@ -124,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         server = SocketcandServer("127.0.0.1", args.port, args.channel)
     except (CanConfigError, RobotFileError, LogError, ReplayError, OSError) as exc:
         print(f"fake-can: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     stop = threading.Event()
     previous = {}
     if threading.current_thread() is threading.main_thread():

@@ -14,6 +14,8 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from agent.states import ExitCode
+
 if TYPE_CHECKING:
     from drivers.nav350.scansource import ScanSource
 
@@ -47,11 +49,11 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 < args.rate <= 100:
         print(f"selfcal: bad input: --rate {args.rate} is outside 0..100 Hz", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     port = DEFAULT_PORTS[args.framing] if args.port is None else args.port
     if not 0 <= port <= 65535:
         print(f"selfcal: bad input: --port {port} is outside 0..65535", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         source: ScanSource
         if args.log is not None:
@@ -62,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
             what = f"simulated world (seed {args.seed})"
     except (LogError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     fake = FakeNav350(
         source,
         host=args.host,
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         fake.start()
     except OSError as exc:
         print(f"selfcal: cannot listen on {args.host}:{port}: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -88,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         fake.stop()
     print(f"fake NAV350 stopped: {dict(fake.stats)}", flush=True)
-    return 0
+    return ExitCode.OK
 
 
 def main(argv: list[str] | None = None) -> int:

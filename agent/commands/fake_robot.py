@@ -19,6 +19,10 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any
+
+from agent.states import ExitCode
+from contract.files import atomic_write
 
 DEFAULT_NAV350_PORT = 2111
 DEFAULT_CAN_PORT = 29536
@@ -54,10 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _write_ready(path: Path, info: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(info, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+def _write_ready(path: Path, info: dict[str, Any]) -> None:
+    atomic_write(path, json.dumps(info, indent=1) + "\n")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         if not 0 <= port <= 65535:
             flag = "--" + name.replace("_", "-")
             print(f"selfcal: bad input: {flag} {port} is outside 0..65535", file=sys.stderr)
-            return 2
+            return ExitCode.BAD_INPUT
     try:
         spec = load_robot(args.robot)
         robot = VirtualRobot(
@@ -90,10 +92,10 @@ def run(args: argparse.Namespace) -> int:
         robot.start()
     except (RobotFileError, LogError, CanConfigError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except OSError as exc:
         print(f"selfcal: cannot listen: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -117,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         f"NAV350 {dict(robot.nav350.stats) if robot.nav350 else {}}",
         flush=True,
     )
-    return 0
+    return ExitCode.OK
 
 
 def main(argv: list[str] | None = None) -> int:

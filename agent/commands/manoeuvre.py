@@ -9,7 +9,8 @@ import math
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_NOT_DETECTED = 0, 2, 3
+from agent.states import ExitCode
+
 PATH_DT = 0.5  # s between the footprint's path samples
 
 
@@ -77,11 +78,11 @@ def run(args: argparse.Namespace) -> int:
         th = spec.agent.detector
     except (RobotFileError, ValueError) as exc:
         print(f"bad robot file: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     problem = _check_options(args, th)
     if problem:
         print(f"bad option: {problem}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
 
     needs = model_params(spec.model).manoeuvre
     drive = model_manoeuvre(
@@ -161,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     found = found or detector.finish()
     if found is None:
         print("the detector does not recognise this manoeuvre; change the options", file=sys.stderr)
-        return EXIT_NOT_DETECTED
+        return ExitCode.NOT_DETECTED
     t0 = int(joints.stamps[0])
     plan["detector_check"] = {
         "fires": True,
@@ -178,4 +179,4 @@ def run(args: argparse.Namespace) -> int:
         f"{plan['footprint']['size'][0]:.1f} x {plan['footprint']['size'][1]:.1f} m; "
         "the detector recognises it"
     )
-    return EXIT_OK
+    return ExitCode.OK

@@ -10,9 +10,8 @@ from pathlib import Path
 
 from agent.argtypes import positive_float
 from agent.outputs import OutputError, check_file
+from agent.states import ExitCode
 from drivers.source import LogMessage, Source
-
-EXIT_NO_DATA = 3
 
 # What to check when a driver delivered nothing, by source name.
 CHECK = {
@@ -64,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         check_file(args.output)
     except OutputError as exc:
         print(f"selfcal: bad output: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         spec = load_robot(args.robot)
         for text in spec.warnings:
@@ -72,13 +71,13 @@ def run(args: argparse.Namespace) -> int:
         sources = sources_for(spec)
     except (RobotFileError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     if not sources:
         print(
             "selfcal: bad input: the robot file configures no driver ([nav350], [can])",
             file=sys.stderr,
         )
-        return 2
+        return ExitCode.BAD_INPUT
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -101,4 +100,4 @@ def run(args: argparse.Namespace) -> int:
     if silent and not counts:
         args.output.unlink(missing_ok=True)
         print(f"selfcal: nothing was recorded; removed the empty {args.output}", file=sys.stderr)
-    return EXIT_NO_DATA if silent else 0
+    return ExitCode.NO_DATA if silent else 0

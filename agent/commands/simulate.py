@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 from agent.argtypes import number
 from agent.outputs import OutputError, check_directory
+from agent.states import ExitCode
 
 if TYPE_CHECKING:
     from drivers.sim.simulate import SimConfig
@@ -88,8 +89,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     from drivers.sim.simulate import simulate, write
 
     if not _check_output_dir(args.output_dir):
-        return 2
+        return ExitCode.BAD_INPUT
     paths = write(simulate(_config(args)), args.output_dir, args.name)
     for kind, path in paths.items():
         print(f"{kind:10s} {path}")
-    return 0
+    return ExitCode.OK

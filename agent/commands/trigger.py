@@ -14,11 +14,10 @@ import sys
 import time
 from typing import Any
 
+from agent.states import ExitCode, Phase, Verdict
 from agent.zenoh_config import add_client_arguments, client_config_from_args
 
 NO_ANSWER = "no answer: robot not reachable or not authorised"
-EXIT_REFUSED, EXIT_BAD_INPUT, EXIT_NO_ANSWER = 1, 2, 4
-TERMINAL_PHASES = ("done", "rejected", "failed", "cancelled")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,7 +67,7 @@ class Printer:
 def _result_text(entry: dict[str, Any]) -> str:
     from agent.commands.watch import format_parameters
 
-    verdict = "accepted" if entry.get("accepted") else "rejected"
+    verdict = Verdict.of(entry)
     reasons = "; ".join(map(str, entry.get("reasons") or []))
     text = f"result: {entry.get('id')} {verdict}" + (f" ({reasons})" if reasons else "")
     params = format_parameters(entry.get("parameters") or {}, entry.get("uncertainty") or {})
@@ -85,14 +84,14 @@ def run(args: argparse.Namespace) -> int:
         config = client_config_from_args(args)
     except ValueError as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     request = request_of(args)
     out = Printer(args.json)
     try:
         session = zenoh.open(config)
     except zenoh.ZError as exc:
         print(f"{NO_ANSWER} ({str(exc).split(' at /')[0]})", file=sys.stderr)
-        return EXIT_NO_ANSWER
+        return ExitCode.NO_ANSWER
     events: queue.Queue[tuple[str, Any]] = queue.Queue()
     subs = []
     try:
@@ -104,14 +103,14 @@ def run(args: argparse.Namespace) -> int:
         reply = _ask(session, keys.trigger, request, args.timeout)
         if reply is None:
             print(NO_ANSWER, file=sys.stderr)
-            return EXIT_NO_ANSWER
+            return ExitCode.NO_ANSWER
         if not reply.get("accepted"):
             out.event("reply", reply, f"refused: {reply.get('reason') or 'no reason given'}")
-            return EXIT_REFUSED
+            return ExitCode.REFUSED
         job = f" (job {reply['job']})" if reply.get("job") else ""
         out.event("reply", reply, f"accepted: {reply.get('reason', '')}{job}")
         if not args.wait or request["action"] == "cancel":
-            return 0
+            return ExitCode.OK
         return _follow(session, keys, request, reply.get("job"), events, args, out)
     finally:
         for s in subs:
@@ -150,12 +149,12 @@ def _follow(session: Any, keys: Any, request: dict[str, Any], job: str | None,
             continue
         if kind == "calibration" and job is not None and body.get("job") == job:
             out.event("result", body, _result_text(body))
-            return 0 if body.get("accepted") else EXIT_REFUSED
+            return 0 if body.get("accepted") else ExitCode.REFUSED
         if kind != "status":
             continue
         if request["action"] == "apply" and body.get("calibration") == request["id"]:
             out.event("applied", body, f"applied: {request['id']} is in force")
-            return 0
+            return ExitCode.OK
         progress = body.get("progress") or {}
         if job is None or progress.get("job") != job or progress == last_progress:
             continue
@@ -165,10 +164,10 @@ def _follow(session: Any, keys: Any, request: dict[str, Any], job: str | None,
         message = f" {progress['message']}" if progress.get("message") else ""
         out.event("progress", progress,
                   f"progress: {body.get('state')}: {progress.get('phase')}{share}{message}")
-        if progress.get("phase") in ("failed", "cancelled"):
-            return EXIT_REFUSED
+        if progress.get("phase") in (Phase.FAILED, Phase.CANCELLED):
+            return ExitCode.REFUSED
     print(f"no result within {args.wait_timeout:g} s", file=sys.stderr)
-    return EXIT_NO_ANSWER
+    return ExitCode.NO_ANSWER
 
 
 def _from_history(session: Any, keys: Any, job: str | None, timeout: float) -> dict | None:

@@ -14,6 +14,7 @@ import time
 from datetime import UTC, datetime
 from typing import Any
 
+from agent.states import ExitCode, Verdict
 from agent.zenoh_config import add_client_arguments, client_config_from_args
 
 COLUMNS = ("ROBOT", "ALIVE", "STATE", "PROGRESS", "LAST RESULT", "PARAMETERS", "WHEN")
@@ -114,7 +115,7 @@ class Fleet:
                     + (f" {share:.0%}" if isinstance(share, int | float) else "")).strip()
             verdict = ""
             if result:
-                word = "accepted" if result.get("accepted") else "rejected"
+                word = Verdict.of(result)
                 verdict = f"{result.get('id')} {word}"
                 if result.get("reasons") and not result.get("accepted"):
                     verdict += f": {result['reasons'][0]}"
@@ -159,18 +160,18 @@ def run(args: argparse.Namespace) -> int:
         config = client_config_from_args(args)
     except (ValueError, zenoh.ZError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     try:
         session = zenoh.open(config)
     except zenoh.ZError as exc:
         print(f"no answer: nothing reachable ({str(exc).split(' at /')[0]})", file=sys.stderr)
-        return 4
+        return ExitCode.NO_ANSWER
     fleet, subs = Fleet(), []
     try:
         if args.once:
             _prime(session, fleet, keys, args.timeout)
             print(render(fleet.rows(datetime.now(UTC))))
-            return 0
+            return ExitCode.OK
         subs = [session.liveliness().declare_subscriber(
                     keys.alive, lambda s: fleet.sample("alive", s), history=True),
                 session.declare_subscriber(keys.status, lambda s: fleet.sample("status", s)),
@@ -195,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
                     stamp = datetime.now(UTC).strftime("%H:%M:%S")
                     print(stamp, "  ".join(f"{c.lower()}={v}" for c, v in zip(
                         COLUMNS, row, strict=True) if v), flush=True)
-        return 0
+        return ExitCode.OK
     finally:
         for s in subs:
             s.undeclare()

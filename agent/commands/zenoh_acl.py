@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from agent.states import ExitCode
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("zenoh-acl", help="print the zenoh access-control block for a robot")
@@ -23,5 +25,5 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(acl_json5(args.robot, args.technician, args.fleet))
     except ValueError as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
-        return 2
-    return 0
+        return ExitCode.BAD_INPUT
+    return ExitCode.OK
