@@ -13,10 +13,10 @@ import math
 from collections.abc import Collection, Mapping
 from typing import Any
 
-from contract.params import is_angle
-from contract.robotfile import RobotSpec
+import yaml
 
-LASER_KEYS = ("laser_x", "laser_y", "laser_yaw")
+from contract.params import is_angle, laser_pose
+from contract.robotfile import RobotSpec
 
 
 def _quoted(text: str) -> str:
@@ -25,27 +25,11 @@ def _quoted(text: str) -> str:
     return f'"{escaped}"'
 
 
-def yaml_float(value: float) -> str:
-    """A float that YAML 1.1 and 1.2 parsers both read as a float (always a '.')."""
-    value = float(value)
-    if math.isnan(value):
-        return ".nan"
-    if math.isinf(value):
-        return ".inf" if value > 0 else "-.inf"
-    text = repr(value)
-    mantissa, _, exponent = text.partition("e")
-    if "." not in mantissa:
-        mantissa += ".0"
-    if exponent and exponent[0] not in "+-":
-        exponent = "+" + exponent
-    return f"{mantissa}e{exponent}" if exponent else mantissa
-
-
 def ros_params_yaml(parameters: Mapping[str, float], node: str = "/**") -> str:
-    """A ROS 2 parameter file giving ``node`` the parameters (SI, rad) as doubles."""
-    lines = [f"{_quoted(node)}:", "  ros__parameters:"]
-    lines += [f"    {_quoted(k)}: {yaml_float(v)}" for k, v in parameters.items()]
-    return "\n".join(lines) + "\n"
+    """A ROS 2 parameter file giving ``node`` the parameters (SI, rad) as doubles, written
+    by PyYAML (its floats read as floats in YAML 1.1 and 1.2: always a '.')."""
+    doc = {node: {"ros__parameters": {k: float(v) for k, v in parameters.items()}}}
+    return yaml.safe_dump(doc, default_flow_style=False, sort_keys=False)
 
 
 def degree_keys(robot_doc: Mapping[str, Any] | None) -> set[str] | None:
@@ -78,14 +62,6 @@ def calibration_toml(
         else:
             lines.append(f"{name} = {float(value)!r}")
     return "\n".join(lines) + "\n"
-
-
-def laser_pose(parameters: Mapping[str, float]) -> tuple[float, float, float]:
-    """The laser's (x, y, yaw) on the robot, in m and rad."""
-    missing = [k for k in LASER_KEYS if k not in parameters]
-    if missing:
-        raise KeyError(f"the result has no {', '.join(missing)}")
-    return tuple(float(parameters[k]) for k in LASER_KEYS)  # type: ignore[return-value]
 
 
 def urdf_snippet(

@@ -12,8 +12,12 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
+
+from contract.files import atomic_path, atomic_write
+
+__all__ = ["OutputError", "atomic_path", "atomic_write", "check_directory", "check_file",
+           "fallback_path", "write_with_fallback"]
 
 
 class OutputError(OSError):
@@ -76,42 +80,6 @@ def check_directory(path: Path) -> None:
         _probe(path, path)
         return
     _check_parent(path / "x", path)
-
-
-@contextlib.contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it is fsynced and renamed onto it.
-
-    The directory is created when missing. On an exception the temporary file is removed
-    and ``path`` is untouched. A target that exists and is not a regular file (a device, a
-    pipe) is written in place.
-    """
-    path = Path(path)
-    if path.exists() and not path.is_file() and not path.is_dir():
-        yield path
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        yield tmp
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-
-
-def atomic_write(path: Path, data: str | bytes) -> Path:
-    """Write ``data`` (text as UTF-8) to ``path`` atomically; returns ``path``."""
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(raw)
-    return Path(path)
 
 
 def fallback_path(name: str) -> Path:

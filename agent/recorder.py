@@ -60,12 +60,18 @@ def _safe_id(robot_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9.-]+", "-", robot_id).strip("-") or "robot"
 
 
+def latency_summary(values_ms: np.ndarray) -> dict[str, float | None]:
+    """The median, 99th percentile and maximum of latencies in ms (None: no samples)."""
+    if len(values_ms) == 0:
+        return {"p50": None, "p99": None, "max": None}
+    p50, p99 = np.percentile(values_ms, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(np.max(values_ms))}
+
+
 def _percentiles(samples: deque[int]) -> dict[str, float | int | None]:
-    if not samples:
-        return {"n": 0, "p50": None, "p99": None, "max": None}
+    """``latency_summary`` of latencies in ns, with their count."""
     values = np.fromiter(samples, dtype=np.int64, count=len(samples)) / 1e6
-    p50, p99 = np.percentile(values, [50, 99])
-    return {"n": len(values), "p50": float(p50), "p99": float(p99), "max": float(values.max())}
+    return {"n": len(values), **latency_summary(values)}
 
 
 def _histogram(counts: list[int]) -> dict[str, int]:

@@ -12,10 +12,13 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
+from contract.files import atomic_path, fsync_dir
 
 ACTIVE = ".mcap.active"
 DAMAGED = ".mcap.damaged"
@@ -49,20 +52,6 @@ def final_name(active: Path) -> Path:
     return active.with_name(active.name[: -len(ACTIVE)] + ".mcap")
 
 
-def fsync_dir(directory: Path) -> None:
-    """Make a rename or unlink in ``directory`` durable (no-op where directories can't open)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _records(path: Path, stop: list[str]) -> Iterator[Schema | Channel | Message]:
     """Schemas, channels and messages of every complete chunk, in file order."""
     with open(path, "rb") as f:
@@ -79,52 +68,61 @@ def salvage_file(active: Path) -> SalvageReport:
     output = final_name(active)
     tmp = active.with_name(output.name[: -len(".mcap")] + TMP)
     stop: list[str] = []
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    count, start, end = 0, None, None
-    with open(tmp, "wb") as f:
-        writer = Writer(f, compression=CompressionType.ZSTD)
-        writer.start(profile="ros2", library="selfcal salvage")
-        for record in _records(active, stop):
-            if isinstance(record, Schema):
-                if record.id not in schema_ids:
-                    schema_ids[record.id] = writer.register_schema(
-                        record.name, record.encoding, record.data
-                    )
-            elif isinstance(record, Channel):
-                if record.id not in channel_ids:
-                    channel_ids[record.id] = writer.register_channel(
-                        record.topic,
-                        record.message_encoding,
-                        schema_ids.get(record.schema_id, 0),
-                        dict(record.metadata),
-                    )
-            elif record.channel_id in channel_ids:
-                writer.add_message(
-                    channel_ids[record.channel_id],
-                    record.log_time,
-                    record.data,
-                    record.publish_time,
-                    record.sequence,
-                )
-                count += 1
-                start = record.log_time if start is None else min(start, record.log_time)
-                end = record.log_time if end is None else max(end, record.log_time)
-        writer.finish()
-        f.flush()
-        os.fsync(f.fileno())
-    reason = stop[0] if stop else ""
-    if count == 0:
-        tmp.unlink()
+    try:
+        with atomic_path(output, tmp) as path, open(path, "wb") as f:
+            count, start, end = _copy(active, f, stop)
+            if count == 0:
+                raise _NothingToSalvage
+    except _NothingToSalvage:
         damaged = active.with_name(output.name + ".damaged")
         os.replace(active, damaged)
         fsync_dir(active.parent)
-        return SalvageReport(active, None, 0, None, None, reason or "no messages")
-    os.replace(tmp, output)
-    fsync_dir(active.parent)
+        return SalvageReport(active, None, 0, None, None, stop[0] if stop else "no messages")
     active.unlink()
     fsync_dir(active.parent)
-    return SalvageReport(active, output, count, start, end, reason)
+    return SalvageReport(active, output, count, start, end, stop[0] if stop else "")
+
+
+class _NothingToSalvage(Exception):
+    """Not one complete message: no file is written."""
+
+
+def _copy(active: Path, f: BinaryIO, stop: list[str]) -> tuple[int, int | None, int | None]:
+    """Copy every complete record of ``active`` into ``f``; (messages, first, last log time)."""
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    count: int = 0
+    start: int | None = None
+    end: int | None = None
+    writer = Writer(f, compression=CompressionType.ZSTD)
+    writer.start(profile="ros2", library="selfcal salvage")
+    for record in _records(active, stop):
+        if isinstance(record, Schema):
+            if record.id not in schema_ids:
+                schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, record.data
+                )
+        elif isinstance(record, Channel):
+            if record.id not in channel_ids:
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic,
+                    record.message_encoding,
+                    schema_ids.get(record.schema_id, 0),
+                    dict(record.metadata),
+                )
+        elif record.channel_id in channel_ids:
+            writer.add_message(
+                channel_ids[record.channel_id],
+                record.log_time,
+                record.data,
+                record.publish_time,
+                record.sequence,
+            )
+            count += 1
+            start = record.log_time if start is None else min(start, record.log_time)
+            end = record.log_time if end is None else max(end, record.log_time)
+    writer.finish()
+    return count, start, end
 
 
 def salvage_active(log_dir: Path, skip: Path | None = None) -> list[SalvageReport]:

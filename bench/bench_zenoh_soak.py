@@ -53,7 +53,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from agent import rig  # noqa: E402
-from agent.recorder import histogram_percentile  # noqa: E402
+from agent.recorder import histogram_percentile, latency_summary  # noqa: E402
 
 ROBOT = "soak"
 WARMUP_S = 5.0  # s of recording before the baseline starts
@@ -255,10 +255,8 @@ def _queue_dropped(status: dict) -> int:
 
 
 def _percentiles(values: list[float]) -> dict[str, float | None]:
-    if not values:
-        return {"p50": None, "p99": None, "max": None}
-    p50, p99 = np.percentile(np.array(values) * 1e3, [50, 99])
-    return {"p50": float(p50), "p99": float(p99), "max": float(max(values) * 1e3)}
+    """``latency_summary`` of latencies in s."""
+    return latency_summary(np.array(values, dtype=float) * 1e3)
 
 
 def phase_figures(follower: Follower, t0: float, t1: float, rss: list[tuple[float, int]],

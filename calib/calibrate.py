@@ -235,16 +235,6 @@ def key_set(
     )
 
 
-def select_keys(
-    log: LogData, odometry: Odometry, t0: int, p: dict[str, float], settings: Settings
-) -> tuple[np.ndarray, np.ndarray]:
-    """Key instants (indices of scans or poses) and their laser-clock times."""
-    ks = key_set(
-        log, odometry, t0, p, settings.segment_length, settings.segment_angle, settings.gap_factor
-    )
-    return ks.keys, ks.times
-
-
 def laser_motions(
     log: LogData,
     odometry: Odometry,

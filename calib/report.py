@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from calib.calibrate import Details, Result
+from contract.files import atomic_path
 from contract.params import human_unit, joint_clock, laser_pose
 from contract.se2 import compose, conjugate, relative
 
@@ -182,21 +180,12 @@ def cost_figure(result: Result) -> Figure:
 
 
 def _save(fig: Figure, path: Path) -> None:
-    """Save atomically: a temporary file in the same directory, fsync, then rename."""
+    """Save as PNG atomically (``contract.files.atomic_path``); the figure is closed."""
     import matplotlib.pyplot as plt
 
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
     try:
-        fig.savefig(name, dpi=110, format="png")
-        with open(name, "rb+") as f:
-            os.fsync(f.fileno())
-        os.chmod(name, 0o644)
-        os.replace(name, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(name)
-        raise
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
         plt.close(fig)
 

@@ -262,6 +262,9 @@ LASER_POSE = ("laser_x", "laser_y", "laser_yaw")
 
 def laser_pose(p: Mapping[str, float]) -> tuple[float, float, float]:
     """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict."""
+    missing = [k for k in LASER_POSE if k not in p]
+    if missing:
+        raise KeyError(f"the result has no {', '.join(missing)}")
     x, y, yaw = (float(p[n]) for n in LASER_POSE)
     return x, y, yaw
 

@@ -17,7 +17,7 @@ from drivers.sim import drive as legs
 from drivers.source import LogMessage
 
 
-def demo_drive(seed: int = 3, manoeuvre: bool = True) -> legs.Drive:
+def rig_drive(seed: int = 3, manoeuvre: bool = True) -> legs.Drive:
     """A short ordinary route, then (optionally) the calibration manoeuvre, cw."""
     route = legs.ordinary_route(seed, legs=3, max_speed=0.5)
     if not manoeuvre:

@@ -23,7 +23,7 @@ from agent.settings import agent_settings
 from contract.log import read_log
 from drivers.sim import drive as legs
 from drivers.sim.truth import TOLERANCE, errors, load_truth
-from tests.agent_rig import ReplaySource, demo_drive, log_messages
+from tests.agent_rig import ReplaySource, log_messages, rig_drive
 
 
 def _run(robot: Path, log: Path, state: Path, *, until=None, timeout=240.0, spec=None):
@@ -55,12 +55,12 @@ def _run(robot: Path, log: Path, state: Path, *, until=None, timeout=240.0, spec
 
 @pytest.fixture(scope="module")
 def manoeuvre_log(sim_logs):
-    return sim_logs(drive=demo_drive(3, manoeuvre=True), people=1, seed=1)
+    return sim_logs(drive=rig_drive(3, manoeuvre=True), people=1, seed=1)
 
 
 @pytest.fixture(scope="module")
 def ordinary_log(sim_logs):
-    return sim_logs(drive=demo_drive(5, manoeuvre=False), seed=2)
+    return sim_logs(drive=rig_drive(5, manoeuvre=False), seed=2)
 
 
 def test_a_manoeuvre_gives_one_accepted_calibration(manoeuvre_log, tmp_path: Path) -> None:

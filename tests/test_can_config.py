@@ -115,7 +115,7 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
     path.write_text(
         ROBOT + '[can]\ninterface = "virtual"\nchannel = "x"\n[can.wheel]\ngear_ratio = 10\n'
     )
-    src = source_from_robot(load_robot(path), base_dir=tmp_path)
+    src = source_from_robot(load_robot(path))
     assert src.stream.names == ["front_wheel", "steering"]
     assert src.config.bus["interface"] == "virtual"
     assert src.config.wheel.gear_ratio == 10

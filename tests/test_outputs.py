@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from agent.exports import (
     calibration_toml,
@@ -20,7 +21,6 @@ from agent.exports import (
     ros_params_yaml,
     tf_static,
     urdf_snippet,
-    yaml_float,
 )
 from agent.outputs import (
     OutputError,
@@ -89,22 +89,6 @@ def test_write_with_fallback_keeps_the_data(tmp_path):
 # --- exports -------------------------------------------------------------------------
 
 
-def parse_ros_params(text: str) -> dict[str, dict[str, float]]:
-    """A tiny parser for the two-level ROS 2 parameter files that ros_params_yaml writes."""
-    out: dict[str, dict[str, float]] = {}
-    node = None
-    for line in text.splitlines():
-        key, _, value = line.strip().partition(":")
-        key = json.loads(key) if key.startswith('"') else key
-        if not line.startswith(" "):
-            node = out.setdefault(key, {})
-        elif key != "ros__parameters":
-            assert node is not None
-            value = value.strip().replace(".inf", "inf").replace(".nan", "nan")
-            node[key] = float(value)
-    return out
-
-
 PARAMS = {
     "wheel_diameter": 0.1513913343190424,
     "wheelbase": 0.593,
@@ -117,17 +101,19 @@ PARAMS = {
 }
 
 
-@pytest.mark.parametrize("value", [0.0, 1.0, -1e-05, 3e20, 1.5e-300, 123456789.0, -0.25])
-def test_yaml_float_has_a_dot_and_round_trips(value):
-    text = yaml_float(value)
-    assert "." in text and float(text) == value
-    assert "e" not in text or text.split("e")[1][0] in "+-"
-
-
-def test_ros_params_round_trip():
+def test_ros_params_round_trip_through_pyyaml():
     text = ros_params_yaml(PARAMS, node="/selfcal/odometry")
-    assert parse_ros_params(text) == {"/selfcal/odometry": PARAMS}
-    assert ros_params_yaml({}) == '"/**":\n  ros__parameters:\n'
+    assert yaml.safe_load(text) == {"/selfcal/odometry": {"ros__parameters": PARAMS}}
+    assert yaml.safe_load(ros_params_yaml({})) == {"/**": {"ros__parameters": {}}}
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0, -1e-05, 3e20, 1.5e-300, 123456789.0, -0.25])
+def test_ros_params_floats_stay_floats_in_yaml_1_1(value):
+    """A YAML 1.1 reader (ROS 2's) takes ``1e-05`` for a string: every float has a '.'."""
+    text = ros_params_yaml({"p": value})
+    loaded = yaml.safe_load(text)["/**"]["ros__parameters"]["p"]
+    assert isinstance(loaded, float) and loaded == value
+    assert "." in text.splitlines()[-1]
 
 
 def test_calibration_toml_reads_back_as_the_robot_file(shared_data):

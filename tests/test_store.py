@@ -8,6 +8,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
+import yaml
 
 from agent.robotfile import load_robot
 from agent.store import StateStore, new_id
@@ -49,9 +50,8 @@ def test_apply_writes_current_and_exports_in_robot_file_units(tmp_path: Path, sp
     toml = tomllib.loads((tmp_path / "calibration.toml").read_text())["initial"]
     assert toml["wheel_diameter"] == pytest.approx(0.1530)
     assert toml["steering_offset_deg"] == pytest.approx(-56.5)
-    yaml = (tmp_path / "calibration.yaml").read_text().splitlines()
-    assert yaml[1].strip() == "ros__parameters:"
-    assert f"    \"steering_offset\": {math.radians(-56.5)!r}" in yaml
+    ros = yaml.safe_load((tmp_path / "calibration.yaml").read_text())["/**"]["ros__parameters"]
+    assert ros["steering_offset"] == math.radians(-56.5)
     # A new store (the agent restarted) starts from what is in force.
     again = StateStore(tmp_path, spec)
     assert again.initial()["wheel_diameter"] == pytest.approx(0.1530)

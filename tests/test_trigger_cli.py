@@ -9,7 +9,8 @@ import time
 
 import pytest
 
-from tests.zenoh_harness import ROOT, env, free_port, peer_config, selfcal, stub, write_config
+from agent.rig import free_port
+from tests.zenoh_harness import ROOT, env, peer_config, selfcal, stub, write_config
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,10 @@ import signal
 
 import pytest
 
+from agent.rig import free_port
 from tests.zenoh_harness import (
     Collector,
     client_config,
-    free_port,
     get,
     open_session,
     peer_config,

@@ -13,7 +13,8 @@ import subprocess
 import pytest
 
 from agent.acl import robot_acl
-from tests.zenoh_harness import ROOT, free_port, selfcal, stub
+from agent.rig import free_port
+from tests.zenoh_harness import ROOT, selfcal, stub
 
 OPENSSL = "/usr/bin/openssl"
 SYSTEMD = ROOT / "systemd"

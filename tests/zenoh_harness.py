@@ -6,7 +6,6 @@ import contextlib
 import json
 import os
 import queue
-import socket
 import subprocess
 import sys
 import threading
@@ -18,12 +17,6 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 STUB = Path(__file__).with_name("zenoh_agent_stub.py")
 LOCAL_ONLY = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def peer_config(port: int, **extra: Any) -> dict[str, Any]:

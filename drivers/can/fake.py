@@ -85,9 +85,6 @@ class JointFrameEncoder:
         lo, hi = _raw_range(sig)
         return min(max(raw, lo), hi)
 
-    def steering_raw(self, steering_rad: float) -> int:
-        return self.angle_raw(steering_rad, "steering")
-
     def sample_frames(self, positions: Sequence[float], stamp_s: float = 0.0) -> list[can.Message]:
         """The frames of one sample (one position per joint role), stamped ``stamp_s``."""
         if len(positions) != len(self.config.joints):

@@ -153,11 +153,6 @@ class SocketcandServer:
         msg = can.Message(arbitration_id=error_class, is_error_frame=True, is_extended_id=True)
         self.send(msg)
 
-    @property
-    def client_count(self) -> int:
-        with self._lock:
-            return len(self._clients)
-
     def _broadcast(self, text: str, exclude: int | None, count: bool = True) -> None:
         payload = text.encode("ascii")
         now = time.monotonic()

@@ -11,7 +11,6 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 import can
 from cantools.database import Database
@@ -133,10 +132,9 @@ class CanJointSource(ThreadedSource):
                 self.push(out)
 
 
-def source_from_robot(spec: RobotSpec, base_dir: str | Path | None = None) -> CanJointSource:
+def source_from_robot(spec: RobotSpec) -> CanJointSource:
     """The CAN driver a robot file describes: its validated ``[can]`` and every joint of
-    its model, in role order. ``base_dir`` is ignored: the loader resolved the paths."""
-    del base_dir
+    its model, in role order (the loader resolved the paths)."""
     if spec.can is None:
         raise CanConfigError("[can] section is required to record over CAN")
     config = with_dbc(spec.can)

@@ -275,10 +275,6 @@ class FakeNav350:
 
     # ------------------------------------------------------------------ clock
 
-    def sensor_ms_at(self, t: float) -> int:
-        """The sensor's uint32 ms clock at host monotonic time ``t``."""
-        return int(self.clock_start_ms + (t - self._t0) * self.rate * 1000.0) % WRAP
-
     def scan_start(self, k: int) -> float:
         """Host monotonic time at which revolution ``k`` starts."""
         return self.schedule.start(k)

@@ -61,10 +61,6 @@ class ScannerModel:
     def time_increment(self) -> float:
         return 1.0 / self.rate_hz / (self.steps_per_rev or self.beams)
 
-    @property
-    def field_of_view(self) -> float:
-        return self.angle_increment * self.beams
-
 
 def scan(
     model: ScannerModel,
