@@ -23,9 +23,11 @@ def paced(
     *,
     speed: float = 1.0,
     stop: threading.Event | None = None,
+    clock: Callable[[], float] = time.monotonic,
 ) -> Iterator[T]:
     """Yield each item when ``speed`` x real time has reached its stamp (s), the first at
-    once; ``speed`` inf: no waiting. Ends early, without yielding, once ``stop`` is set."""
+    once; ``speed`` inf: no waiting. Ends early, without yielding, once ``stop`` is set.
+    ``clock`` is the time waited on (``stop.wait`` does the waiting)."""
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     stop = stop or threading.Event()
@@ -33,9 +35,9 @@ def paced(
     t0 = 0.0
     for item in items:
         if t0_wall is None:
-            t0_wall, t0 = time.monotonic(), stamp_s(item)
+            t0_wall, t0 = clock(), stamp_s(item)
         elif not math.isinf(speed):
-            delay = t0_wall + (stamp_s(item) - t0) / speed - time.monotonic()
+            delay = t0_wall + (stamp_s(item) - t0) / speed - clock()
             if delay > 0 and stop.wait(delay):
                 return
         if stop.is_set():

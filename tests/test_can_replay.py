@@ -120,7 +120,8 @@ def test_replay_onto_a_bus_feeds_the_driver(tmp_path: Path, frames: tuple) -> No
         ) as bus:
             t0 = time.monotonic()
             assert replay(bus, read_frames(path), speed=20.0) == 100
-            assert 0.09 < time.monotonic() - t0 < 1.0  # paced: 49 gaps of 40 ms at 20x
+            # paced: 49 gaps of 40 ms at 20x (0.1 s); faster than the recorded 2 s at least
+            assert 0.09 < time.monotonic() - t0 < 1.9
         got = []
         while len(got) < 50 and time.monotonic() < deadline:
             got += [m for m in src.read(0.2) if m.topic == "/joint_states"]

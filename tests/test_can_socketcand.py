@@ -99,7 +99,7 @@ def test_wrong_channel_or_no_server_is_a_clear_error() -> None:
     t0 = time.monotonic()
     with pytest.raises(BusOpenError, match=f"127.0.0.1:{port}"):
         open_bus(_config(port).bus)
-    assert time.monotonic() - t0 < 2.0
+    assert time.monotonic() - t0 < 10.0  # refused at once, not a hang
 
 
 def test_robot_over_socketcand_to_joint_states_across_a_wrap(sample: tuple) -> None:

@@ -12,8 +12,9 @@ import pytest
 
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
-from drivers.can.source import CanJointSource
+from drivers.can.source import BACKOFF, CanJointSource
 from drivers.source import LogMessage
+from tests.timing import most_attempts, until
 
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
@@ -126,13 +127,16 @@ def test_a_bus_that_cannot_open_is_retried_and_stop_is_prompt() -> None:
     # This machine's kernel has no SocketCAN: python-can raises a bare OSError.
     src = CanJointSource(CanConfig().with_bus(interface="socketcan", channel="can9"), NAMES)
     cpu = time.process_time()
+    started = time.monotonic()
     src.start()
-    time.sleep(0.8)
+    until(lambda: src.stats()["open_failures"] >= 2)
     t0 = time.monotonic()
     src.stop()
-    assert time.monotonic() - t0 < 1.0
+    stopped = time.monotonic()
+    assert stopped - t0 < 5.0  # not the 5 s back-off it was in
     stats = src.stats()
-    assert stats["connected"] == 0 and 2 <= stats["open_failures"] <= 6
+    assert stats["connected"] == 0
+    assert 2 <= stats["open_failures"] <= most_attempts(stopped - started, *BACKOFF)
     assert "can9" in src.last_error
     assert time.process_time() - cpu < 0.5  # back-off, not a spin
     assert src.read(0.01) == []

@@ -66,19 +66,32 @@ def _sleep_until(t: float) -> None:
     time.sleep(max(0.0, t - time.monotonic()))
 
 
+def _revolution(fake: FakeNav350, ms: int) -> int:
+    """The revolution whose timestampStart is ``ms``."""
+    return next(k for k in range(1000) if fake.scan_ms(k) == ms)
+
+
 def test_poll_is_answered_with_the_last_completed_revolution(source):
+    """Bounded by the times the poll went out and the answer came, not by a wall-clock
+    window: a busy machine may send late or answer late, never break the rule."""
     with FakeNav350(source, framing=FRAMING, clock_start_ms=5000) as fake:
         s = Session(fake)
         try:
-            # 60 ms into revolution 4: revolution 3 is complete and new to this client.
+            # About 60 ms into revolution 4: revolution 3 is complete and new to this client.
             _sleep_until(fake.scan_start(4) + 0.06)
+            sent = time.monotonic()
             ms, arrived = s.poll()
-            assert ms == fake.scan_ms(3)
-            assert arrived - fake.scan_start(3) == pytest.approx(PERIOD + 0.06, abs=0.03)
-            # At once again: revolution 4 is still sweeping, so the answer waits for its end.
+            k = _revolution(fake, ms)
+            assert fake.answerable(sent) <= k <= fake.answerable(arrived)  # completed, the last
+            # At once again: no revolution new to this client is complete yet (unless the
+            # machine stalled), so the answer waits for the next one's sweep to end.
+            sent = time.monotonic()
             ms, arrived = s.poll()
-            assert ms == fake.scan_ms(4)
-            assert fake.scan_start(5) < arrived < fake.scan_start(5) + 0.03
+            k2 = _revolution(fake, ms)
+            assert k2 > k  # never the same revolution twice
+            assert k2 <= fake.answerable(arrived)  # never one still sweeping
+            if fake.answerable(sent) == k:  # it had to wait: not before the sweep ended
+                assert k2 == k + 1 and arrived >= fake.scan_start(k + 2)
         finally:
             s.close()
 

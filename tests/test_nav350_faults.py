@@ -23,6 +23,7 @@ from drivers.nav350.telegrams import (
     parse,
     read_pose_data,
 )
+from tests.timing import GENEROUS_S, most_attempts, until
 
 RATE = 40.0  # the fake runs faster than 8 Hz to keep the tests short
 BEAMS = 720
@@ -68,7 +69,7 @@ class Run:
                 self.scans.append(scan)
                 self._cond.notify_all()
 
-    def wait_scans(self, n: int, timeout: float = 3.0) -> bool:
+    def wait_scans(self, n: int, timeout: float = GENEROUS_S) -> bool:
         with self._cond:
             return self._cond.wait_for(lambda: len(self.scans) >= n, timeout)
 
@@ -105,7 +106,7 @@ def run_with_fault(fake: FakeNav350, kind: str, count: int = 1, **params) -> dic
     try:
         assert run.wait_scans(3)
         fake.faults.add(kind, count, **params)
-        assert run.wait_scans(len(run.scans) + 3 + count, timeout=5.0), run.stats
+        assert run.wait_scans(len(run.scans) + 3 + count), run.stats
         assert fake.faults.applied[kind] == count
     finally:
         stats = run.stop()
@@ -189,23 +190,23 @@ def test_timestamp_going_backwards_is_dropped(fake):
     assert stats["backwards_dropped"] == 1 and stats["scans"] == stats["answers"] - 1
 
 
-def test_sensor_gone_and_back_reconnects_within_2_s(source):
+def test_sensor_gone_and_back_reconnects_at_the_next_try(source):
     fake = FakeNav350(source, rate_hz=RATE).start()
     run = Run(fake, backoff_max=1.0)
     try:
         assert run.wait_scans(3)
+        gone = time.monotonic()
         fake.stop()
-        time.sleep(1.6)  # refused connections meanwhile, backing off to 1 s
+        until(lambda: run.client.stats().get("connect_failures", 0) >= 2)  # refused meanwhile
         n = len(run.scans)
-        back = time.monotonic()
         fake.start()  # same port
-        assert run.wait_scans(n + 1, timeout=2.0)
-        assert time.monotonic() - back < 2.0
+        assert run.wait_scans(n + 1)
+        down = time.monotonic() - gone
     finally:
         stats = run.stop()
         fake.stop()
     assert stats["connect_failures"] >= 2
-    assert stats["connect_failures"] <= 8  # backing off, not hammering
+    assert stats["connect_failures"] <= most_attempts(down, 0.05, 1.0)  # backing off
     assert stats["reconnects"] == 1
 
 
@@ -231,25 +232,30 @@ def test_connect_timeout_on_a_sensor_that_never_accepts():
         )
     )
     got: list = []
+    t0 = time.monotonic()
     t = threading.Thread(target=lambda: got.extend(client.scans()), daemon=True)
     t.start()
-    time.sleep(1.0)
+    until(lambda: client.stats().get("connect_failures", 0) >= 2)
     client.stop()
-    t.join(2.0)
+    elapsed = time.monotonic() - t0
+    t.join(GENEROUS_S)
     for s in [*fillers, lst]:
         s.close()
     stats = client.stats()
     assert not t.is_alive() and not got
-    assert 2 <= stats.get("connect_failures", 0) <= 6, stats
+    # Each try waits out its 0.2 s connect timeout, then backs off.
+    assert 2 <= stats["connect_failures"] <= most_attempts(elapsed, 0.05, 0.2, 0.2), stats
 
 
 def test_wrong_password_backs_off_without_busy_loop(source):
     with FakeNav350(source, rate_hz=RATE) as fake:
+        t0 = time.monotonic()
         run = Run(fake, password=0x12345678, backoff_max=0.2)
-        time.sleep(0.8)
+        until(lambda: run.client.stats().get("startup_failures", 0) >= 3)
         stats = run.stop()
+        elapsed = time.monotonic() - t0
     assert not run.scans
-    assert 3 <= stats["startup_failures"] <= 7
+    assert 3 <= stats["startup_failures"] <= most_attempts(elapsed, 0.05, 0.2)
     assert fake.stats["connections"] == stats["startup_failures"]
 
 
@@ -259,10 +265,7 @@ def test_device_answering_errors_instantly_is_not_hammered(fake):
         assert run.wait_scans(2)
         before = run.stats.get("error_code_7", 0)
         fake.faults.add("error", 20, code=7, instant=True)
-        t0 = time.monotonic()
-        while run.stats.get("error_code_7", 0) < before + 20 and time.monotonic() - t0 < 3.0:
-            time.sleep(0.01)
-        took = time.monotonic() - t0
+        took = until(lambda: run.stats.get("error_code_7", 0) >= before + 20)
     finally:
         stats = run.stop()
     assert stats["error_code_7"] == 20 and stats["connects"] == 1
@@ -275,10 +278,9 @@ def test_clean_stop_leaves_the_device_in_standby(fake):
     assert run.wait_scans(2)
     assert fake.device.mode == 4
     run.stop()
-    time.sleep(0.1)
-    assert fake.device.mode == MODE_STANDBY
+    until(lambda: fake.device.mode == MODE_STANDBY)
     assert run.client.state == "stopped"
-    assert not fake._conns  # the connection was closed
+    until(lambda: not fake._conns)  # the connection was closed
 
 
 def _exchange(sock: socket.socket, framer, payload: bytes, framing: str, answers: int):

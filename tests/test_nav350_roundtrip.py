@@ -49,14 +49,14 @@ def test_log_to_laserscan_at_8_hz(replay, framing):
     msgs = []
     try:
         source.start()
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.0:
+        deadline = time.monotonic() + 60.0  # generous: a busy machine only takes longer
+        while len(msgs) < 24 and time.monotonic() < deadline:
             msgs += [m for m in source.read(0.2) if m.topic == "/scan"]
     finally:
         source.stop()
         fake.stop()
     served = list(fake.served)
-    assert 22 <= len(msgs) <= 26  # 8 Hz for 3 s
+    assert len(msgs) >= 24  # 3 s at 8 Hz (the rate is checked on the stamps below)
     assert len(msgs) >= len(served) - 1  # at most the answer in flight at stop is missing
     stats = source.stats()
     assert stats["connects"] == 1 and "reconnects" not in stats
@@ -121,9 +121,9 @@ def test_recorded_log_reads_back_like_the_original(replay, tmp_path):
         source.start()
         with LogWriter(path) as log:
             n = 0
-            t0 = time.monotonic()
-            while n < 20 and time.monotonic() - t0 < 5.0:
-                for m in source.read(0.2):
+            deadline = time.monotonic() + 60.0
+            while n < 20 and time.monotonic() < deadline:
+                for m in source.read(0.2)[: 20 - n]:
                     log.write(m.topic, m.schema, m.message, m.stamp_ns)
                     log.joint_state("/joint_states", m.stamp_ns, ["w"], [0.0])
                     n += 1
