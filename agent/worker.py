@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.outputs import atomic_write
+from agent.states import WorkerExit
 
 PROGRESS_EVERY_S = 0.5
 
@@ -150,9 +151,9 @@ class WorkerProcess:
 
 def run_job(job: Job) -> int:
     """Calibrate the job's window; write the result JSON; return the exit code."""
+    from agent.robotfile import RobotFileError, load_robot
     from calib.calibrate import InsufficientData, calibrate, settings_from_table
     from contract.log import LogError, load_log
-    from contract.robotfile import RobotFileError, load_robot
 
     last = [0.0]
 
@@ -174,21 +175,21 @@ def run_job(job: Job) -> int:
         settings = settings_from_table(spec.sections.get("calibration", {}))
         log = load_log(list(job.logs), spec).between(job.start_ns, job.end_ns)
     except (RobotFileError, LogError, OSError) as exc:
-        write({"exit": 2, "error": str(exc)})
-        return 2
+        write({"exit": WorkerExit.BAD_INPUT, "error": str(exc)})
+        return WorkerExit.BAD_INPUT
     try:
         result = calibrate(log, spec, settings, progress)
     except InsufficientData as exc:
         payload = exc.result.to_json() if exc.result is not None else {}
         if exc.result is not None:
             payload["report"] = _plots(exc.result, job)
-        write({**payload, "exit": 3, "error": str(exc)})
-        return 3
+        write({**payload, "exit": WorkerExit.INSUFFICIENT, "error": str(exc)})
+        return WorkerExit.INSUFFICIENT
     payload = result.to_json()
     payload["elapsed_s"] = time.perf_counter() - started
     payload["report"] = _plots(result, job)
-    write({**payload, "exit": 0, "error": None})
-    return 0
+    write({**payload, "exit": WorkerExit.OK, "error": None})
+    return WorkerExit.OK
 
 
 def _plots(result: Any, job: Job) -> str | None:

@@ -52,7 +52,7 @@ os.nice(10)
 sys.path.insert(0, {root!r})
 from calib.calibrate import calibrate
 from contract.log import load_log
-from contract.robotfile import load_robot
+from agent.robotfile import load_robot
 from drivers.sim.samples import ensure_sample
 paths = ensure_sample({data!r}, "sample_tricycle")
 spec = load_robot(paths["robot"])

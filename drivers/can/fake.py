@@ -17,8 +17,8 @@ import numpy as np
 from cantools.database import Database
 
 from contract.log import read_log
-from contract.sections import AngleSignal, CounterSignal
 from drivers.can.config import CanConfig
+from drivers.can.section import AngleSignal, CounterSignal
 from drivers.pacing import paced
 
 VELOCITY_SIGNAL = "VelocityActual"
@@ -84,9 +84,6 @@ class JointFrameEncoder:
         raw = round((value - float(sig.offset)) / float(sig.scale))
         lo, hi = _raw_range(sig)
         return min(max(raw, lo), hi)
-
-    def steering_raw(self, steering_rad: float) -> int:
-        return self.angle_raw(steering_rad, "steering")
 
     def sample_frames(self, positions: Sequence[float], stamp_s: float = 0.0) -> list[can.Message]:
         """The frames of one sample (one position per joint role), stamped ``stamp_s``."""
