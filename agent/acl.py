@@ -2,9 +2,10 @@
 
 ``robot_acl`` builds the ``access_control`` block for the robot's own zenoh node (the
 robot's config file): default deny; the fleet may subscribe to and query status,
-calibration and history and see the liveliness token; technicians may do that and query
-``trigger``. Nobody may put, delete or declare anything on the robot. Wildcards over the
-robot chunk (``selfcal/*/status``) are allowed for reading so that fleet views work.
+calibration, history, drift and watch, and see the liveliness token; technicians may do
+that and query ``trigger`` (so only they may apply). Nobody may put, delete or declare
+anything on the robot. Wildcards over the robot chunk (``selfcal/*/status``) are allowed
+for reading so that fleet views work.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ def robot_acl(robot_id: str, technicians: Sequence[str] = (),
     mine, any_robot = robot_keys(check_robot_id(robot_id)), robot_keys("*")
     technicians = _names(technicians, "technician")
     fleet = _names(fleet, "fleet")
-    data = [k for ks in (mine, any_robot) for k in (ks.status, ks.calibration, ks.history)]
+    data = [k for ks in (mine, any_robot)
+            for k in (ks.status, ks.calibration, ks.history, ks.drift, ks.watch)]
     alive = [mine.alive, any_robot.alive]
     rules = [
         _rule("read-ask", "ingress", ["declare_subscriber", "query"], data),

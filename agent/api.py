@@ -11,6 +11,9 @@ Keys, for robot R (its ``[robot] id``, one key chunk); every payload is JSON wit
 - ``selfcal/R/trigger``: a queryable; the payload is checked by ``agent.requests.parse_trigger``
   and handed to ``on_trigger``, whose ``TriggerReply`` is the answer.
 - ``selfcal/R/alive``: a liveliness token while the interface is open.
+- ``selfcal/R/drift``: put by ``publish_drift`` when the drift watch confirms a drift.
+- ``selfcal/R/watch``: a queryable, ``?limit=N``, answers ``{"windows": [...]}``, the
+  judged watch windows newest first (``watch(limit)``).
 
 Malformed requests and failures get ``reply_err`` with a JSON body (``reason``, and for a
 trigger ``accepted: false``). Callbacks run on zenoh's threads: the ones given here must
@@ -53,6 +56,8 @@ class Keys:
     history: str
     trigger: str
     alive: str
+    drift: str = ""
+    watch: str = ""
 
 
 def check_robot_id(robot_id: str) -> str:
@@ -74,7 +79,7 @@ def robot_keys(robot_id: str) -> Keys:
     """Keys for ``robot_id``; a pattern chunk (``*``, ``jarvis-$*``) is allowed for watchers."""
     base = f"{PREFIX}/{robot_id}"
     return Keys(f"{base}/status", f"{base}/calibration", f"{base}/calibration/history",
-                f"{base}/trigger", f"{base}/alive")
+                f"{base}/trigger", f"{base}/alive", f"{base}/drift", f"{base}/watch")
 
 
 def now_iso() -> str:
@@ -119,6 +124,7 @@ class FleetInterface:
         current: Callable[[], dict | None],
         history: Callable[[int | None, datetime | None], list[dict]],
         max_seconds: float = DEFAULT_MAX_SECONDS,
+        watch: Callable[[int | None], list[dict]] | None = None,
     ) -> None:
         import zenoh
 
@@ -127,6 +133,7 @@ class FleetInterface:
         self._on_trigger = on_trigger
         self._current = current
         self._history = history
+        self._watch = watch
         self._max_seconds = max_seconds
         self._json = zenoh.Encoding.APPLICATION_JSON
         self._lock = threading.Lock()
@@ -138,7 +145,10 @@ class FleetInterface:
         self._calibration_pub = session.declare_publisher(
             self.keys.calibration, encoding=self._json
         )
+        self._drift_pub = session.declare_publisher(self.keys.drift, encoding=self._json)
         self._entities += [
+            self._drift_pub,
+            declare(self.keys.watch, self._answer_watch),
             self._status_pub,
             self._calibration_pub,
             declare(self.keys.status, self._answer_status),
@@ -184,6 +194,16 @@ class FleetInterface:
         with self._lock:
             if not self._closed:
                 self._calibration_pub.put(payload)
+        return body
+
+    def publish_drift(self, drift: Mapping[str, Any]) -> dict[str, Any]:
+        """Put a confirmed drift: ``drifted``, ``z``, ``estimate``, ``in_force``, ``since``,
+        ``watch`` (window ids), ``mode``, ``applied`` (history id or None)."""
+        body = {**drift, "schema": SCHEMA, "robot": self.robot_id}
+        payload = encode(body)
+        with self._lock:
+            if not self._closed:
+                self._drift_pub.put(payload)
         return body
 
     def close(self) -> None:
@@ -244,6 +264,25 @@ class FleetInterface:
             self._refuse(query, {"reason": f"internal error: {exc}"})
             return
         self._reply(query, self.keys.history, {"entries": list(entries)})
+
+    def _answer_watch(self, query: Any) -> None:
+        try:
+            limit, since = parse_history_parameters(dict(query.parameters))
+            if since is not None:
+                raise ValueError("unknown parameter 'since' (limit)")
+        except ValueError as exc:
+            self._refuse(query, {"reason": str(exc)})
+            return
+        if self._watch is None:
+            self._refuse(query, {"reason": "no drift watch on this robot"})
+            return
+        try:
+            windows = self._watch(limit or 20)
+        except Exception as exc:
+            log.exception("watch windows")
+            self._refuse(query, {"reason": f"internal error: {exc}"})
+            return
+        self._reply(query, self.keys.watch, {"windows": list(windows)})
 
     def _answer_trigger(self, query: Any) -> None:
         def refuse(reason: str) -> None:

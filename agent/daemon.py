@@ -28,6 +28,7 @@ from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
+from agent.watch.runner import WatchRunner
 from agent.worker import Job, WorkerProcess
 from contract.params import laser_pose
 from contract.robotfile import RobotSpec
@@ -108,6 +109,7 @@ class Agent:
         for problem in self.store.problems:
             self._error(f"{problem.path.name}: {problem.reason}; using the robot file's values")
         self._publish_transform()
+        self.watch = WatchRunner(self)
         self.fleet = fleet(self) if fleet else None
         if settings.calibrate_on_startup:
             self.armed = (new_id(), "startup")
@@ -176,13 +178,21 @@ class Agent:
         if request.action == "apply":
             assert request.id is not None
             entry = self.store.entry(request.id)
+            window = None if entry else self.watch.store.entry(request.id)
+            if window is not None:  # a watch window: applied when it passes the gates
+                entry, reasons = self.watch.history_entry(window)
+                if reasons:
+                    return TriggerReply(False, f"window {request.id}: {'; '.join(reasons)}")
             if entry is None:
                 return TriggerReply(False, f"no calibration with id {request.id!r}", None)
             if not entry.get("accepted"):
                 return TriggerReply(False, f"calibration {request.id} was not accepted", None)
             if busy:
                 return TriggerReply(False, f"a calibration is running ({self._job()})", None)
-            self._apply(entry, "request")
+            if window is not None:
+                self.apply_entry(entry, "request")
+            else:
+                self._apply(entry, "request")
             return TriggerReply(True, f"calibration {request.id} applied", request.id)
         return TriggerReply(False, f"unknown action {request.action!r}", None)
 
@@ -323,6 +333,14 @@ class Agent:
         self.detector = self._new_detector()
         self._publish_transform()
         self.recorder.event("applied", id=entry["id"], by=by)
+        self.watch.reset()
+
+    def apply_entry(self, entry: dict[str, Any], by: str) -> None:
+        """Record a new accepted history entry (an applied drift), put it in force, tell."""
+        self.store.record(entry)
+        self._apply(entry, by)
+        if self.fleet is not None:
+            self.fleet.publish_calibration(entry)
 
     # ------------------------------------------------------------------ the loop
 
@@ -342,6 +360,7 @@ class Agent:
             positions = np.array([message["position"][names.index(n)] for n in self.joint_names])
         except (ValueError, IndexError, KeyError):
             return
+        self.watch.feed(stamp_ns, positions)
         detection = self.detector.feed(stamp_ns, positions)
         if detection is not None:
             self._on_detection(detection)
@@ -387,6 +406,7 @@ class Agent:
         ):
             self._launch(self.pending)
         self._poll_worker()
+        self.watch.step()
         faults = self._faults()
         self._set_state(self._next_state(faults))
         self._maybe_ready()
@@ -422,6 +442,7 @@ class Agent:
         self._set_state("stopping")
         if self.worker is not None or self.pending is not None:
             self._cancel_job("the agent stopped")
+        self.watch.close()
         for source in self.sources:
             try:
                 source.stop()
@@ -484,6 +505,7 @@ class Agent:
             "recorder": rec,
             "disk_free": self.recorder.disk_free_bytes(),
             "last_error": self.last_error,
+            "watch": self.watch.status(),
         }
 
     def _status_line(self) -> str:

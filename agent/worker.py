@@ -180,13 +180,14 @@ def run_job(job: Job) -> int:
         result = calibrate(log, spec, settings, progress)
     except InsufficientData as exc:
         payload = exc.result.to_json() if exc.result is not None else {}
-        if exc.result is not None:
+        if exc.result is not None and job.trigger != "watch":
             payload["report"] = _plots(exc.result, job)
         write({**payload, "exit": 3, "error": str(exc)})
         return 3
     payload = result.to_json()
     payload["elapsed_s"] = time.perf_counter() - started
-    payload["report"] = _plots(result, job)
+    if job.trigger != "watch":  # a watch window is judged, not looked at: no plots
+        payload["report"] = _plots(result, job)
     write({**payload, "exit": 0, "error": None})
     return 0
 

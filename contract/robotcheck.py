@@ -32,6 +32,7 @@ from contract.sections import (
     ZenohSpec,
 )
 from contract.validate import REQUIRED, Key, Problems, read, table
+from contract.watchspec import check_watch
 
 SECTIONS = (
     "robot",
@@ -457,7 +458,7 @@ def check_agent(
 ) -> AgentSpec:
     """``[agent]`` with its sub-tables, paths resolved (defaults where it has problems)."""
     agent = table(problems, ("agent",), given) or {}
-    values = read(problems, ("agent",), agent, AGENT_KEYS, extra=("detector", "gates"))
+    values = read(problems, ("agent",), agent, AGENT_KEYS, extra=("detector", "gates", "watch"))
     detector = table(problems, ("agent", "detector"), agent.get("detector")) or {}
     det = DetectorSpec(**read(problems, ("agent", "detector"), detector, DETECTOR_KEYS))
     if det.min_radius >= det.max_radius:
@@ -476,7 +477,9 @@ def check_agent(
     values["log_dir"] = state / "logs" if log_dir is None else resolve(base_dir, log_dir)
     fields = {k: values.get(k, AGENT_KEYS[k].default) for k in AGENT_KEYS}
     fields.update(state_dir=values["state_dir"], log_dir=values["log_dir"])
-    return AgentSpec(**fields, detector=det, gates=GatesSpec(**gates, max_sigma=sigma))
+    watch = check_watch(problems, warnings, agent.get("watch"), model, _angles)
+    gates_spec = GatesSpec(**gates, max_sigma=sigma)
+    return AgentSpec(**fields, detector=det, gates=gates_spec, watch=watch)
 
 
 # ------------------------------------------------------------------ [zenoh]

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from contract.watchspec import WatchSpec
+
 ANGLE_UNITS = {"deg": math.pi / 180.0, "rad": 1.0}
 DEFAULT_BUS: dict[str, Any] = {"interface": "socketcan", "channel": "can0", "bitrate": 500_000}
 
@@ -165,6 +167,7 @@ class AgentSpec:
     worker_timeout_s: float = 600.0
     detector: DetectorSpec = DetectorSpec()
     gates: GatesSpec = GatesSpec()
+    watch: WatchSpec = WatchSpec()  # [agent.watch]
 
 
 @dataclass(frozen=True)

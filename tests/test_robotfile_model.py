@@ -66,7 +66,7 @@ BAD = [
         [
             "[agent] unknown key 'colour'; known: ['calibrate_on_startup', 'detector', "
             "'disk_budget_mb', 'flush_s', 'gates', 'log_dir', 'max_request_s', 'segment_s', "
-            "'state_dir', 'window_margin_s', 'worker_nice', 'worker_timeout_s']"
+            "'state_dir', 'watch', 'window_margin_s', 'worker_nice', 'worker_timeout_s']"
         ],
     ),
     (

@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
                 current=lambda: agent.store.current,
                 history=agent.store.history,
                 max_seconds=settings.max_request_s,
+                watch=lambda limit: agent.watch.store.recent(limit),
             )
 
         agent = Agent(spec, args.robot, settings, sources, fleet=fleet)

@@ -318,3 +318,29 @@ def ordinary_route(seed: int, legs: int = 16, max_speed: float = 0.8) -> Drive:
             out.append(Straight(float(rng.uniform(1.0, 3.0)), speed))
     out.append(Straight(float(rng.uniform(1.0, 4.0)), float(rng.uniform(0.15, max_speed))))
     return Drive(tuple(out))
+
+
+def ordinary_loop(speed: float = 0.35, direction: int = 1) -> Drive:
+    """One loop of everyday driving that still excites every parameter (about 55 s at
+    0.35 m/s): shunting, a full circle of 2 m and one of 1.2 m radius, both one way
+    (``direction``), and straights in between; no spiral, so never the manoeuvre."""
+    legs: list[Leg] = [*shunting(1.6, 4, speed).legs, Straight(2.0, speed)]
+    legs += [Arc(2.0, direction * 2 * math.pi, speed), Straight(1.5, speed)]
+    legs += [Arc(1.2, direction * 2 * math.pi, speed), Straight(1.5, speed)]
+    return Drive(tuple(legs))
+
+
+def ordinary_driving(loops: int = 3, speed: float = 0.35, direction: int = 1) -> Drive:
+    """``loops`` ordinary loops one after the other (see ``ordinary_loop``)."""
+    loop = ordinary_loop(speed, direction)
+    return Drive(tuple(leg for _ in range(loops) for leg in loop.legs))
+
+
+def slow_driving(length: float = 6.0, speed: float = 0.05) -> Drive:
+    """Creeping back and forth along a line at ``speed`` (a robot docking, say)."""
+    return Drive((Straight(length / 2, speed), reverse(length / 2, speed)))
+
+
+def standing_still(seconds: float = 60.0) -> Drive:
+    """Parked for ``seconds``."""
+    return Drive((Stop(seconds),))

@@ -19,6 +19,7 @@ from contract.params import is_angle, laser_pose, model_params
 from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim import drive as legs
+from drivers.sim.knock import Knock
 from drivers.sim.manoeuvre import Spiral, commands
 from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
@@ -174,6 +175,7 @@ class SimConfig:
     steering_resolution_deg: float = 0.01
     truth_fraction: tuple[float, float] = (0.3, 0.8)  # |true - initial| / half-width
     truth: dict[str, float] | None = None  # a given true robot instead of a random draw
+    knock: Knock | None = None  # the laser knocked part-way (truth changes at knock.at_s)
 
 
 @dataclass
@@ -190,6 +192,8 @@ class SimLog:
     scan_poses: np.ndarray  # true robot pose at each scan's first beam
     joint_poses: np.ndarray  # true robot pose at each joint sample
     segments: np.ndarray
+    true_after: dict[str, float] | None = None  # the truth after the knock, if any
+    knock_ns: int | None = None  # the knock's instant on the log clock
 
 
 def draw_truth(config: SimConfig, rng: np.random.Generator) -> dict[str, float]:
@@ -313,12 +317,14 @@ def simulate(config: SimConfig) -> SimLog:
     segments = make_world(poses[:, :2], rng)
     people = _people(rng, segments, config.people)
     extrinsic = np.array(laser_pose(true))
+    knock = config.knock
 
     def robot_at(t: np.ndarray) -> np.ndarray:
         return np.column_stack([np.interp(t, times, poses[:, k]) for k in range(3)])
 
     def laser_at(t: np.ndarray) -> np.ndarray:
-        return compose(robot_at(t), extrinsic)
+        on_robot = extrinsic if knock is None else knock.extrinsic_at(t, true)
+        return compose(robot_at(t), on_robot)
 
     # Joints at the joint rate, as the sensors report them.
     jt, measured = _measured_joints(config, true, rng, times, joints)
@@ -352,6 +358,8 @@ def simulate(config: SimConfig) -> SimLog:
         scan_poses=robot_at(st),
         joint_poses=robot_at(jt),
         segments=segments,
+        true_after=None if knock is None else knock.after(true),
+        knock_ns=None if knock is None else start + round(knock.at_s * 1e9),
     )
 
 
@@ -468,6 +476,8 @@ def write(sim: SimLog, directory: str | Path, name: str) -> dict[str, Path]:
         "duration_s": float((sim.joint_stamps[-1] - sim.joint_stamps[0]) * 1e-9),
         "manoeuvre": asdict(cfg.spiral) if cfg.drive is None else cfg.drive.describe(),
     }
+    if sim.true_after is not None:  # "true" holds before the knock, "true_after" from it
+        truth.update(true_after=sim.true_after, knock_ns=sim.knock_ns)
     paths["truth"].write_text(json.dumps(truth, indent=1), encoding="utf-8")
     np.savez_compressed(
         paths["trajectory"],
