@@ -51,9 +51,9 @@ class WatchSpec:
 
     mode: str = field(default="propose", metadata={"choices": MODES})
     window_s: float = field(default=60.0, metadata={"ge": 10.0, "le": 1800.0})  # s
-    every_s: float = field(default=20.0, metadata={"ge": 1.0})  # s between window ends
+    every_s: float = field(default=15.0, metadata={"ge": 1.0})  # s between window ends
     min_travel: float = field(default=8.0, metadata={"ge": 0.0})  # m in a window
-    min_turn: float = field(default=2 * math.pi, metadata={"ge": 0.0})  # rad |turn| in it
+    min_turn: float = field(default=math.pi, metadata={"ge": 0.0})  # rad of |turn| in it
     z_threshold: float = field(default=10.0, metadata={"gt": 0.0})  # combined sigma
     confirm: int = field(default=2, metadata={"ge": 1, "le": 100})  # agreeing windows
     keep: int = field(default=2000, metadata={"ge": 1})  # judged windows kept on disk

@@ -29,7 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="calibrate the last SECONDS of driving now")
     action.add_argument("--arm", action="store_true", help="calibrate the next manoeuvre")
     action.add_argument("--cancel", action="store_true", help="cancel the running job")
-    action.add_argument("--apply", metavar="ID", help="re-apply a past accepted calibration")
+    action.add_argument("--apply", metavar="ID",
+                        help="apply a past accepted calibration, or a drift watch window "
+                        "(its id from selfcal/R/watch) that passes the gates")
     p.add_argument("--wait", action="store_true",
                    help="follow the job's progress until its result")
     p.add_argument("--wait-timeout", type=float, default=900.0, metavar="S",

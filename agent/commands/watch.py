@@ -1,5 +1,8 @@
 """`selfcal watch [PATTERN]`: a live table of robots from status, calibration and liveliness.
 
+The DRIFT column shows the drift watch: a confirmed drift's parameters (applied or
+proposed), else the last window's verdict.
+
 On a terminal the table is redrawn in place (ANSI); otherwise one line per change.
 ``--once`` prints the table from queries and liveliness and exits.
 """
@@ -16,7 +19,7 @@ from typing import Any
 
 from agent.zenoh_config import add_client_arguments, client_config_from_args
 
-COLUMNS = ("ROBOT", "ALIVE", "STATE", "PROGRESS", "LAST RESULT", "PARAMETERS", "WHEN")
+COLUMNS = ("ROBOT", "ALIVE", "STATE", "PROGRESS", "LAST RESULT", "PARAMETERS", "DRIFT", "WHEN")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,6 +56,20 @@ def format_parameters(params: dict[str, Any], sigma: dict[str, Any] | None = Non
             text += f"±{s * factor:.2f}"
         parts.append(text)
     return " ".join(parts)
+
+
+def format_drift(status: dict[str, Any], drift: dict[str, Any] | None = None) -> str:
+    """The drift watch in a few words: a confirmed drift (which parameters, applied or
+    proposed), else the last window's verdict; empty without a watch."""
+    watch = status.get("watch") or {}
+    confirmed = drift or watch.get("drift")
+    if isinstance(confirmed, dict) and confirmed.get("drifted"):
+        names = ",".join(str(n) for n in confirmed["drifted"])
+        return f"{names} " + ("applied" if confirmed.get("applied") else "proposed")
+    last = watch.get("last")
+    if isinstance(last, dict) and last.get("verdict"):
+        return str(last["verdict"])
+    return "off" if watch.get("mode") == "off" else ""
 
 
 def _age(iso: Any, now: datetime) -> str:
@@ -120,6 +137,7 @@ class Fleet:
                     verdict += f": {result['reasons'][0]}"
             rows.append((robot, "yes" if info["alive"] else "no", str(status.get("state", "?")),
                          prog, verdict, format_parameters(result.get("parameters") or {}),
+                         format_drift(status, info.get("drift")),
                          _age(result.get("created"), now) if result else ""))
         return rows
 
@@ -175,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
                     keys.alive, lambda s: fleet.sample("alive", s), history=True),
                 session.declare_subscriber(keys.status, lambda s: fleet.sample("status", s)),
                 session.declare_subscriber(keys.calibration,
-                                           lambda s: fleet.sample("result", s))]
+                                           lambda s: fleet.sample("result", s)),
+                session.declare_subscriber(keys.drift, lambda s: fleet.sample("drift", s))]
         _prime(session, fleet, keys, args.timeout)
         tty = sys.stdout.isatty()
         end = time.monotonic() + args.seconds if args.seconds else float("inf")
