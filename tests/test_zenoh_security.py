@@ -104,6 +104,21 @@ def test_fleet_reads_but_cannot_trigger(secure):
     assert "no answer: robot not reachable or not authorised" in done.stderr
 
 
+def test_fleet_queries_watch_and_may_subscribe_to_drift(secure):
+    import zenoh
+
+    session = zenoh.open(zenoh.Config.from_file(str(secure["fleet-client"])))
+    try:
+        sub = session.declare_subscriber(f"selfcal/{ROBOT}/drift", lambda s: None)
+        replies = list(session.get(f"selfcal/{ROBOT}/watch?limit=5", timeout=5.0))
+        assert replies and replies[0].ok is not None, replies
+        body = json.loads(bytes(replies[0].ok.payload.to_bytes()))
+        assert body["windows"] == [{"id": "w-1", "verdict": "consistent"}]
+        sub.undeclare()
+    finally:
+        session.close()
+
+
 @pytest.mark.parametrize("who", ["nobody", "wrong"])
 def test_no_or_wrong_credentials_cannot_connect(secure, who):
     done = selfcal("trigger", ROBOT, "--cancel", "--timeout", "2", config=secure[who])

@@ -168,7 +168,8 @@ def main() -> int:
     try:
         iface = FleetInterface(session, args.robot, on_trigger=jobs.on_trigger,
                                current=jobs.get_current, history=jobs.get_history,
-                               max_seconds=args.max_seconds)
+                               max_seconds=args.max_seconds,
+                               watch=lambda limit: [{"id": "w-1", "verdict": "consistent"}])
         jobs.iface = iface
         try:
             iface.publish_status(jobs.status())

@@ -1,0 +1,142 @@
+"""The watch runner inside a real Agent (no drivers): verdicts become a confirmed drift,
+``propose`` announces it, ``auto`` applies it through the gates (trigger ``drift``), a
+technician applies a watch window by id, ``off`` does nothing, a new calibration resets."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from agent.daemon import Agent
+from agent.requests import TriggerRequest
+from agent.settings import agent_settings
+from contract.robotfile import load_robot, parse_robot
+from drivers.sim.simulate import reference_robot_toml
+
+
+class Fleet:
+    """What the agent would put on Zenoh, kept."""
+
+    def __init__(self) -> None:
+        self.drifts: list[dict] = []
+        self.calibrations: list[dict] = []
+
+    def publish_drift(self, body: dict) -> None:
+        self.drifts.append(body)
+
+    def publish_calibration(self, entry: dict) -> None:
+        self.calibrations.append(entry)
+
+    def publish_status(self, status: dict) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _agent(tmp_path: Path, mode: str) -> tuple[Agent, Fleet]:
+    text = reference_robot_toml("tricycle", "r") + f'[agent.watch]\nmode = "{mode}"\n'
+    robot = tmp_path / "robot.toml"
+    robot.write_text(text)
+    spec = load_robot(robot)
+    fleet = Fleet()
+    agent = Agent(spec, robot, agent_settings(spec, tmp_path / "state"), [],
+                  fleet=lambda a: fleet)
+    return agent, fleet
+
+
+def _result(agent: Agent, yaw_change: float) -> dict:
+    params = dict(agent.store.initial())
+    params["laser_yaw"] += yaw_change
+    sigma = {n: 1e-4 for n in agent.spec.estimated}
+    return {"parameters": params, "uncertainty": sigma, "observable": True, "unobservable": [],
+            "at_edge": [], "pairs": 40, "rejected_pairs": 1,
+            "cost": {"initial": 10.0, "final": 1.0}, "exit": 0, "error": None}
+
+
+def _window(agent: Agent, yaw_change: float, k: int) -> None:
+    s = 1_000_000_000
+    agent.watch._judge((k * 60 * s, (k + 1) * 60 * s), _result(agent, yaw_change), f"w{k}",
+                       agent.store.initial())
+
+
+def test_propose_announces_a_confirmed_drift_and_applies_nothing(tmp_path: Path) -> None:
+    agent, fleet = _agent(tmp_path, "propose")
+    _window(agent, 0.0, 0)
+    _window(agent, math.radians(1.5), 1)
+    assert fleet.drifts == []  # one drift window is not confirmed
+    _window(agent, math.radians(1.52), 2)
+    assert len(fleet.drifts) == 1
+    drift = fleet.drifts[0]
+    assert drift["drifted"] == ["laser_yaw"] and drift["watch"] == ["w1", "w2"]
+    assert drift["mode"] == "propose" and drift["applied"] is None
+    assert drift["in_force"] == "robot_file" and drift["z"]["laser_yaw"] > 100
+    assert agent.store.current is None
+    assert agent.status()["watch"]["drift"]["drifted"] == ["laser_yaw"]
+    stored = agent.watch.store.recent()
+    assert [w["verdict"] for w in stored] == ["drift", "drift", "consistent"]
+    assert {"id", "window", "in_force", "z", "verdict", "drifted", "reasons", "created"} <= set(
+        stored[0])
+    # A technician applies the latest window by its id: history trigger drift, in force.
+    reply = agent._handle(TriggerRequest("apply", id="w2"))
+    assert reply.accepted, reply.reason
+    assert agent.store.current is not None and agent.store.current["id"] == "w2"
+    assert agent.store.entry("w2")["trigger"] == "drift"
+    assert agent.watch.drift is None and agent.watch.confirmer.streak == []  # reset
+
+
+def test_auto_applies_through_the_gates_and_judges_against_it_next(tmp_path: Path) -> None:
+    agent, fleet = _agent(tmp_path, "auto")
+    _window(agent, math.radians(1.5), 0)
+    _window(agent, math.radians(1.5), 1)
+    assert fleet.drifts[0]["applied"] == "w1"
+    assert agent.store.current["id"] == "w1" and agent.store.current["trigger"] == "drift"
+    assert fleet.calibrations[-1]["id"] == "w1"
+    _window(agent, 0.0, 2)  # the same laser pose again: consistent with the applied one
+    last = agent.watch.store.recent(1)[0]
+    assert last["verdict"] == "consistent" and last["in_force"] == "w1"
+
+
+def test_auto_refuses_what_the_gates_refuse(tmp_path: Path) -> None:
+    agent, fleet = _agent(tmp_path, "auto")
+    for k in range(2):
+        result = _result(agent, math.radians(1.5))
+        result["at_edge"] = ["laser_yaw"]  # knocked beyond the search box
+        agent.watch._judge((k, k + 1), result, f"w{k}", agent.store.initial())
+    drift = fleet.drifts[0]
+    assert drift["applied"] is None and "laser_yaw ended at the edge" in drift["reasons"][0]
+    assert agent.store.current is None
+
+
+def test_a_window_without_an_estimate_cannot_be_applied(tmp_path: Path) -> None:
+    agent, _ = _agent(tmp_path, "propose")
+    agent.watch._judged((0, 1), {}, "insufficient", reasons=["too little motion"], entry_id="w0")
+    reply = agent._handle(TriggerRequest("apply", id="w0"))
+    assert not reply.accepted and "no estimate" in reply.reason
+    assert not agent._handle(TriggerRequest("apply", id="nope")).accepted
+
+
+def test_off_runs_no_watch(tmp_path: Path) -> None:
+    agent, _ = _agent(tmp_path, "off")
+    agent.watch.planner.reset(-10**12)  # a window would be long due
+    agent.watch.step()
+    assert agent.watch.store.recent() == [] and agent.watch.worker is None
+
+
+def test_a_calibration_first_drops_the_watch_window(tmp_path: Path) -> None:
+    from agent.daemon import _Pending
+
+    agent, _ = _agent(tmp_path, "propose")
+    agent.watch.queued = (0, 1)
+    agent.pending = _Pending("job", "request", 0, 1)
+    agent.watch.step()
+    assert agent.watch.queued is None and agent.watch.worker is None
+
+
+def test_the_robot_file_section_is_in_the_settings(tmp_path: Path) -> None:
+    spec = parse_robot(tomllib.loads(reference_robot_toml("tricycle", "r")
+                                     + "[agent.watch]\nwindow_s = 30\n"))
+    assert agent_settings(spec, tmp_path).watch.window_s == pytest.approx(30.0)
