@@ -178,21 +178,15 @@ class Agent:
         if request.action == "apply":
             assert request.id is not None
             entry = self.store.entry(request.id)
-            window = None if entry else self.watch.store.entry(request.id)
-            if window is not None:  # a watch window: applied when it passes the gates
-                entry, reasons = self.watch.history_entry(window)
-                if reasons:
-                    return TriggerReply(False, f"window {request.id}: {'; '.join(reasons)}")
+            if entry is None and (reply := self.watch.apply_window(request.id, busy)):
+                return reply  # a drift watch window's id
             if entry is None:
                 return TriggerReply(False, f"no calibration with id {request.id!r}", None)
             if not entry.get("accepted"):
                 return TriggerReply(False, f"calibration {request.id} was not accepted", None)
             if busy:
                 return TriggerReply(False, f"a calibration is running ({self._job()})", None)
-            if window is not None:
-                self.apply_entry(entry, "request")
-            else:
-                self._apply(entry, "request")
+            self._apply(entry, "request")
             return TriggerReply(True, f"calibration {request.id} applied", request.id)
         return TriggerReply(False, f"unknown action {request.action!r}", None)
 

@@ -1,11 +1,12 @@
 """The drift watch's cost: the worker's CPU share and the recorder's latency while watching.
 
-Run: ``python bench/bench_watch.py [--seconds 100]``. The ordinary drive (shunting,
+Run: ``python bench/bench_watch.py [--seconds 120]``. The ordinary drive (shunting,
 circles of 2 m and 1.2 m one way, straights, a person walking by) is played by
 ``selfcal fake-robot`` and recorded by ``selfcal agent``, each its own process on loopback,
 twice: with ``[agent.watch] mode = "off"``, then with the default watch (``propose``).
-For each run, over ``--seconds`` s of driving: the agent's own CPU share and its reaped
-children's (the watch workers: ``cutime + cstime`` of /proc/PID/stat), in % of one core;
+For each run, over ``--seconds`` s of driving from the first window due on: the agent's
+own CPU share and its reaped children's (the watch workers: ``cutime + cstime`` of
+/proc/PID/stat), in % of one core;
 the windows judged and their verdicts; the recorder's driver-to-disk latency (p50, p99,
 max in ms, from the agent's status over Zenoh) and its drops. Exit 1 when anything was
 dropped, the recorder's p99 reaches 100 ms while watching, or the watch judged nothing.
@@ -28,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 from agent import rig  # noqa: E402
 
 P99_LIMIT_MS = 100.0
+WARM_UP_S = 60.0  # the default window_s: no window is due before
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -51,7 +53,8 @@ def run(work: Path, sim: dict, mode: str, seconds: float) -> dict:
     watcher = None
     try:
         watcher = rig.Watcher("bench", endpoint, timeout=60.0)
-        time.sleep(max(0.0, info["start_at"] - time.time()))
+        # Measure once the first window is due: from then on the watch runs at its pace.
+        time.sleep(max(0.0, info["start_at"] + WARM_UP_S - time.time()))
         own0, kids0 = cpu_s(agent.proc.pid)
         t0 = time.monotonic()
         time.sleep(seconds)
@@ -82,7 +85,7 @@ def run(work: Path, sim: dict, mode: str, seconds: float) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=100.0, help="per run (default 100)")
+    parser.add_argument("--seconds", type=float, default=120.0, help="per run (default 120)")
     args = parser.parse_args(argv)
     if not 30.0 <= args.seconds <= 3600.0:
         print("bench_watch: --seconds must be in 30..3600", file=sys.stderr)
@@ -90,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     from drivers.sim import drive as legs
     from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
 
-    loops = int(args.seconds // 99) + 2
+    loops = int((WARM_UP_S + args.seconds) // 99) + 2
     with tempfile.TemporaryDirectory(prefix="bench-watch-") as tmp:
         truth = dict(REFERENCE["tricycle"]["initial"])
         config = SimConfig(seed=7, drive=legs.ordinary_driving(loops), people=1, truth=truth)

@@ -220,3 +220,16 @@ def test_the_knocked_laser_drifts_and_the_engine_finds_the_new_truth(tmp_path: P
     assert after.verdict == DRIFT and "laser_yaw" in after.drifted, after
     err = out["parameters"]["laser_yaw"] - sim.true_after["laser_yaw"]
     assert abs(err) <= TOLERANCE["laser_yaw"], math.degrees(err)
+
+
+def test_the_fleet_table_shows_the_drift() -> None:
+    from agent.commands.watch import COLUMNS, format_drift
+
+    assert "DRIFT" in COLUMNS and COLUMNS[-1] == "WHEN"
+    assert format_drift({}) == ""
+    assert format_drift({"watch": {"mode": "off", "last": None}}) == "off"
+    last = {"verdict": "consistent", "id": "w1"}
+    assert format_drift({"watch": {"mode": "propose", "last": last}}) == "consistent"
+    drift = {"drifted": ["laser_yaw", "laser_x"], "applied": None}
+    assert format_drift({"watch": {"drift": drift}}) == "laser_yaw,laser_x proposed"
+    assert format_drift({}, {**drift, "applied": "w2"}) == "laser_yaw,laser_x applied"

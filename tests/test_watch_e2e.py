@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 from agent import rig
+from contract.log import topic_messages
 from drivers.sim import drive as legs
 from drivers.sim.knock import Knock
 from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
@@ -94,6 +95,7 @@ def test_a_knocked_laser_is_confirmed_applied_and_a_healthy_robot_raises_nothing
             for child in w["children"]:
                 assert child.alive(), child.tail()
         assert drift is not None, knocked["children"][1].tail()
+        print(f"drift confirmed {drift_at - knock_at:.1f} s after the knock: {drift}")
         # Confirmed within 2 minutes of driving after the knock, naming the laser's yaw.
         assert drift_at - knock_at < 120.0, drift_at - knock_at
         assert "laser_yaw" in drift["drifted"], drift
@@ -117,6 +119,9 @@ def test_a_knocked_laser_is_confirmed_applied_and_a_healthy_robot_raises_nothing
             nxt = later[-1] if later else None
             time.sleep(2.0)
         assert nxt is not None and nxt["verdict"] == "consistent", nxt
+        for w in reversed(_windows(watchers[0], "knocked")):
+            print(f"window ending {w['window']['end_ns'] / 1e9 - knock_at:+7.1f} s from the "
+                  f"knock, judged {w['created']}: {w['verdict']} {'; '.join(w['reasons'])}")
         # No drift on a window ending before the knock; some were judged before it.
         windows = _windows(watchers[0], "knocked")
         before = [w for w in windows if w["window"]["end_ns"] / 1e9 < knock_at]  # host clock
@@ -130,6 +135,17 @@ def test_a_knocked_laser_is_confirmed_applied_and_a_healthy_robot_raises_nothing
         assert len(judged) >= 3, [(w["verdict"], w["reasons"]) for w in windows]
         assert all(w["verdict"] != "drift" for w in windows), windows
         assert all(k != "drift" for k, _ in list(watchers[1].events.queue))
+        # The journal warned; the event stream recorded every verdict and the drift.
+        judged = {w["id"]: w["verdict"] for w in _windows(watchers[0], "knocked")}
+        agent = knocked["children"][1]
+        assert agent.stop() == 0
+        journal = agent.output.read_text()
+        assert "WARNING selfcal.agent.watch: calibration drift confirmed" in journal
+        logs = sorted((tmp_path / "knocked" / "state" / "logs").glob("*.mcap"))
+        events = [json.loads(m.data) for f in logs for m in topic_messages(f, "/selfcal/events")]
+        recorded = {e["id"]: e["verdict"] for e in events if e["kind"] == "watch"}
+        assert judged and all(recorded.get(i) == v for i, v in judged.items()), (recorded, judged)
+        assert [e["watch"] for e in events if e["kind"] == "drift"] == [drift["watch"]]
     finally:
         for watcher in watchers:
             watcher.close()

@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 from agent.gates import evaluate
+from agent.requests import TriggerReply
 from agent.store import new_id
 from agent.times import iso, utc_now
 from agent.watch.confirm import Confirmed, Confirmer, window_of
@@ -255,6 +256,20 @@ class WatchRunner:
             "created": iso(utc_now()),
         }
         return entry, reasons
+
+    def apply_window(self, window_id: str, busy: bool) -> TriggerReply | None:
+        """A technician's ``apply`` of a watch window: None when no window has that id,
+        else the reply (applied when it passes the gates and no calibration runs)."""
+        window = self.store.entry(window_id)
+        if window is None:
+            return None
+        entry, reasons = self.history_entry(window)
+        if reasons:
+            return TriggerReply(False, f"window {window_id}: {'; '.join(reasons)}")
+        if busy:
+            return TriggerReply(False, "a calibration is running; try again")
+        self.agent.apply_entry(entry, "request")
+        return TriggerReply(True, f"window {window_id} applied", window_id)
 
     def status(self) -> dict[str, Any]:
         """``status.watch``: mode, the last verdict and when, the confirmed drift if any."""
