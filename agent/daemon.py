@@ -29,6 +29,7 @@ from agent.settings import AgentSettings
 from agent.states import AgentState, Phase, Trigger, WorkerExit
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
+from agent.watch.runner import WatchRunner
 from agent.worker import Job, WorkerProcess
 from contract.params import laser_pose
 from contract.robotfile import RobotSpec
@@ -109,6 +110,7 @@ class Agent:
         for problem in self.store.problems:
             self._error(f"{problem.path.name}: {problem.reason}; using the robot file's values")
         self._publish_transform()
+        self.watch = WatchRunner(self)
         self.fleet = fleet(self) if fleet else None
         if settings.calibrate_on_startup:
             self.armed = (new_id(), Trigger.STARTUP)
@@ -177,6 +179,8 @@ class Agent:
         if request.action == "apply":
             assert request.id is not None
             entry = self.store.entry(request.id)
+            if entry is None and (reply := self.watch.apply_window(request.id, busy)):
+                return reply  # a drift watch window's id
             if entry is None:
                 return TriggerReply(False, f"no calibration with id {request.id!r}", None)
             if not entry.get("accepted"):
@@ -324,6 +328,14 @@ class Agent:
         self.detector = self._new_detector()
         self._publish_transform()
         self.recorder.event("applied", id=entry["id"], by=by)
+        self.watch.reset()
+
+    def apply_entry(self, entry: dict[str, Any], by: str) -> None:
+        """Record a new accepted history entry (an applied drift), put it in force, tell."""
+        self.store.record(entry)
+        self._apply(entry, by)
+        if self.fleet is not None:
+            self.fleet.publish_calibration(entry)
 
     # ------------------------------------------------------------------ the loop
 
@@ -343,6 +355,7 @@ class Agent:
             positions = np.array([message["position"][names.index(n)] for n in self.joint_names])
         except (ValueError, IndexError, KeyError):
             return
+        self.watch.feed(stamp_ns, positions)
         detection = self.detector.feed(stamp_ns, positions)
         if detection is not None:
             self._on_detection(detection)
@@ -389,6 +402,7 @@ class Agent:
         ):
             self._launch(self.pending)
         self._poll_worker()
+        self.watch.step()
         faults = self._faults()
         self._set_state(self._next_state(faults))
         self._maybe_ready()
@@ -424,6 +438,7 @@ class Agent:
         self._set_state(AgentState.STOPPING)
         if self.worker is not None or self.pending is not None:
             self._cancel_job("the agent stopped")
+        self.watch.close()
         for source in self.sources:
             try:
                 source.stop()
@@ -486,6 +501,7 @@ class Agent:
             "recorder": rec,
             "disk_free": self.recorder.disk_free_bytes(),
             "last_error": self.last_error,
+            "watch": self.watch.status(),
         }
 
     def _status_line(self) -> str:

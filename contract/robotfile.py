@@ -21,6 +21,7 @@ from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
 from contract.schema import Problems, Section, Text, check, table
 from contract.sections import AgentSpec, CalibrationOptions, GatesSpec, Topics, ZenohSpec
+from contract.watchspec import WatchSpec
 
 # A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
 SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]
@@ -150,13 +151,22 @@ def _agent(
     if isinstance(gates, dict):
         sigma_given = gates.get("max_sigma")
         agent["gates"] = {k: v for k, v in gates.items() if k != "max_sigma"}
+    watch = agent.get("watch")
+    change_given: Any = None
+    if isinstance(watch, dict):  # its keys are the model's parameters: checked below
+        change_given = watch.get("min_change")
+        agent["watch"] = {k: v for k, v in watch.items() if k != "min_change"}
     spec = check(AgentSpec, problems, ("agent",), agent, context={"base_dir": base_dir})
     path = ("agent", "gates", "max_sigma")
     sigma_t = table(problems, path, sigma_given) or {}
     sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
     spec = spec or AgentSpec()
     gates_spec: GatesSpec = spec.gates.model_copy(update={"max_sigma": sigma})
-    return spec.model_copy(update={"gates": gates_spec})
+    path = ("agent", "watch", "min_change")
+    change_t = table(problems, path, change_given) or {}
+    change = angles(problems, warnings, path, change_t, model, positive_only=True) if model else {}
+    watch_spec: WatchSpec = spec.watch.model_copy(update={"min_change": change})
+    return spec.model_copy(update={"gates": gates_spec, "watch": watch_spec})
 
 
 def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSpec:

@@ -15,6 +15,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from contract.choices import PAIRINGS, PairingName
 from contract.schema import Number, Section, Texts, resolve
+from contract.watchspec import WatchSpec
 
 
 def _base_dir(info: ValidationInfo) -> Path:
@@ -102,6 +103,7 @@ class AgentSpec(Section):
     worker_timeout_s: Number = Field(600.0, gt=0.0)
     detector: DetectorSpec = DetectorSpec()
     gates: GatesSpec = GatesSpec()
+    watch: WatchSpec = WatchSpec()  # [agent.watch]
 
     @model_validator(mode="before")
     @classmethod
