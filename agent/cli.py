@@ -16,6 +16,8 @@ import sys
 import tempfile
 
 COMMANDS = (
+    "agent.commands.init",
+    "agent.commands.inspect",
     "agent.commands.calibrate",
     "agent.commands.simulate",
     "agent.commands.record",

@@ -89,6 +89,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--laser-frame",
         help="the laser frame of the exports (default: [nav350] frame_id, else 'laser')",
     )
+    p.add_argument(
+        "--start", metavar="T",
+        help="calibrate from T: seconds from the log's start, or ISO-8601 UTC "
+        "(default: the log's start)",
+    )
+    p.add_argument(
+        "--end", metavar="T",
+        help="calibrate up to T: seconds from the log's start, or ISO-8601 UTC "
+        "(default: the log's end)",
+    )
+    p.add_argument(
+        "--manoeuvre", type=positive_int, metavar="N",
+        help="calibrate the N-th manoeuvre the agent's detector finds in the log (1 = the "
+        "first; selfcal inspect lists them), plus [agent] window_margin_s (default: none)",
+    )
     p.add_argument("--quiet", action="store_true", help="no summary, no progress")
     p.set_defaults(func=run)
 
@@ -177,7 +192,8 @@ def _settings_dict(settings: Settings) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     from agent.progress import TerminalProgress
-    from agent.provenance import provenance
+    from agent.provenance import data_span, provenance
+    from agent.windows import WindowError, choose_window, window_data
     from calib.calibrate import InsufficientData, calibrate
     from calib.report import summary
     from contract.log import load_log
@@ -196,8 +212,14 @@ def run(args: argparse.Namespace) -> int:
         warn(spec)
         settings = settings_for(args, spec)
         log = load_log(args.log, spec)
+        log_start = data_span(log)[0]
+        window = choose_window(
+            log, spec, start=args.start, end=args.end, manoeuvre=args.manoeuvre
+        )
+        if window is not None:
+            log = window_data(log, window)
         read_s = time.perf_counter() - started
-    except (RobotFileError, LogError) as exc:
+    except (RobotFileError, LogError, WindowError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:
@@ -221,11 +243,12 @@ def run(args: argparse.Namespace) -> int:
     result = result.with_reading(read_s, time.perf_counter() - started)
     if not args.quiet:
         print(summary(result), flush=True)
-    extra = {
-        "provenance": provenance(
-            args.log, args.robot, spec, log, started_at, settings=_settings_dict(settings)
-        )
-    }
+    prov = provenance(
+        args.log, args.robot, spec, log, started_at, settings=_settings_dict(settings)
+    )
+    if window is not None:
+        prov["window"] = window.to_json(log_start)
+    extra = {"provenance": prov}
     return save(args, result, spec, code, extra)
 
 
