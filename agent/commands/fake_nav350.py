@@ -31,6 +31,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="world seed when no --log is given")
     p.add_argument("--clock-start-ms", type=int, default=0, help="sensor clock at start (ms)")
     p.add_argument("--drift-ppm", type=float, default=0.0, help="sensor clock rate error")
+    p.add_argument(
+        "--nagle", action="store_true",
+        help="as some devices: Nagle on, the sMA and the sAN sent as two TCP segments",
+    )
+    p.add_argument(
+        "--refuse-navigation", action="store_true",
+        help="refuse navigation mode (mNEVAChangeState error 3), as a device without a map",
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -71,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
         rate_hz=args.rate,
         clock_start_ms=args.clock_start_ms % (1 << 32),
         clock_drift_ppm=args.drift_ppm,
+        nagle=args.nagle,
+        refuse_navigation=args.refuse_navigation,
     )
     try:
         fake.start()

@@ -49,6 +49,7 @@ SLICE_S = 0.25  # longest a blocking call runs before the stop flag is looked at
 LOST_GRACE_S = 0.5  # after a broken frame, how long to wait for the answer before re-asking
 MAX_SFA_IN_A_ROW = 3
 ANSWER_OF = {"sMN": "sAN", "sWN": "sWA", "sRN": "sRA"}
+QUICKACK: int | None = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 
 
 class Nav350Error(Exception):
@@ -127,11 +128,19 @@ class _Link:
                 raise LinkDown(f"receive failed: {exc}") from exc
             if not data:
                 raise LinkDown("connection closed by the sensor")
+            self.quickack()
             frames = self.c.framer.feed(data)
             if frames:
                 self.rx_ns = self.c.now_ns()
                 self.pending.extend(frames)
         return self.pending.popleft()
+
+    def quickack(self) -> None:
+        """ACK at once (Linux TCP_QUICKACK, cleared by the kernel: re-armed after each
+        receive): a device with Nagle on holds its sAN until its sMA is ACKed (40 ms)."""
+        if self.c.quickack and QUICKACK is not None:
+            with contextlib.suppress(OSError):
+                self.sock.setsockopt(socket.IPPROTO_TCP, QUICKACK, 1)
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
@@ -141,8 +150,11 @@ class _Link:
 class Nav350Client:
     """Drive one NAV350 (or the fake) and yield its scans; see the module docstring."""
 
-    def __init__(self, cfg: Nav350Config, *, now_ns: Callable[[], int] = time.time_ns) -> None:
+    def __init__(
+        self, cfg: Nav350Config, *, now_ns: Callable[[], int] = time.time_ns, quickack: bool = True
+    ) -> None:
         self.cfg = cfg
+        self.quickack = quickack  # False: the kernel's delayed ACKs (to show the stall)
         self.now_ns = now_ns
         self.framer = make_framer(cfg.framing, cfg.max_frame_bytes)
         self.stamper: FirstBeamStamper[tuple[PoseData, Channel, int]] = FirstBeamStamper(
@@ -275,7 +287,9 @@ class Nav350Client:
         dropped = self.stamper.reset()
         if dropped:
             self._count("unstamped_dropped", dropped)  # the session ended before they settled
-        return _Link(sock, self)
+        link = _Link(sock, self)
+        link.quickack()
+        return link
 
     def _close(self, link: _Link, clean: bool) -> None:
         if clean:

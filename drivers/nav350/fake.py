@@ -10,7 +10,8 @@ last COMPLETED revolution (its sweep ended and its pose was computed, ``processi
 ``wait = 1`` answers at once when that revolution is newer than the last one this client
 got, else when the next one completes; ``wait = 0`` answers at once. ``timestampStart`` is
 the sensor clock at the revolution's first beam, so an answer leaves at least one scan
-period after it, plus the poll's phase. ``faults`` injects faults into the next
+period after it, plus the poll's phase. ``nagle``: Nagle on, the sMA and sAN apart (the
+sAN waits for the sMA's ACK); ``refuse_navigation``. ``faults`` injects faults into the next
 answers: drop the connection, delay, garbage, a frame in pieces, frames in one send,
 error codes, ``sFA``, an oversized frame, a corrupt body, a timestamp going backwards.
 """
@@ -26,10 +27,11 @@ import threading
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from drivers.nav350.cola import DEFAULT_MAX_FRAME, make_framer
 from drivers.nav350.scansource import FakeScan, ScanSource
+from drivers.nav350.schedule import WRAP, PeriodicSchedule, Schedule
 from drivers.nav350.telegrams import (
     FIELDS,
     MODE_NAVIGATION,
@@ -65,55 +67,7 @@ FAULT_KINDS = (
     "backwards",  # ms=...: the answer's timestamps that much in the past
 )  # any fault also takes instant=True: answer at once instead of at the end of the scan
 SLICE_S = 0.25
-WRAP = 1 << 32
-
-
-class Schedule(Protocol):
-    """When revolutions happen on the host's monotonic clock, and the sensor's clock then."""
-
-    first: int  # the earliest revolution index
-    last: int | None  # the latest one (the sensor stops turning after it), None: no end
-
-    def start(self, k: int) -> float:
-        """Host monotonic time of revolution ``k``'s first beam."""
-        ...
-
-    def index_at(self, t: float) -> int:
-        """The revolution in progress at monotonic time ``t`` (``first - 1`` before it)."""
-        ...
-
-    def sensor_ms(self, k: int) -> int:
-        """The sensor's uint32 ms clock at revolution ``k``'s first beam."""
-        ...
-
-
-class PeriodicSchedule:
-    """Revolutions every ``period`` sensor seconds from ``t0``; a drifting uint32 ms clock."""
-
-    first = 0
-
-    def __init__(
-        self,
-        t0: float,
-        period: float,
-        clock_start_ms: int = 0,
-        drift_ppm: float = 0.0,
-        last: int | None = None,
-    ) -> None:
-        self.last = last
-        self.t0 = t0
-        self.period = period
-        self.clock_start_ms = clock_start_ms
-        self.rate = 1.0 + drift_ppm * 1e-6  # sensor seconds per host second
-
-    def start(self, k: int) -> float:
-        return self.t0 + k * self.period / self.rate
-
-    def index_at(self, t: float) -> int:
-        return math.floor((t - self.t0) * self.rate / self.period)
-
-    def sensor_ms(self, k: int) -> int:
-        return int(self.clock_start_ms + round(k * self.period * 1000.0)) % WRAP
+__all__ = ["WRAP", "FakeNav350", "Faults", "PeriodicSchedule", "Schedule"]
 
 
 @dataclass
@@ -185,8 +139,12 @@ class FakeNav350:
         processing_s: float = 0.002,
         max_frame: int = DEFAULT_MAX_FRAME,
         schedule: Schedule | None = None,
+        nagle: bool = False,
+        refuse_navigation: bool = False,
     ) -> None:
         make_framer(framing)  # validates the name
+        self.nagle = nagle  # Nagle on, sMA and sAN apart: the sAN waits for the sMA's ACK
+        self.refuse_navigation = refuse_navigation  # navigation mode refused (error 3)
         self.source = source
         self.host = host
         self.port = port
@@ -201,6 +159,7 @@ class FakeNav350:
         self.device = _Device()
         self.stats: Counter[str] = Counter()
         self.served: deque[tuple[int, int, int]] = deque(maxlen=100_000)  # k, ms, wall ns
+        self.sent: deque[tuple[int, int]] = deque(maxlen=100_000)  # ms, wall ns of the sAN
         self._t0 = time.monotonic()
         self.schedule: Schedule = schedule or PeriodicSchedule(
             self._t0, self.period, clock_start_ms, clock_drift_ppm
@@ -297,7 +256,7 @@ class FakeNav350:
         framer = make_framer(self.framing, self.max_frame)
         session = {"level": 0, "last_k": self.schedule.first - 1}
         try:
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 0 if self.nagle else 1)
             while not self._stop.is_set():
                 conn.settimeout(SLICE_S)
                 try:
@@ -363,6 +322,8 @@ class FakeNav350:
             (mode,) = values
             self._send(conn, build(f, "sMA", "mNEVAChangeState"))
             err = 0 if mode <= MODE_NAVIGATION else 3
+            if mode == MODE_NAVIGATION and self.refuse_navigation:
+                err = 3
             if not err:
                 self.device.mode = mode
             self._send(conn, build_values(f, "sAN", "mNEVAChangeState", err, self.device.mode))
@@ -422,6 +383,7 @@ class FakeNav350:
             return
         wall_start = time.time_ns() - round((time.monotonic() - self.scan_start(k)) * 1e9)
         self.served.append((k, self.scan_ms(k), wall_start))
+        self.sent.append((self.scan_ms(k), time.time_ns()))  # when the answer went to TCP
         self.stats["answers"] += 1
         if kind == "garbage":
             conn.sendall(params.get("data") or _garbage(f))
