@@ -17,6 +17,7 @@ import tempfile
 
 COMMANDS = (
     "agent.commands.init",
+    "agent.commands.doctor",
     "agent.commands.inspect",
     "agent.commands.calibrate",
     "agent.commands.simulate",
