@@ -20,6 +20,9 @@ import tempfile
 from agent.states import ExitCode
 
 COMMANDS = (
+    "agent.commands.init",
+    "agent.commands.doctor",
+    "agent.commands.inspect",
     "agent.commands.calibrate",
     "agent.commands.simulate",
     "agent.commands.record",

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agent.robotfile import RobotFileError, parse_robot
 from agent.watch.confirm import Confirmer, Window
 from agent.watch.judge import CONSISTENT, DRIFT, INSUFFICIENT, judge
 from agent.watch.store import WatchStore
 from agent.watch.windows import Motion, Planner
-from contract.robotfile import RobotFileError, parse_robot
 from contract.watchspec import WatchSpec
 from drivers.sim.simulate import reference_robot_toml
 
@@ -188,9 +188,9 @@ def test_the_store_keeps_the_newest_windows(tmp_path: Path) -> None:
 def test_the_knocked_laser_drifts_and_the_engine_finds_the_new_truth(tmp_path: Path) -> None:
     """Simulator and engine: windows before the knock are consistent with the truth, after
     it a drift naming laser_yaw, its estimate within the engine's tolerance of the new pose."""
+    from agent.robotfile import load_robot
     from calib.calibrate import calibrate, settings_from_table
     from contract.log import load_log
-    from contract.robotfile import load_robot
     from drivers.sim import drive as legs
     from drivers.sim.knock import Knock
     from drivers.sim.simulate import SimConfig, simulate, write

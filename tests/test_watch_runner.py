@@ -12,8 +12,8 @@ import pytest
 
 from agent.daemon import Agent
 from agent.requests import TriggerRequest
+from agent.robotfile import load_robot, parse_robot
 from agent.settings import agent_settings
-from contract.robotfile import load_robot, parse_robot
 from drivers.sim.simulate import reference_robot_toml
 
 
