@@ -28,6 +28,8 @@ COMMANDS = (
     "agent.commands.agent",
     "agent.commands.demo",
     "agent.commands.fake_robot",
+    "agent.commands.fleet",
+    "agent.commands.router",
 )
 
 

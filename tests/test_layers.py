@@ -1,4 +1,4 @@
-"""The layering: contract imports nothing of selfcal; calib and drivers only the contract."""
+"""The layering: contract imports nothing of selfcal; calib, drivers and fleet only the contract."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ ALLOWED = {
     "contract": {"contract"},
     "calib": {"calib", "contract"},
     "drivers": {"drivers", "contract"},
-    "agent": {"agent", "calib", "drivers", "contract"},
+    "agent": {"agent", "calib", "drivers", "contract", "fleet"},  # fleet: `selfcal fleet`
+    "fleet": {"fleet", "contract"},
 }
 
 

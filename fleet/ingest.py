@@ -1,0 +1,253 @@
+"""What the service hears on Zenoh, checked and handed to the store by one writer thread.
+
+Subscribes to ``selfcal/*/status``, ``selfcal/*/calibration``, ``selfcal/*/drift`` and the
+liveliness ``selfcal/*/alive`` (tokens already there included). When a robot appears, its
+``selfcal/R/calibration/history`` is queried so that nothing published while the service
+was down is missed (the store keeps each id once). A payload that is not a JSON object of
+the agent's schema is counted (``bad``) and skipped. Zenoh callbacks only decode and queue.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+from collections import Counter, deque
+from datetime import UTC, datetime
+from typing import Any
+
+from fleet.store import Event, Store, now_iso
+
+log = logging.getLogger(__name__)
+PREFIX = "selfcal"
+KINDS = ("status", "calibration", "drift")
+PRUNE_EVERY_S = 3600.0
+
+
+class BadPayload(ValueError):
+    """A payload the service cannot use; the message says why."""
+
+
+def _robot_of(key: str) -> str | None:
+    parts = key.split("/")
+    return parts[1] if len(parts) >= 3 and parts[0] == PREFIX and parts[1] else None
+
+
+def decode(kind: str, robot: str, raw: bytes) -> Event:
+    """The event of one payload on ``selfcal/robot/kind``, or BadPayload."""
+    try:
+        body = json.loads(raw)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise BadPayload(f"not JSON: {exc}") from None
+    if not isinstance(body, dict):
+        raise BadPayload(f"not a JSON object but {type(body).__name__}")
+    if body.get("robot", robot) != robot:
+        raise BadPayload(f"robot {body.get('robot')!r} on robot {robot!r}'s key")
+    return event_of(kind, robot, body, raw.decode())
+
+
+def event_of(kind: str, robot: str, body: dict[str, Any], text: str) -> Event:
+    """The event of a decoded payload (``text``: its JSON, kept verbatim)."""
+    stamp = body.get("time") if kind == "status" else body.get("created")
+    when = stamp if isinstance(stamp, str) and _iso(stamp) else now_iso()
+    if kind == "status":
+        if not isinstance(body.get("state"), str):
+            raise BadPayload("a status needs a 'state' string")
+        cal = body.get("calibration")
+        return Event("status", robot, when, text,
+                     {"state": body["state"], "calibration": cal if isinstance(cal, str) else None})
+    if kind == "calibration":
+        if not isinstance(body.get("id"), str) or not isinstance(body.get("accepted"), bool):
+            raise BadPayload("a calibration entry needs an 'id' string and 'accepted' true/false")
+        created = body.get("created") if isinstance(body.get("created"), str) else when
+        return Event("calibration", robot, when, text,
+                     {"id": body["id"], "accepted": body["accepted"], "created": created})
+    if kind == "drift":
+        since, windows = body.get("since"), body.get("watch")
+        if not isinstance(body.get("drifted"), list) or not (
+                isinstance(since, str) or isinstance(windows, list)):
+            raise BadPayload("a drift event needs 'drifted' and 'since' or 'watch'")
+        key = f"{since}|{','.join(map(str, windows or []))}"
+        return Event("drift", robot, since if isinstance(since, str) else when, text,
+                     {"key": key, "since": since})
+    raise BadPayload(f"unknown kind {kind!r}")
+
+
+def _iso(text: str) -> datetime | None:
+    try:
+        when = datetime.fromisoformat(text)
+    except ValueError:
+        return None
+    return when if when.tzinfo else when.replace(tzinfo=UTC)
+
+
+class Ingest:
+    """Subscriptions on ``session`` feeding ``store``; ``start()``, then ``close()``."""
+
+    def __init__(self, session: Any, store: Store, *, backfill_limit: int = 200,
+                 query_timeout: float = 5.0, batch_s: float = 0.2) -> None:
+        self.session = session
+        self.store = store
+        self.backfill_limit = backfill_limit
+        self.query_timeout = query_timeout
+        self.batch_s = batch_s
+        self.heard: Counter[str] = Counter()
+        self.bad: Counter[str] = Counter()
+        self.written: Counter[str] = Counter()
+        self.lags: deque[float] = deque(maxlen=200_000)  # status time to commit, seconds
+        self._events: queue.Queue[Event | None] = queue.Queue()
+        self._backfills: queue.Queue[str | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._subs: list[Any] = []
+        self._threads: list[threading.Thread] = []
+        self._stopping = threading.Event()
+
+    # -- lifecycle ----------------------------------------------------------------------
+    def start(self) -> None:
+        self._threads = [threading.Thread(target=self._write_loop, name="fleet-writer"),
+                         threading.Thread(target=self._backfill_loop, name="fleet-backfill")]
+        for thread in self._threads:
+            thread.start()
+        declare = self.session.declare_subscriber
+        self._subs = [declare(f"{PREFIX}/*/{kind}", self._handler(kind)) for kind in KINDS]
+        self._subs.append(self.session.liveliness().declare_subscriber(
+            f"{PREFIX}/*/alive", self._on_alive, history=True))
+
+    def close(self) -> None:
+        """Undeclare, write what is queued, stop the threads (idempotent)."""
+        for sub in self._subs:
+            sub.undeclare()
+        self._subs = []
+        self._stopping.set()
+        self._backfills.put(None)
+        self._events.put(None)
+        for thread in self._threads:
+            thread.join(30)
+        self._threads = []
+
+    def stats(self) -> dict[str, Any]:
+        lags = sorted(self.lags)
+
+        def pct(q: float) -> float | None:
+            return lags[min(len(lags) - 1, int(q * len(lags)))] if lags else None
+
+        with self._lock:
+            return {"heard": dict(self.heard), "bad": dict(self.bad),
+                    "written": dict(self.written), "queued": self._events.qsize(),
+                    "status_lag_s": {"p50": pct(0.5), "p99": pct(0.99), "n": len(lags)}}
+
+    # -- zenoh callbacks ----------------------------------------------------------------
+    def _handler(self, kind: str):
+        def on_sample(sample: Any) -> None:
+            key = str(sample.key_expr)
+            robot = _robot_of(key)
+            self._count(self.heard, kind)
+            try:
+                if robot is None:
+                    raise BadPayload(f"key {key} names no robot")
+                self._events.put(decode(kind, robot, sample.payload.to_bytes()))
+            except BadPayload as exc:
+                self._count(self.bad, kind)
+                log.warning("skipped a payload on %s: %s", key, exc)
+
+        return on_sample
+
+    def _on_alive(self, sample: Any) -> None:
+        robot = _robot_of(str(sample.key_expr))
+        if robot is None:
+            return
+        alive = "DELETE" not in str(sample.kind)
+        self._count(self.heard, "alive")
+        self._events.put(Event("alive", robot, now_iso(), alive=alive))
+        if alive:
+            self._backfills.put(robot)
+
+    def _count(self, counter: Counter[str], kind: str) -> None:
+        with self._lock:
+            counter[kind] += 1
+
+    # -- threads ------------------------------------------------------------------------
+    def _backfill_loop(self) -> None:
+        while (robot := self._backfills.get()) is not None:
+            try:
+                self.backfill(robot)
+            except Exception:  # a failed query must not stop the next robot's
+                log.exception("history backfill of %s", robot)
+
+    def backfill(self, robot: str) -> int:
+        """Query a robot's calibration history; entries queued for the store."""
+        selector = f"{PREFIX}/{robot}/calibration/history?limit={self.backfill_limit}"
+        queued = 0
+        for reply in self.session.get(selector, timeout=self.query_timeout):
+            if reply.ok is None:
+                continue
+            self._count(self.heard, "history")
+            try:
+                body = json.loads(reply.ok.payload.to_bytes())
+                entries = body.get("entries") if isinstance(body, dict) else None
+                if not isinstance(entries, list):
+                    raise BadPayload("a history reply needs an 'entries' list")
+            except (ValueError, UnicodeDecodeError) as exc:
+                self._count(self.bad, "history")
+                log.warning("skipped %s's history reply: %s", robot, exc)
+                continue
+            for entry in entries:
+                try:
+                    if not isinstance(entry, dict):
+                        raise BadPayload("a history entry is not an object")
+                    text = json.dumps(entry, separators=(",", ":"))
+                    self._events.put(event_of("calibration", robot, entry, text))
+                    queued += 1
+                except BadPayload as exc:
+                    self._count(self.bad, "history")
+                    log.warning("skipped an entry of %s's history: %s", robot, exc)
+        return queued
+
+    def _write_loop(self) -> None:
+        done, next_prune = False, 0.0
+        while not done:
+            if time.monotonic() >= next_prune:
+                next_prune = time.monotonic() + PRUNE_EVERY_S
+                try:
+                    self.store.prune()
+                except Exception:
+                    log.exception("pruning the status history")
+            first = self._events.get()
+            batch: list[Event] = []
+            if first is None:
+                done = True
+            else:
+                batch.append(first)
+            end = time.monotonic() + self.batch_s
+            while not done and len(batch) < 20_000 and (left := end - time.monotonic()) > 0:
+                try:
+                    item = self._events.get(timeout=left)
+                except queue.Empty:
+                    break
+                if item is None:
+                    done = True
+                else:
+                    batch.append(item)
+            if batch:
+                self._write(batch)
+
+    def _write(self, batch: list[Event]) -> None:
+        for attempt in range(5):
+            try:
+                new = self.store.write(batch)
+                break
+            except Exception:
+                log.exception("store write failed (attempt %d)", attempt + 1)
+                time.sleep(1.0)
+        else:
+            log.error("dropped %d events after 5 failed writes", len(batch))
+            return
+        committed = datetime.now(UTC)
+        with self._lock:
+            for kind, count in new.items():
+                self.written[kind] += count
+            for ev in batch:
+                if ev.kind == "status" and (when := _iso(ev.time)) is not None:
+                    self.lags.append((committed - when).total_seconds())

@@ -1,0 +1,148 @@
+"""The dashboard and the JSON API (Starlette); every asset is served from ``static/``.
+
+Pages: ``/`` (the fleet table) and ``/robots/<id>`` (history and plots), drawn in the
+browser from the JSON API: ``/api/robots``, ``/api/robots/<id>``,
+``/api/robots/<id>/calibrations`` (``?limit=N``), ``/api/robots/<id>/calibrations.csv``,
+``/api/alerts``, ``/api/stats``, ``/api/actions``. ``POST /api/robots/<id>/actions`` sends
+a trigger query for a technician whose bearer token is in the token file; without a token
+file the service is read-only (403).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+from starlette.templating import Jinja2Templates
+
+from fleet import actions, views
+from fleet.store import Store
+
+log = logging.getLogger(__name__)
+HERE = Path(__file__).resolve().parent
+Trigger = Callable[[str, dict[str, Any]], "dict[str, Any] | None"]
+
+
+def _error(status: int, reason: str) -> JSONResponse:
+    return JSONResponse({"error": reason}, status_code=status)
+
+
+def _limit(request: Request) -> int | None:
+    text = request.query_params.get("limit")
+    if text is None:
+        return None
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(f"limit must be a positive integer, got {text!r}")
+    return int(text)
+
+
+def units() -> dict[str, list[Any]]:
+    """``{parameter: [factor, unit]}`` that show each known parameter to a person."""
+    from contract.params import MODELS
+
+    return {i.name: list(i.human()) for m in MODELS.values() for i in m.all_parameters()}
+
+
+def create_app(store: Store, settings: views.Settings, *,
+               stats: Callable[[], dict[str, Any]] | None = None,
+               tokens: dict[str, str] | None = None,
+               trigger: Trigger | None = None) -> Starlette:
+    """The web application over ``store``; ``trigger(robot, request)`` sends an action."""
+    templates = Jinja2Templates(directory=str(HERE / "templates"))
+    writable = bool(tokens) and trigger is not None
+    unit_json = json.dumps(units())
+
+    def page(request: Request, name: str, **context: Any) -> Response:
+        return templates.TemplateResponse(
+            request, name, {"writable": writable, "stale_days": settings.stale_days,
+                      "units": unit_json, **context})
+
+    def index(request: Request) -> Response:
+        return page(request, "fleet.html")
+
+    def robot_page(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        if store.robot(robot) is None:
+            return page(request, "missing.html", robot=robot)
+        return page(request, "robot.html", robot=robot)
+
+    def api_robots(request: Request) -> Response:
+        return JSONResponse({"robots": views.summaries(store, settings)})
+
+    def api_robot(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        found = views.summary(store, robot, settings)
+        return _error(404, f"unknown robot {robot!r}") if found is None else JSONResponse(found)
+
+    def api_calibrations(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        try:
+            limit = _limit(request)
+        except ValueError as exc:
+            return _error(400, str(exc))
+        if store.robot(robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
+        return JSONResponse({"robot": robot, "entries": store.calibrations(robot, limit)})
+
+    def api_calibrations_csv(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        if store.robot(robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
+        return Response(views.calibrations_csv(store.calibrations(robot)),
+                        media_type="text/csv",
+                        headers={"content-disposition":
+                                 f'attachment; filename="{robot}-calibrations.csv"'})
+
+    def api_alerts(request: Request) -> Response:
+        alerts = [a for r in views.summaries(store, settings) for a in r["alerts"]]
+        return JSONResponse({"alerts": alerts})
+
+    def api_stats(request: Request) -> Response:
+        return JSONResponse({"ingest": stats() if stats else None, "rows": store.counts(),
+                             "schema_version": store.version})
+
+    def api_actions(request: Request) -> Response:
+        return JSONResponse({"writable": writable, "actions": store.actions()})
+
+    async def post_action(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        if not writable or trigger is None:
+            return _error(403, "read-only: the service runs without --token-file")
+        name = actions.who(tokens, request.headers.get("authorization"))
+        if name is None:
+            return _error(401, "a technician's bearer token is needed")
+        try:
+            body = json.loads(await request.body())
+            req = actions.trigger_request(body)
+        except ValueError as exc:
+            return _error(400, f"bad action: {exc}")
+        reply = await run_in_threadpool(trigger, robot, req)
+        await run_in_threadpool(store.log_action, name, robot, req, reply)
+        log.info("action by %s on %s: %s -> %s", name, robot, req, reply)
+        if reply is None:
+            return _error(504, f"no answer from {robot}: not reachable or not authorised")
+        return JSONResponse({"who": name, "robot": robot, "request": req, "reply": reply})
+
+    routes = [
+        Route("/", index),
+        Route("/robots/{robot}", robot_page),
+        Route("/api/robots", api_robots),
+        Route("/api/robots/{robot}", api_robot),
+        Route("/api/robots/{robot}/calibrations", api_calibrations),
+        Route("/api/robots/{robot}/calibrations.csv", api_calibrations_csv),
+        Route("/api/robots/{robot}/actions", post_action, methods=["POST"]),
+        Route("/api/alerts", api_alerts),
+        Route("/api/stats", api_stats),
+        Route("/api/actions", api_actions),
+        Mount("/static", StaticFiles(directory=str(HERE / "static")), name="static"),
+    ]
+    return Starlette(routes=routes)
