@@ -1,0 +1,126 @@
+"""Helpers for the fleet tests: a router process, the service process, HTTP on loopback."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from tests.zenoh_harness import ROOT, env, free_port
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+@contextlib.contextmanager
+def router(port: int | None = None) -> Iterator[str]:
+    """``selfcal router`` on a free loopback port; yield its endpoint once it listens."""
+    port = port or free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-m", "agent.cli", "router", "--listen", endpoint],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env(), cwd=ROOT)
+    try:
+        line = proc.stdout.readline() if proc.stdout else ""
+        if "listening" not in line:
+            raise RuntimeError(f"router did not start: {line} {proc.stderr.read()[-2000:]}")
+        yield endpoint
+    finally:
+        _stop(proc)
+
+
+def get(url: str, token: str | None = None, timeout: float = 10.0) -> tuple[int, Any]:
+    """(HTTP status, decoded JSON or text) of a GET."""
+    return request("GET", url, None, token, timeout)
+
+
+def request(method: str, url: str, body: Any = None, token: str | None = None,
+            timeout: float = 20.0) -> tuple[int, Any]:
+    headers = {"content-type": "application/json"}
+    if token:
+        headers["authorization"] = f"Bearer {token}"
+    data = None if body is None else (body if isinstance(body, bytes) else
+                                      json.dumps(body).encode())
+    req = urllib.request.Request(url, data=data, method=method, headers=headers)
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            raw, status, kind = r.read(), r.status, r.headers.get("content-type", "")
+    except urllib.error.HTTPError as exc:
+        raw, status, kind = exc.read(), exc.code, exc.headers.get("content-type", "")
+    return status, json.loads(raw) if "json" in kind else raw.decode()
+
+
+class Service:
+    """A running ``selfcal fleet`` process and its base URL."""
+
+    def __init__(self, proc: subprocess.Popen, url: str) -> None:
+        self.proc, self.url = proc, url
+        self.log: Path | None = None
+
+    def api(self, path: str, **kw: Any) -> Any:
+        status, body = get(self.url + path, **kw)
+        assert status == 200, (path, status, body)
+        return body
+
+    def entries(self, robot: str) -> list[dict[str, Any]]:
+        """The robot's calibration entries, none while the robot is unknown."""
+        status, body = get(f"{self.url}/api/robots/{robot}/calibrations")
+        return body["entries"] if status == 200 else []
+
+
+@contextlib.contextmanager
+def service(endpoint: str, db: str | Path, *args: str, http_port: int | None = None,
+            timeout: float = 60.0) -> Iterator[Service]:
+    """``selfcal fleet --connect endpoint --db db``; yield once its API answers; stop it."""
+    http_port = http_port or free_port()
+    log = Path(db).with_name(f"fleet-{http_port}.log") if "://" not in str(db) else None
+    err = open(log or Path(f"/tmp/selfcal-fleet-{http_port}.log"), "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "agent.cli", "fleet", "--connect", endpoint, "--db", str(db),
+         "--http", f"127.0.0.1:{http_port}", *args],
+        stdout=subprocess.DEVNULL, stderr=err, text=True, env=env(), cwd=ROOT)
+    svc = Service(proc, f"http://127.0.0.1:{http_port}")
+    svc.log = Path(err.name)
+    try:
+        deadline = time.monotonic() + timeout
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"fleet service exited {proc.returncode}: "
+                                   f"{svc.log.read_text()[-3000:]}")
+            try:
+                if get(svc.url + "/api/stats", timeout=2)[0] == 200:
+                    break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("fleet service did not answer")
+            time.sleep(0.2)
+        yield svc
+    finally:
+        _stop(proc)
+        err.close()
+
+
+def wait_for(what: str, fn: Callable[[], Any], timeout: float = 30.0, every: float = 0.3) -> Any:
+    """Poll ``fn`` until it returns something truthy; its value, or AssertionError."""
+    deadline, last = time.monotonic() + timeout, None
+    while time.monotonic() < deadline:
+        last = fn()
+        if last:
+            return last
+        time.sleep(every)
+    raise AssertionError(f"{what}: not within {timeout} s (last {last!r})")

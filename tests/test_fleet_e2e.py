@@ -1,0 +1,136 @@
+"""The fleet service end to end: a router, the robot (the agent's interface stub), the service
+and clients, each its own process over loopback TCP."""
+
+from __future__ import annotations
+
+import json
+import signal
+
+from tests.fleet_harness import request, router, service, wait_for
+from tests.zenoh_harness import client_config, get, open_session, stub, write_config
+
+R = "r1"
+DRIFT = {"schema": 1, "robot": R, "drifted": ["laser_yaw"], "z": {"laser_yaw": 75.2},
+         "estimate": {"laser_yaw": 0.0274}, "in_force": "cal-0",
+         "since": "2026-12-17T10:00:00.000+00:00", "watch": ["w-0007", "w-0008"],
+         "mode": "propose", "applied": None}
+
+
+def agent_history(session) -> list[dict]:
+    [(ok, body)] = get(session, f"selfcal/{R}/calibration/history?limit=100")
+    assert ok, body
+    return body["entries"]
+
+
+def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_path):
+    with router() as endpoint:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(endpoint))
+        with stub(robot_cfg, R), service(endpoint, tmp_path / "fleet.sqlite") as svc:
+            client = open_session(client_config(endpoint))
+            try:
+                history = agent_history(client)
+                got = wait_for("backfilled history",
+                               lambda: (e := svc.entries(R)) and len(e) == len(history) and e)
+                assert got == history  # unchanged, newest first
+                robot = wait_for("status",
+                                 lambda: (r := svc.api(f"/api/robots/{R}"))["status"] and r)
+                assert robot["alive"] and robot["status"]["robot"] == R
+                assert robot["in_force"] == next(e for e in history if e["id"] == "cal-0")
+                assert {a["kind"] for a in robot["alerts"]} == {"rejected", "stale"}
+
+                # Junk on every key, a robot whose history answers junk, then a real drift.
+                for kind in ("status", "calibration", "drift"):
+                    client.put(f"selfcal/{R}/{kind}", b"{not json")
+                    client.put(f"selfcal/{R}/{kind}", b"[1, 2, 3]")
+                junk = client.declare_queryable(
+                    "selfcal/junk/calibration/history",
+                    lambda q: q.reply("selfcal/junk/calibration/history", b"\x00garbage"))
+                token = client.liveliness().declare_token("selfcal/junk/alive")
+                client.put(f"selfcal/{R}/drift", json.dumps(DRIFT).encode())
+                stats = wait_for("bad payloads counted", lambda: (s := svc.api("/api/stats"))
+                                 ["ingest"]["bad"].get("history") and s)
+                assert stats["ingest"]["bad"] == {"status": 2, "calibration": 2, "drift": 2,
+                                                  "history": 1}
+                drift = wait_for("drift", lambda: svc.api(f"/api/robots/{R}")["drift"])
+                assert drift == DRIFT
+                alerts = svc.api("/api/alerts")["alerts"]
+                assert {"robot": R, "kind": "drift", "message": "drift confirmed: laser_yaw",
+                        "since": DRIFT["since"]} in alerts
+                assert svc.proc.poll() is None
+                status_after = svc.api(f"/api/robots/{R}")["status"]["time"]
+                wait_for("status still flowing",
+                         lambda: svc.api(f"/api/robots/{R}")["status"]["time"] > status_after)
+                # Read-only without --token-file; the CSV and a bad limit.
+                status, body = request("POST", svc.url + f"/api/robots/{R}/actions",
+                                       {"action": "arm"}, token="x" * 20)
+                assert status == 403 and "read-only" in body["error"]
+                status, csv = request("GET", svc.url + f"/api/robots/{R}/calibrations.csv")
+                assert status == 200 and csv.splitlines()[1].startswith("cal-1,")
+                status, body = request("GET", svc.url + f"/api/robots/{R}/calibrations?limit=x")
+                assert status == 400 and "limit" in body["error"]
+                assert request("GET", svc.url + "/api/robots/nobody")[0] == 404
+                token.undeclare()
+                junk.undeclare()
+            finally:
+                client.close()
+
+
+def test_a_restarted_service_backfills_and_a_killed_robot_shows_offline(tmp_path):
+    db = tmp_path / "fleet.sqlite"
+    with router() as endpoint:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(endpoint))
+        with stub(robot_cfg, R, "--job-seconds", "0.2") as robot:
+            client = open_session(client_config(endpoint))
+            try:
+                with service(endpoint, db) as svc:
+                    wait_for("backfill", lambda: len(svc.entries(R)) == 2)
+                # While the service is down, the robot calibrates.
+                [(ok, reply)] = get(client, f"selfcal/{R}/trigger", json.dumps(
+                    {"schema": 1, "action": "calibrate", "seconds": 60}).encode())
+                assert ok and reply["accepted"], reply
+                made = wait_for("calibration made", lambda: next(
+                    (e for e in agent_history(client) if e.get("job") == reply["job"]), None))
+                with service(endpoint, db) as svc:
+                    entries = wait_for("backfilled after restart",
+                                       lambda: (e := svc.entries(R)) and len(e) == 3 and e)
+                    assert entries[0] == made
+                    assert [e["id"] for e in entries] == [made["id"], "cal-1", "cal-0"]
+                    # Killed: its session drops, the router withdraws its liveliness token.
+                    assert svc.api(f"/api/robots/{R}")["alive"]
+                    robot.send_signal(signal.SIGKILL)
+                    robot.wait(10)
+                    wait_for("offline", lambda: not svc.api(f"/api/robots/{R}")["alive"],
+                             timeout=60)
+                    kinds = [a["kind"] for a in svc.api("/api/alerts")["alerts"]]
+                    assert "offline" in kinds
+            finally:
+                client.close()
+
+
+def test_technician_actions_need_a_matching_token_and_are_logged(tmp_path):
+    tokens = tmp_path / "tokens"
+    tokens.write_text("# technicians\nalice s3cret-token-of-alice\n")
+    with router() as endpoint:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(endpoint))
+        with stub(robot_cfg, R, "--job-seconds", "0.2"), service(
+                endpoint, tmp_path / "fleet.sqlite", "--token-file", str(tokens)) as svc:
+            wait_for("robot seen", lambda: svc.entries(R))
+            url = svc.url + f"/api/robots/{R}/actions"
+            assert request("POST", url, {"action": "arm"})[0] == 401
+            assert request("POST", url, {"action": "arm"}, token="wrong-token-xxxxxxx")[0] == 401
+            status, body = request("POST", url, {"action": "calibrate"},
+                                   token="s3cret-token-of-alice")
+            assert status == 400 and "seconds" in body["error"]
+            status, body = request("POST", url, {"action": "calibrate", "seconds": 60},
+                                   token="s3cret-token-of-alice")
+            assert status == 200 and body["who"] == "alice" and body["reply"]["accepted"]
+            job = body["reply"]["job"]
+            entry = wait_for("result of the technician's job", lambda: next(
+                (e for e in svc.entries(R) if e.get("job") == job), None))
+            assert entry["accepted"]
+            [logged, *_] = svc.api("/api/actions")["actions"]
+            assert logged["who"] == "alice" and logged["robot"] == R
+            assert logged["request"] == {"schema": 1, "action": "calibrate", "seconds": 60.0}
+            status, body = request("POST", svc.url + "/api/robots/ghost/actions",
+                                   {"action": "arm"}, token="s3cret-token-of-alice")
+            assert status == 504 and "no answer" in body["error"]
