@@ -24,9 +24,9 @@ function frame(title, xs, lo, hi, unit) {
   for (const v of [ylo + pad, (ylo + yhi) / 2, yhi - pad]) {
     root.append(svg("text", { x: 2, y: Y(v) + 4 }, v.toPrecision(5)));
   }
-  for (const t of xs.length > 1 ? [x0, x1] : [x0]) {
-    root.append(svg("text", { x: X(t) - 30, y: H - 8 }, new Date(t).toISOString().slice(0, 10)));
-  }
+  const day = t => new Date(t).toISOString().slice(0, 10);
+  root.append(svg("text", { x: X(x0), y: H - 8 }, day(x0)));
+  if (xs.length > 1) root.append(svg("text", { x: X(x1), y: H - 8, "text-anchor": "end" }, day(x1)));
   return { root, X, Y };
 }
 
