@@ -9,6 +9,7 @@ the agent's schema is counted (``bad``) and skipped. Zenoh callbacks only decode
 
 from __future__ import annotations
 
+import heapq
 import json
 import logging
 import queue
@@ -24,6 +25,7 @@ log = logging.getLogger(__name__)
 PREFIX = "selfcal"
 KINDS = ("status", "calibration", "drift")
 PRUNE_EVERY_S = 3600.0
+BACKFILL_TRIES = 6  # a robot whose history query got no answer is asked again: 1, 2, 4... s
 
 
 class BadPayload(ValueError):
@@ -170,19 +172,36 @@ class Ingest:
 
     # -- threads ------------------------------------------------------------------------
     def _backfill_loop(self) -> None:
-        while (robot := self._backfills.get()) is not None:
+        """Backfill robots as they appear; a query that got no answer is retried later."""
+        retries: list[tuple[float, str, int]] = []  # (due, robot, attempt), a heap
+        while True:
+            wait = max(0.0, retries[0][0] - time.monotonic()) if retries else None
             try:
-                self.backfill(robot)
+                robot, attempt = self._backfills.get(timeout=wait), 0
+            except queue.Empty:
+                _, robot, attempt = heapq.heappop(retries)
+            if robot is None:
+                return
+            try:
+                answered = self.backfill(robot)
             except Exception:  # a failed query must not stop the next robot's
                 log.exception("history backfill of %s", robot)
+                answered = False
+            if not answered and attempt < BACKFILL_TRIES - 1:
+                delay = min(60.0, 2.0 ** attempt)
+                heapq.heappush(retries, (time.monotonic() + delay, robot, attempt + 1))
+            elif not answered:
+                self._count(self.bad, "backfill_failed")
+                log.warning("no history from %s after %d tries", robot, BACKFILL_TRIES)
 
-    def backfill(self, robot: str) -> int:
-        """Query a robot's calibration history; entries queued for the store."""
+    def backfill(self, robot: str) -> bool:
+        """Query a robot's calibration history, queue its entries; whether it answered."""
         selector = f"{PREFIX}/{robot}/calibration/history?limit={self.backfill_limit}"
-        queued = 0
+        answered = False
         for reply in self.session.get(selector, timeout=self.query_timeout):
             if reply.ok is None:
                 continue
+            answered = True
             self._count(self.heard, "history")
             try:
                 body = json.loads(reply.ok.payload.to_bytes())
@@ -199,11 +218,10 @@ class Ingest:
                         raise BadPayload("a history entry is not an object")
                     text = json.dumps(entry, separators=(",", ":"))
                     self._events.put(event_of("calibration", robot, entry, text))
-                    queued += 1
                 except BadPayload as exc:
                     self._count(self.bad, "history")
                     log.warning("skipped an entry of %s's history: %s", robot, exc)
-        return queued
+        return answered
 
     def _write_loop(self) -> None:
         done, next_prune = False, 0.0

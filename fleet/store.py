@@ -15,7 +15,17 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, delete, event, func, insert, select, update
+from sqlalchemy import (
+    Engine,
+    bindparam,
+    create_engine,
+    delete,
+    event,
+    func,
+    insert,
+    select,
+    update,
+)
 
 from fleet import schema as t
 
@@ -70,6 +80,14 @@ def _parse(iso: str | None) -> datetime | None:
     except ValueError:
         return None
     return when if when.tzinfo else when.replace(tzinfo=UTC)
+
+
+_SET_STATUS = update(t.robots).where(t.robots.c.robot == bindparam("key")).values(
+    status=bindparam("status"), status_time=bindparam("status_time"),
+    last_seen=bindparam("last_seen"), in_force=bindparam("in_force"))
+_SET_ALIVE = update(t.robots).where(t.robots.c.robot == bindparam("key")).values(
+    alive=bindparam("alive"), alive_changed=bindparam("alive_changed"),
+    last_seen=bindparam("last_seen"))
 
 
 class Store:
@@ -160,16 +178,19 @@ class Store:
         with self.engine.begin() as conn:
             known = set(conn.execute(select(t.robots.c.robot).where(
                 t.robots.c.robot.in_(list(seen)))).scalars()) if seen else set()
-            for robot in seen.keys() - known:
-                conn.execute(insert(t.robots).values(
-                    robot=robot, alive=False, first_seen=received, last_seen=received))
-            for robot, ev in latest.items():
-                conn.execute(update(t.robots).where(t.robots.c.robot == robot).values(
-                    status=ev.body, status_time=ev.time, last_seen=received,
-                    in_force=(ev.fields or {}).get("calibration")))
-            for robot, ev in alive.items():
-                conn.execute(update(t.robots).where(t.robots.c.robot == robot).values(
-                    alive=bool(ev.alive), alive_changed=ev.time, last_seen=received))
+            if seen.keys() - known:
+                conn.execute(insert(t.robots), [
+                    {"robot": robot, "alive": False, "first_seen": received,
+                     "last_seen": received} for robot in sorted(seen.keys() - known)])
+            if latest:
+                conn.execute(_SET_STATUS, [
+                    {"key": robot, "status": ev.body, "status_time": ev.time,
+                     "last_seen": received, "in_force": (ev.fields or {}).get("calibration")}
+                    for robot, ev in latest.items()])
+            if alive:
+                conn.execute(_SET_ALIVE, [
+                    {"key": robot, "alive": bool(ev.alive), "alive_changed": ev.time,
+                     "last_seen": received} for robot, ev in alive.items()])
             if history:
                 conn.execute(insert(t.status_history), history)
         self._insert_new(t.calibrations, new_cals)
