@@ -178,6 +178,7 @@ def run(args: argparse.Namespace, work: Path) -> dict[str, Any]:
             "settle_s": round(settled_s, 1),
             "status_lag_s": stats["ingest"]["status_lag_s"],
             "bad_payloads": stats["ingest"]["bad"], "heard": stats["ingest"]["heard"],
+            "backfill": stats["ingest"]["backfill"],
             "http": times, "service_cpu_percent": round(cpu, 1),
             "router_cpu_percent": round(router_cpu, 1),
             "service_rss_mib": round(mem.get("VmRSS", 0), 1),

@@ -98,6 +98,7 @@ class Ingest:
         self.heard: Counter[str] = Counter()
         self.bad: Counter[str] = Counter()
         self.written: Counter[str] = Counter()
+        self.backfills: Counter[str] = Counter()  # history queries: retried, failed
         self.lags: deque[float] = deque(maxlen=200_000)  # status time to commit, seconds
         self._events: queue.Queue[Event | None] = queue.Queue()
         self._backfills: queue.Queue[str | None] = queue.Queue()
@@ -137,7 +138,8 @@ class Ingest:
 
         with self._lock:
             return {"heard": dict(self.heard), "bad": dict(self.bad),
-                    "written": dict(self.written), "queued": self._events.qsize(),
+                    "written": dict(self.written), "backfill": dict(self.backfills),
+                    "queued": self._events.qsize(),
                     "status_lag_s": {"p50": pct(0.5), "p99": pct(0.99), "n": len(lags)}}
 
     # -- zenoh callbacks ----------------------------------------------------------------
@@ -188,10 +190,11 @@ class Ingest:
                 log.exception("history backfill of %s", robot)
                 answered = False
             if not answered and attempt < BACKFILL_TRIES - 1:
+                self._count(self.backfills, "retried")
                 delay = min(60.0, 2.0 ** attempt)
                 heapq.heappush(retries, (time.monotonic() + delay, robot, attempt + 1))
             elif not answered:
-                self._count(self.bad, "backfill_failed")
+                self._count(self.backfills, "failed")
                 log.warning("no history from %s after %d tries", robot, BACKFILL_TRIES)
 
     def backfill(self, robot: str) -> bool:
@@ -203,6 +206,7 @@ class Ingest:
                 continue
             answered = True
             self._count(self.heard, "history")
+            self._count(self.backfills, "answered")
             try:
                 body = json.loads(reply.ok.payload.to_bytes())
                 entries = body.get("entries") if isinstance(body, dict) else None
