@@ -50,7 +50,18 @@ def calibrate(session, robot: str, seconds: float) -> dict:
 
 
 def texts(driver, css: str) -> list[str]:
-    return [e.text for e in driver.find_elements(By.CSS_SELECTOR, css)]
+    """The text of every element matching ``css``, read in one go (pages redraw every 2 s)."""
+    return driver.execute_script(
+        "return [...document.querySelectorAll(arguments[0])].map(e => e.innerText)", css)
+
+
+def attrs(driver, css: str, name: str) -> list[str]:
+    return driver.execute_script("return [...document.querySelectorAll(arguments[0])]"
+                                 ".map(e => e.getAttribute(arguments[1]))", css, name)
+
+
+def count(driver, css: str) -> int:
+    return driver.execute_script("return document.querySelectorAll(arguments[0]).length", css)
 
 
 def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_path):
@@ -75,9 +86,8 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         wait = WebDriverWait(driver, 30, poll_frequency=0.2)
 
         driver.get(svc.url + "/")
-        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#fleet tbody tr")) == 2)
-        assert [r.get_attribute("data-robot") for r in
-                driver.find_elements(By.CSS_SELECTOR, "#fleet tbody tr")] == list(ROBOTS)
+        wait.until(lambda d: count(d, "#fleet tbody tr") == 2)
+        assert attrs(driver, "#fleet tbody tr", "data-robot") == list(ROBOTS)
         rows = texts(driver, "#fleet tbody tr")
         assert "accepted cal-2" in rows[0] and "laser_yaw" in rows[1]
         assert not any(a.startswith(f"{ROBOTS[0]}: rejected") for a in texts(driver, "#alerts li"))
@@ -88,31 +98,30 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         assert any(a.startswith(f"{ROBOTS[1]}: drift") for a in texts(driver, "#alerts li"))
         # Sorting by robot, descending, and filtering.
         driver.find_element(By.CSS_SELECTOR, '#fleet th[data-key="robot"]').click()
-        wait.until(lambda d: d.find_element(By.CSS_SELECTOR, "#fleet tbody tr")
-                   .get_attribute("data-robot") == ROBOTS[1])
+        wait.until(lambda d: attrs(d, "#fleet tbody tr", "data-robot")[:1] == [ROBOTS[1]])
         driver.find_element(By.ID, "filter").send_keys("cal-3")
-        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#fleet tbody tr")) == 1)
+        wait.until(lambda d: count(d, "#fleet tbody tr") == 1)
         driver.find_element(By.ID, "filter").clear()
         driver.find_element(By.ID, "filter").send_keys(" ")  # clear() fires no input event
-        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#fleet tbody tr")) == 2)
+        wait.until(lambda d: count(d, "#fleet tbody tr") == 2)
         shot = tmp_path / "fleet.png"
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
         if os.environ.get("SELFCAL_FLEET_SCREENSHOT"):
             shutil.copy(shot, os.environ["SELFCAL_FLEET_SCREENSHOT"])
 
         driver.get(svc.url + f"/robots/{ROBOTS[0]}")
-        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#plots svg.plot")) == 6)
-        plots = driver.find_elements(By.CSS_SELECTOR, "#plots svg.plot")
-        assert {p.get_attribute("data-param") for p in plots} >= {"laser_yaw", "wheel_diameter"}
-        for plot in plots:  # cal-0..cal-3: a 2-sigma bar each, two rejected marks
-            assert len(plot.find_elements(By.CSS_SELECTOR, "line.bar")) == 4
-            assert len(plot.find_elements(By.CSS_SELECTOR, "path.rej")) == 2
-            assert len(plot.find_elements(By.CSS_SELECTOR, "circle.acc")) == 2
-        assert len(driver.find_elements(By.CSS_SELECTOR, "#history tbody tr")) == 4
+        wait.until(lambda d: count(d, "#plots svg.plot") == 6)
+        marks = driver.execute_script(
+            "return [...document.querySelectorAll('#plots svg.plot')].map(p => [p.dataset.param,"
+            " p.querySelectorAll('line.bar').length, p.querySelectorAll('path.rej').length,"
+            " p.querySelectorAll('circle.acc').length])")
+        assert {m[0] for m in marks} >= {"laser_yaw", "wheel_diameter"}
+        # cal-0..cal-3: a 2-sigma bar each; cal-1 and cal-3 rejected, cal-0 and cal-2 accepted
+        assert [m[1:] for m in marks] == [[4, 2, 2]] * 6
+        assert count(driver, "#history tbody tr") == 4
         assert driver.save_screenshot(str(tmp_path / "robot-01.png"))
 
         driver.get(svc.url + f"/robots/{ROBOTS[1]}")
-        wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#zplot svg.plot")) == 2)
-        assert {p.get_attribute("data-param") for p in driver.find_elements(
-            By.CSS_SELECTOR, "#zplot svg.plot")} == {"laser_yaw", "laser_x"}
+        wait.until(lambda d: count(d, "#zplot svg.plot") == 2)
+        assert set(attrs(driver, "#zplot svg.plot", "data-param")) == {"laser_yaw", "laser_x"}
         assert driver.save_screenshot(str(tmp_path / "robot-02.png"))

@@ -15,6 +15,7 @@ function rowOf(r) {
     reasons: last && !last.accepted ? (last.reasons || []).join("; ") : "",
     accepted: last ? last.accepted : null,
     drift: drift && !drift.applied ? (drift.drifted || []).join(", ") : "",
+    watch: (st.watch || {}).verdict || "",
     alerts: r.alerts.map(a => a.kind).join(" "), alertList: r.alerts,
   };
 }
@@ -22,7 +23,7 @@ function rowOf(r) {
 function draw() {
   const q = document.getElementById("filter").value.trim().toLowerCase();
   const shown = rows.filter(r => !q || [r.robot, r.state, r.in_force, r.result, r.reasons,
-    r.drift, r.alerts].join(" ").toLowerCase().includes(q));
+    r.drift, r.watch, r.alerts].join(" ").toLowerCase().includes(q));
   shown.sort((a, b) => {
     const x = String(a[sortKey]), y = String(b[sortKey]);
     return (x < y ? -1 : x > y ? 1 : 0) * (sortDesc ? -1 : 1);
@@ -35,7 +36,7 @@ function draw() {
     el("td", { title: r.when }, ago(r.when)), el("td", {}, r.params),
     el("td", { class: r.accepted === false ? "bad" : "ok" }, r.result,
       r.reasons ? el("div", { class: "muted" }, r.reasons) : ""),
-    el("td", { class: r.drift ? "warn" : "" }, r.drift),
+    el("td", { class: r.drift ? "warn" : "muted" }, r.drift || r.watch),
     el("td", {}, ...r.alertList.map(a => el("span", { class: "tag " + a.kind }, a.kind))))));
   document.getElementById("robot-count").textContent = shown.length + " of " + rows.length;
   for (const th of document.querySelectorAll("#fleet th")) {
