@@ -76,6 +76,11 @@ class Service:
         assert status == 200, (path, status, body)
         return body
 
+    def maybe(self, path: str) -> Any:
+        """The JSON of a GET, or None when it is not 200 (a robot not heard of yet)."""
+        status, body = get(self.url + path)
+        return body if status == 200 else None
+
     def entries(self, robot: str) -> list[dict[str, Any]]:
         """The robot's calibration entries, none while the robot is unknown."""
         status, body = get(f"{self.url}/api/robots/{robot}/calibrations")

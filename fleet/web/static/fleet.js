@@ -8,7 +8,8 @@ function rowOf(r) {
   const params = cal.parameters || {};
   const shown = Object.keys(params).filter(k => KEY_PARAMS.includes(k));
   return {
-    robot: r.robot, alive: r.alive ? "yes" : "no", state: st.state || "?",
+    robot: r.robot, alive: r.alive ? "yes" : "no",
+    state: (st.state || "?") + (st.armed ? " (armed)" : ""),
     in_force: cal.id || "", when: cal.created || "",
     params: shown.map(k => k + "=" + human(k, params[k])).join(" "),
     result: last ? (last.accepted ? "accepted " : "rejected ") + last.id : "",
