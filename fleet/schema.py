@@ -20,6 +20,7 @@ from sqlalchemy import (
     Table,
     Text,
     select,
+    text,
 )
 
 metadata = MetaData()
@@ -101,6 +102,8 @@ def migrate(conn: Connection) -> int:
 
     A database written by a newer selfcal (a version above ``VERSION``) is refused.
     """
+    if conn.dialect.name == "postgresql":  # services starting together migrate one at a time
+        conn.execute(text("SELECT pg_advisory_xact_lock(7447001)"))
     version = current_version(conn)
     if version > VERSION:
         raise ValueError(

@@ -118,17 +118,18 @@ class Store:
         self.engine.dispose()
 
     # -- writing ------------------------------------------------------------------------
-    def _insert_new(self, table: Any, rows: list[dict[str, Any]]) -> None:
-        """Insert rows, skipping any whose primary key is already there (another service)."""
-        if not rows:
-            return
+    def _ignoring_duplicates(self, table: Any) -> Any:
+        """An INSERT that skips rows whose primary key is there (another service wrote it)."""
         from sqlalchemy.dialects import postgresql, sqlite
 
-        sqlite_dialect = self.engine.dialect.name == "sqlite"
-        stmt = (sqlite.insert(table).on_conflict_do_nothing() if sqlite_dialect
-                else postgresql.insert(table).on_conflict_do_nothing())
-        with self.engine.begin() as conn:
-            conn.execute(stmt, rows)
+        if self.engine.dialect.name == "sqlite":
+            return sqlite.insert(table).on_conflict_do_nothing()
+        return postgresql.insert(table).on_conflict_do_nothing()
+
+    def _insert_new(self, table: Any, rows: list[dict[str, Any]]) -> None:
+        if rows:
+            with self.engine.begin() as conn:
+                conn.execute(self._ignoring_duplicates(table), rows)
 
     def _new(self, table: Any, column: str,
              rows: dict[tuple[str, str], dict[str, Any]]) -> list[dict[str, Any]]:
@@ -179,7 +180,7 @@ class Store:
             known = set(conn.execute(select(t.robots.c.robot).where(
                 t.robots.c.robot.in_(list(seen)))).scalars()) if seen else set()
             if seen.keys() - known:
-                conn.execute(insert(t.robots), [
+                conn.execute(self._ignoring_duplicates(t.robots), [
                     {"robot": robot, "alive": False, "first_seen": received,
                      "last_seen": received} for robot in sorted(seen.keys() - known)])
             if latest:

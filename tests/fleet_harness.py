@@ -89,11 +89,13 @@ class Service:
 
 @contextlib.contextmanager
 def service(endpoint: str, db: str | Path, *args: str, http_port: int | None = None,
-            timeout: float = 60.0) -> Iterator[Service]:
-    """``selfcal fleet --connect endpoint --db db``; yield once its API answers; stop it."""
+            log_dir: Path | None = None, timeout: float = 60.0) -> Iterator[Service]:
+    """``selfcal fleet --connect endpoint --db db``; yield once its API answers; stop it.
+
+    Its stderr goes to ``log_dir`` (default: the SQLite file's directory)."""
     http_port = http_port or free_port()
-    log = Path(db).with_name(f"fleet-{http_port}.log") if "://" not in str(db) else None
-    err = open(log or Path(f"/tmp/selfcal-fleet-{http_port}.log"), "w")  # noqa: SIM115
+    log_dir = log_dir or Path(db).parent
+    err = open(log_dir / f"fleet-{http_port}.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
         [sys.executable, "-m", "agent.cli", "fleet", "--connect", endpoint, "--db", str(db),
          "--http", f"127.0.0.1:{http_port}", *args],

@@ -7,6 +7,7 @@ import json
 import signal
 
 from tests.fleet_harness import request, router, service, wait_for
+from tests.pg_harness import postgres
 from tests.zenoh_harness import client_config, get, open_session, stub, write_config
 
 R = "r1"
@@ -14,6 +15,11 @@ DRIFT = {"schema": 1, "robot": R, "drifted": ["laser_yaw"], "z": {"laser_yaw": 7
          "estimate": {"laser_yaw": 0.0274}, "in_force": "cal-0",
          "since": "2026-12-17T10:00:00.000+00:00", "watch": ["w-0007", "w-0008"],
          "mode": "propose", "applied": None}
+
+
+def _bare(entry: dict) -> dict:
+    """An entry without the envelope ``publish_calibration`` adds to a live put."""
+    return {k: v for k, v in entry.items() if k not in ("schema", "robot")}
 
 
 def agent_history(session) -> list[dict]:
@@ -134,3 +140,27 @@ def test_technician_actions_need_a_matching_token_and_are_logged(tmp_path):
             status, body = request("POST", svc.url + "/api/robots/ghost/actions",
                                    {"action": "arm"}, token="s3cret-token-of-alice")
             assert status == 504 and "no answer" in body["error"]
+
+
+def test_two_services_share_one_postgresql_database(tmp_path):
+    with postgres() as db, router() as endpoint:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(endpoint))
+        with stub(robot_cfg, R, "--job-seconds", "0.2"), \
+                service(endpoint, db, log_dir=tmp_path) as one, \
+                service(endpoint, db, log_dir=tmp_path) as two:
+            client = open_session(client_config(endpoint))
+            try:
+                [(ok, reply)] = get(client, f"selfcal/{R}/trigger", json.dumps(
+                    {"schema": 1, "action": "calibrate", "seconds": 45}).encode())
+                assert ok and reply["accepted"], reply
+                wait_for("the new entry", lambda: any(
+                    e.get("job") == reply["job"] for e in one.entries(R)))
+                history = agent_history(client)
+            finally:
+                client.close()
+            assert len(history) == 3
+            for svc in (one, two):  # both heard everything; the database holds it once
+                # The new entry as put live (with "schema" and "robot"), the others from history
+                wait_for("all entries", lambda s=svc: [_bare(e) for e in s.entries(R)] == history)
+                assert svc.api("/api/stats")["rows"]["calibrations"] == 3
+                assert svc.api("/api/stats")["rows"]["robots"] == 1
