@@ -13,7 +13,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from tests.zenoh_harness import ROOT, env, free_port
+from agent.rig import free_port
+from tests.zenoh_harness import ROOT, env
 
 
 def _stop(proc: subprocess.Popen) -> None:

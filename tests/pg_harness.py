@@ -15,7 +15,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from tests.zenoh_harness import free_port
+from agent.rig import free_port
 
 
 def binaries() -> Path | None:

@@ -16,15 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from agent.rig import free_port
 from tests.test_new_user import REPO, selfcal
 
 SECONDS = "1.5"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _spawn(*args: object) -> subprocess.Popen:

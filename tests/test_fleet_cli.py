@@ -6,9 +6,10 @@ import socket
 
 import pytest
 
+from agent.rig import free_port
 from fleet.actions import load_tokens, trigger_request, who
 from fleet.service import parse_http
-from tests.zenoh_harness import free_port, selfcal
+from tests.zenoh_harness import selfcal
 
 
 @pytest.mark.parametrize("args, why", [
