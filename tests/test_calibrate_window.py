@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from drivers.sim.truth import errors, table, within_tolerance
 from tests.test_new_user import selfcal
 
 
@@ -93,10 +94,8 @@ def test_calibrate_the_detected_manoeuvre(drive, tmp_path):
     assert data["start_ns"] >= window["start_ns"] and data["end_ns"] <= window["end_ns"]
     assert data["duration_s"] < 75  # the prelude was left out
     # Within the engine's tolerances of the simulator's truth.
-    p, t = result["parameters"], truth["true"]
-    assert abs(p["wheel_diameter"] - t["wheel_diameter"]) < 1e-3
-    assert abs(p["wheelbase"] - t["wheelbase"]) < 5e-3
-    assert abs(p["laser_x"] - t["laser_x"]) < 5e-3
+    errs = errors(result["parameters"], truth["true"], list(result["parameters"]))
+    assert len(errs) >= 6 and all(within_tolerance(errs).values()), table(errs)
 
 
 def test_calibrate_start_end_seconds_and_iso(drive, tmp_path):

@@ -327,3 +327,50 @@ def test_version_and_defaults_in_every_help():
             formatter = child._get_formatter()
             assert "default" in formatter._get_help_string(action).lower(), (name, action.dest)
         assert "usage" in text
+
+
+def _readme_walkthrough() -> str:
+    """The README's "first hour on the virtual robot" commands, as written."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    section = text.split("### The first hour on the virtual robot", 1)[1]
+    return section.split("```\n", 2)[1]
+
+
+def test_readme_first_hour_from_init_to_a_calibration(tmp_path):
+    """A new user runs only the README's commands, in an empty folder: init, a virtual
+    robot, doctor, record, inspect, calibrate; the result is within the engine's
+    tolerances of the simulator's truth. The ports are swapped for free ones (other tests
+    may hold the README's), nothing else is changed."""
+    import socket
+
+    def free() -> int:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    script = _readme_walkthrough()
+    assert script.startswith("selfcal init --model tricycle")
+    for port in ("2111", "29536"):
+        assert port in script
+        script = script.replace(port, str(free()))
+    script = script.replace('state_dir = "state"\n',
+                            f'state_dir = "state"\n[zenoh]\nlisten = ["tcp/127.0.0.1:{free()}"]\n')
+    bin_dir = Path(sys.executable).parent
+    env = dict(os.environ, PYTHONPATH=str(REPO), PATH=f"{bin_dir}:{os.environ['PATH']}")
+    (tmp_path / "walk.sh").write_text(script)
+    proc = subprocess.run(["bash", "walk.sh"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=400, env=env)
+    out = proc.stdout + proc.stderr
+    assert "Traceback" not in out, out
+    assert proc.returncode == 0, out  # the last command, calibrate, after kill %1 succeeded
+    # doctor: nothing failed; the parked robot's wheel is the one warning.
+    assert "FAIL " not in proc.stdout.replace("0 FAIL", ""), out
+    assert "warn  can wheel counting" in proc.stdout, out
+    assert "manoeuvres the agent's detector finds" in proc.stdout, out
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["provenance"]["window"]["source"] == "manoeuvre"
+    from drivers.sim.truth import errors, load_truth, table, within_tolerance
+
+    truth = load_truth(tmp_path / "sim" / "drive.truth.json")
+    errs = errors(result["parameters"], truth, list(result["parameters"]))
+    assert len(errs) >= 7 and all(within_tolerance(errs).values()), table(errs)
