@@ -157,3 +157,32 @@ def test_no_manoeuvre_in_a_straight_drive(sim_logs, tmp_path):
     # Odometry under the initial values: a steering offset off by at most its 2.5 deg box
     # turns an 8 m straight by at most 8 tan(2.5 deg) / wheelbase.
     assert abs(r["motion"]["net_turn"]) < 8 * math.tan(math.radians(2.5)) / 0.56
+
+
+def _file(path, data: bytes):
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("make", "phrase"),
+    [
+        (lambda d: d / "missing.mcap", "no such file"),
+        (lambda d: _file(d / "empty.mcap", b""), "empty"),
+        (lambda d: _file(d / "text.mcap", b"hello"), "not an MCAP"),
+        (lambda d: d, "not a ROS 2 bag"),
+    ],
+    ids=["missing", "empty", "not mcap", "plain directory"],
+)
+def test_inspect_bad_log_exits_2(tmp_path, make, phrase):
+    proc = selfcal("inspect", make(tmp_path))
+    assert proc.returncode == 2, proc.stderr
+    assert phrase in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_inspect_bad_robot_file_exits_2(drive, tmp_path):
+    paths, _ = drive
+    bad = tmp_path / "bad.toml"
+    bad.write_text(paths["robot"].read_text().replace('model = "tricycle"', 'model = "boat"'))
+    proc = selfcal("inspect", paths["log"], "--robot", bad)
+    assert proc.returncode == 2 and "boat" in proc.stderr, proc.stderr
