@@ -51,10 +51,11 @@ def sim(sim_logs):
     return sim_logs(model="tricycle", seed=5, people=0, spiral=Spiral(turns=0.5))
 
 
-@pytest.fixture(scope="module")
-def robot(sim, tmp_path_factory) -> Iterator[dict]:
-    """A virtual robot (fake-robot: NAV350 + CAN on one clock), playing when yielded."""
-    ready = tmp_path_factory.mktemp("robot") / "ready.json"
+@pytest.fixture
+def robot(sim, tmp_path) -> Iterator[dict]:
+    """A virtual robot (fake-robot: NAV350 + CAN on one clock), playing when yielded (one
+    per test: in any test order the drive is under way)."""
+    ready = tmp_path / "ready.json"
     proc = _spawn("fake-robot", "--log", sim["log"], "--robot", sim["robot"], "--nav350-port",
                   0, "--can-port", 0, "--ready-file", ready, "--start-at", time.time() + 4)
     try:
