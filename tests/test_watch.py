@@ -233,3 +233,42 @@ def test_the_fleet_table_shows_the_drift() -> None:
     drift = {"drifted": ["laser_yaw", "laser_x"], "applied": None}
     assert format_drift({"watch": {"drift": drift}}) == "laser_yaw,laser_x proposed"
     assert format_drift({}, {**drift, "applied": "w2"}) == "laser_yaw,laser_x applied"
+
+
+@pytest.mark.parametrize(
+    ("drive", "people"),
+    [("straight", 0), ("slow", 0), ("still", 0), ("ordinary", 3)],
+)
+def test_healthy_robots_raise_no_drift(drive: str, people: int, tmp_path: Path) -> None:
+    """Correct calibration: long straights, creeping, standing still, ordinary driving with
+    three people walking by give no drift (the engine judges what the planner lets by)."""
+    from calib.calibrate import InsufficientData, calibrate, settings_from_table
+    from contract.log import load_log
+    from contract.robotfile import load_robot
+    from drivers.sim import drive as legs
+    from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
+
+    drives = {"straight": legs.straight_drive(20.0, 0.4), "slow": legs.slow_driving(3.0, 0.05),
+              "still": legs.standing_still(60.0), "ordinary": legs.ordinary_driving(1)}
+    truth = dict(REFERENCE["tricycle"]["initial"])
+    sim = simulate(SimConfig(seed=3, drive=drives[drive], people=people, truth=truth))
+    paths = write(sim, tmp_path, drive)
+    spec = load_robot(paths["robot"])
+    log = load_log([paths["log"]], spec)
+    spec_w = WatchSpec()
+    motion = Motion(spec.model, spec.initial, keep_s=1e4)
+    for t, q in zip(log.joints.stamps_ns, log.joints.positions, strict=True):
+        motion.feed(int(t), q)
+    start = int(log.joints.stamps_ns[0])
+    end = start + int(spec_w.window_s * 1e9)
+    short = Planner(spec_w, start).shortfall(*motion.between(start, end))
+    if drive in ("still", "slow", "straight"):
+        assert short, "the planner lets a window without turning through"
+    try:
+        out = calibrate(log.between(start, end), spec, settings_from_table({})).to_json()
+    except InsufficientData as exc:
+        out = {**(exc.result.to_json() if exc.result else {}), "error": str(exc)}
+    j = judge(out, spec.initial, {}, spec_w)
+    assert j.verdict != DRIFT, j
+    if drive == "ordinary":
+        assert not short and j.verdict == CONSISTENT, j
