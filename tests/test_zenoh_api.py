@@ -109,6 +109,18 @@ def test_history_bad_parameters(session, params, reason):
     assert not ok and reason in err["reason"] and err["schema"] == 1
 
 
+def test_watch_windows_limit_and_bad_parameters(session):
+    [(ok, all_)] = get(session, f"selfcal/{R}/watch")
+    assert ok and all_["schema"] == 1 and all_["robot"] == R
+    assert [w["id"] for w in all_["windows"]] == ["w-3", "w-2", "w-1"]  # newest first
+    [(ok, one)] = get(session, f"selfcal/{R}/watch?limit=1")
+    assert ok and [w["id"] for w in one["windows"]] == ["w-3"]
+    for params, reason in (("limit=0", "limit"), ("limit=x", "limit"),
+                           ("since=2024-01-01T00:00:00Z", "since"), ("colour=red", "unknown")):
+        [(ok, err)] = get(session, f"selfcal/{R}/watch?{params}")
+        assert not ok and reason in err["reason"], (params, err)
+
+
 def test_calibrate_accepted_result_and_progress(session, watch):
     status, calibration = watch
     ok, reply = trigger(session, {"action": "calibrate", "seconds": 60})

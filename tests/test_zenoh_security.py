@@ -113,7 +113,7 @@ def test_fleet_queries_watch_and_may_subscribe_to_drift(secure):
         replies = list(session.get(f"selfcal/{ROBOT}/watch?limit=5", timeout=5.0))
         assert replies and replies[0].ok is not None, replies
         body = json.loads(bytes(replies[0].ok.payload.to_bytes()))
-        assert body["windows"] == [{"id": "w-1", "verdict": "consistent"}]
+        assert [w["id"] for w in body["windows"]] == ["w-3", "w-2", "w-1"]
         sub.undeclare()
     finally:
         session.close()

@@ -29,6 +29,7 @@ from agent.requests import TriggerReply, TriggerRequest  # noqa: E402
 from agent.zenoh_config import session_config  # noqa: E402
 
 MIN_WINDOW = 30.0
+WINDOWS = [{"id": f"w-{k}", "verdict": "consistent"} for k in (3, 2, 1)]  # newest first
 
 
 def _entry(n: int, accepted: bool, created: str, job: str | None, reasons: list[str]) -> dict:
@@ -169,7 +170,7 @@ def main() -> int:
         iface = FleetInterface(session, args.robot, on_trigger=jobs.on_trigger,
                                current=jobs.get_current, history=jobs.get_history,
                                max_seconds=args.max_seconds,
-                               watch=lambda limit: [{"id": "w-1", "verdict": "consistent"}])
+                               watch=lambda limit: WINDOWS[:limit])
         jobs.iface = iface
         try:
             iface.publish_status(jobs.status())
