@@ -272,3 +272,16 @@ def test_healthy_robots_raise_no_drift(drive: str, people: int, tmp_path: Path) 
     assert j.verdict != DRIFT, j
     if drive == "ordinary":
         assert not short and j.verdict == CONSISTENT, j
+
+
+def test_the_acl_lets_the_fleet_hear_drift_and_ask_watch_but_not_apply() -> None:
+    from agent.acl import robot_acl
+
+    acl = robot_acl("r1", technicians=["tech"], fleet=["fleet"])
+    rules = {r["id"]: r for r in acl["rules"]}
+    fleet = next(p for p in acl["policies"] if p["subjects"] == ["fleet"])["rules"]
+    heard = {k for rid in fleet for k in rules[rid]["key_exprs"]}
+    assert {"selfcal/r1/drift", "selfcal/r1/watch", "selfcal/*/drift", "selfcal/*/watch"} <= heard
+    assert "selfcal/r1/trigger" not in heard  # applying is a trigger: technicians only
+    tech = next(p for p in acl["policies"] if p["subjects"] == ["technicians"])["rules"]
+    assert "selfcal/r1/trigger" in {k for rid in tech for k in rules[rid]["key_exprs"]}
