@@ -285,3 +285,20 @@ def test_the_acl_lets_the_fleet_hear_drift_and_ask_watch_but_not_apply() -> None
     assert "selfcal/r1/trigger" not in heard  # applying is a trigger: technicians only
     tech = next(p for p in acl["policies"] if p["subjects"] == ["technicians"])["rules"]
     assert "selfcal/r1/trigger" in {k for rid in tech for k in rules[rid]["key_exprs"]}
+
+
+def test_a_knock_needs_a_time_and_ordinary_driving_is_not_the_manoeuvre() -> None:
+    from agent.detector import ManoeuvreDetector
+    from drivers.sim import drive as legs
+    from drivers.sim.knock import Knock
+    from drivers.sim.simulate import SimConfig, simulate_joints
+
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="at_s"):
+            Knock(at_s=bad)
+    joints = simulate_joints(SimConfig(seed=1, drive=legs.ordinary_driving(2)))
+    detector = ManoeuvreDetector("tricycle", joints.initial)
+    found = [d for t, q in zip(joints.stamps, joints.positions, strict=True)
+             if (d := detector.feed(int(t), q)) is not None]
+    assert found == []
+    assert (joints.stamps[-1] - joints.stamps[0]) / 1e9 > 180.0  # two loops of ~99 s
