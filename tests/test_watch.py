@@ -233,3 +233,72 @@ def test_the_fleet_table_shows_the_drift() -> None:
     drift = {"drifted": ["laser_yaw", "laser_x"], "applied": None}
     assert format_drift({"watch": {"drift": drift}}) == "laser_yaw,laser_x proposed"
     assert format_drift({}, {**drift, "applied": "w2"}) == "laser_yaw,laser_x applied"
+
+
+@pytest.mark.parametrize(
+    ("drive", "people"),
+    [("straight", 0), ("slow", 0), ("still", 0), ("ordinary", 3)],
+)
+def test_healthy_robots_raise_no_drift(drive: str, people: int, tmp_path: Path) -> None:
+    """Correct calibration: long straights, creeping, standing still, ordinary driving with
+    three people walking by give no drift (the engine judges what the planner lets by)."""
+    from calib.calibrate import InsufficientData, calibrate, settings_from_table
+    from contract.log import load_log
+    from contract.robotfile import load_robot
+    from drivers.sim import drive as legs
+    from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
+
+    drives = {"straight": legs.straight_drive(20.0, 0.4), "slow": legs.slow_driving(3.0, 0.05),
+              "still": legs.standing_still(60.0), "ordinary": legs.ordinary_driving(1)}
+    truth = dict(REFERENCE["tricycle"]["initial"])
+    sim = simulate(SimConfig(seed=3, drive=drives[drive], people=people, truth=truth))
+    paths = write(sim, tmp_path, drive)
+    spec = load_robot(paths["robot"])
+    log = load_log([paths["log"]], spec)
+    spec_w = WatchSpec()
+    motion = Motion(spec.model, spec.initial, keep_s=1e4)
+    for t, q in zip(log.joints.stamps_ns, log.joints.positions, strict=True):
+        motion.feed(int(t), q)
+    start = int(log.joints.stamps_ns[0])
+    end = start + int(spec_w.window_s * 1e9)
+    short = Planner(spec_w, start).shortfall(*motion.between(start, end))
+    if drive in ("still", "slow", "straight"):
+        assert short, "the planner lets a window without turning through"
+    try:
+        out = calibrate(log.between(start, end), spec, settings_from_table({})).to_json()
+    except InsufficientData as exc:
+        out = {**(exc.result.to_json() if exc.result else {}), "error": str(exc)}
+    j = judge(out, spec.initial, {}, spec_w)
+    assert j.verdict != DRIFT, j
+    if drive == "ordinary":
+        assert not short and j.verdict == CONSISTENT, j
+
+
+def test_the_acl_lets_the_fleet_hear_drift_and_ask_watch_but_not_apply() -> None:
+    from agent.acl import robot_acl
+
+    acl = robot_acl("r1", technicians=["tech"], fleet=["fleet"])
+    rules = {r["id"]: r for r in acl["rules"]}
+    fleet = next(p for p in acl["policies"] if p["subjects"] == ["fleet"])["rules"]
+    heard = {k for rid in fleet for k in rules[rid]["key_exprs"]}
+    assert {"selfcal/r1/drift", "selfcal/r1/watch", "selfcal/*/drift", "selfcal/*/watch"} <= heard
+    assert "selfcal/r1/trigger" not in heard  # applying is a trigger: technicians only
+    tech = next(p for p in acl["policies"] if p["subjects"] == ["technicians"])["rules"]
+    assert "selfcal/r1/trigger" in {k for rid in tech for k in rules[rid]["key_exprs"]}
+
+
+def test_a_knock_needs_a_time_and_ordinary_driving_is_not_the_manoeuvre() -> None:
+    from agent.detector import ManoeuvreDetector
+    from drivers.sim import drive as legs
+    from drivers.sim.knock import Knock
+    from drivers.sim.simulate import SimConfig, simulate_joints
+
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="at_s"):
+            Knock(at_s=bad)
+    joints = simulate_joints(SimConfig(seed=1, drive=legs.ordinary_driving(2)))
+    detector = ManoeuvreDetector("tricycle", joints.initial)
+    found = [d for t, q in zip(joints.stamps, joints.positions, strict=True)
+             if (d := detector.feed(int(t), q)) is not None]
+    assert found == []
+    assert (joints.stamps[-1] - joints.stamps[0]) / 1e9 > 180.0  # two loops of ~99 s
