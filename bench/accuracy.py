@@ -1,6 +1,6 @@
 """Accuracy against simulator truth: Monte Carlo over seeds and conditions, and repeatability.
 
-    python bench/accuracy.py [--seeds N] [--jobs J] [--geometries-only]
+    python -m bench.accuracy [--seeds N] [--jobs J] [--geometries-only]
 
 Conditions: both models x range noise (5, 10, 20 mm) x clutter (a walking person and 1%
 outlier beams) off/on x time offset off/on (estimated when on). Per parameter: mean error,
@@ -15,12 +15,8 @@ import argparse
 import itertools
 import math
 import sys
-from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import (  # noqa: E402
+from bench.common import (
     SUMMARY_HEADERS,
     Case,
     calibrate_case,
@@ -32,7 +28,7 @@ from bench.common import (  # noqa: E402
     table,
     unit,
 )
-from drivers.sim.simulate import REFERENCE  # noqa: E402
+from drivers.sim.simulate import REFERENCE
 
 MODELS = ("tricycle", "differential")
 NOISE = (0.005, 0.01, 0.02)

@@ -1,6 +1,6 @@
 """Throughput of the CAN driver's decoding on one core, against the robot's 50 frames/s.
 
-Run: ``python bench/bench_can_throughput.py [--frames N]``. Measures (1) decoding alone:
+Run: ``python -m bench.bench_can_throughput [--frames N]``. Measures (1) decoding alone:
 frames through JointStream (DBC decode, counter unwrap, pairing, raw-frame and JointState
 messages) and (2) the whole driver: frames sent on a python-can virtual bus, received by
 CanJointSource's reader thread and read back as log messages. Exit 1 below 10x.
@@ -14,16 +14,13 @@ import os
 import sys
 import time
 import uuid
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import can
 
-import can  # noqa: E402
-
-from drivers.can.config import CanConfig, load_dbc  # noqa: E402
-from drivers.can.fake import JointFrameEncoder  # noqa: E402
-from drivers.can.joints import JointStream  # noqa: E402
-from drivers.can.source import CanJointSource  # noqa: E402
+from drivers.can.config import CanConfig, load_dbc
+from drivers.can.fake import JointFrameEncoder
+from drivers.can.joints import JointStream
+from drivers.can.source import CanJointSource
 
 ROBOT_RATE = 50.0  # frames/s: two frames at 25 Hz
 NAMES = ("front_wheel", "steering")

@@ -1,6 +1,6 @@
 """CPU use of the NAV350 driver while it polls a fake sensor at 8 Hz (target: < 5% of a core).
 
-Run: ``python bench/bench_nav350_cpu.py [--seconds 10] [--framing cola-a|cola-b|both]
+Run: ``python -m bench.bench_nav350_cpu [--seconds 10] [--framing cola-a|cola-b|both]
 [--log LOG.mcap]``. The fake runs in its own process (``python -m
 agent.commands.fake_nav350``) replaying the sample log, or the simulator's world if the
 log is missing; this process runs only the driver: ``Nav350Source`` (client thread,
@@ -18,11 +18,10 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from drivers.nav350.config import Nav350Config
+from drivers.nav350.source import Nav350Source
 
-from drivers.nav350.config import Nav350Config  # noqa: E402
-from drivers.nav350.source import Nav350Source  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 TARGET_PERCENT = 5.0
 SAMPLE = ROOT.parent / "shared" / "data" / "sample_tricycle.mcap"

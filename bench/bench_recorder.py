@@ -1,6 +1,6 @@
 """The recorder at the robot's rates, with and without a calibration running beside it.
 
-Run: ``python bench/bench_recorder.py [--seconds 20]``. Simulated drivers (threads, each
+Run: ``python -m bench.bench_recorder [--seconds 20]``. Simulated drivers (threads, each
 a bounded queue like ``drivers.source``'s) produce joints at 25 Hz, NAV350-like scans of
 1440 beams at 8 Hz and raw CAN frames at 50 Hz; the main loop drains them and calls
 ``SegmentRecorder.write(msg, received_ns=<when the driver produced it>)`` and ``tick()``,
@@ -35,14 +35,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
+from agent.recorder import SegmentRecorder
+from contract.messages import joint_state_message, laser_scan_message, ros_time
+from drivers.source import LogMessage
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import numpy as np  # noqa: E402
-
-from agent.recorder import SegmentRecorder  # noqa: E402
-from contract.messages import joint_state_message, laser_scan_message, ros_time  # noqa: E402
-from drivers.source import LogMessage  # noqa: E402
 
 P99_LIMIT_MS = 100.0
 QUEUE = 1000  # per driver, as drivers.source's threaded base
@@ -50,7 +49,6 @@ QUEUE = 1000  # per driver, as drivers.source's threaded base
 LOAD = """
 import os, sys, time
 os.nice(10)
-sys.path.insert(0, {root!r})
 data = {data!r}
 if os.path.exists(os.path.join(data, "sample_tricycle.mcap")):
     from calib.calibrate import calibrate
@@ -205,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         results["alone"] = run(args.seconds, Path(tmp) / "alone", args.chunk_s)
         load = subprocess.Popen(
-            [sys.executable, "-c", LOAD.format(root=str(ROOT), data=data)],
+            [sys.executable, "-c", LOAD.format(data=data)],
+            cwd=ROOT,  # the repository on the child's path, as for python -m bench...
             stdout=subprocess.PIPE,
             text=True,
         )

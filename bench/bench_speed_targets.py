@@ -1,6 +1,6 @@
 """Issue 12's speed targets: `selfcal calibrate` end to end, this tree beside a baseline.
 
-    python bench/bench_speed_targets.py [--minutes 2.5 7.6 20] [--repeat 3] [--baseline REV]
+    python -m bench.bench_speed_targets [--minutes 2.5 7.6 20] [--repeat 3] [--baseline REV]
 
 Each calibration is a fresh ``python -m agent.cli calibrate`` process (what a technician
 waits for: start-up, imports, reading, matching, optimising, writing), timed by wall clock,
@@ -27,12 +27,9 @@ import tempfile
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import REPO, ensure_log, parallel, save_json, table, unit  # noqa: E402
-from bench.speed import case_for  # noqa: E402
-from drivers.sim.truth import TOLERANCE  # noqa: E402
+from bench.common import REPO, ensure_log, parallel, save_json, table, unit
+from bench.speed import case_for
+from drivers.sim.truth import TOLERANCE
 
 MINUTES = (2.5, 7.6, 20.0)
 # log minutes -> wall-time target (s); memory target for the longest log

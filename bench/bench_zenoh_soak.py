@@ -1,6 +1,6 @@
 """Soak: the agent recording the demo drive under 50 Zenoh subscribers and 10 Hz of queries.
 
-Run: ``python bench/bench_zenoh_soak.py [--seconds 60]``. The demo drive is simulated into a
+Run: ``python -m bench.bench_zenoh_soak [--seconds 60]``. The demo drive is simulated into a
 temporary directory; ``selfcal fake-robot`` plays it (NAV350 + CAN on loopback) and
 ``selfcal agent`` records it, each its own process, as in ``agent/rig.py``. This process
 follows the agent over Zenoh (one session: its status and calibration puts, and a 1 Hz
@@ -47,143 +47,20 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from agent import rig
+from agent.recorder import histogram_percentile, latency_summary
+from bench.soak_load import QUERY_TIMEOUT_S
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import numpy as np  # noqa: E402
-
-from agent import rig  # noqa: E402
-from agent.recorder import histogram_percentile, latency_summary  # noqa: E402
 
 ROBOT = "soak"
 WARMUP_S = 5.0  # s of recording before the baseline starts
 LOAD_LEAD_S = 5.0  # s into the load phase at which the manoeuvre should end
 DETECT_BEFORE_END_S = 2.5  # the demo drive ends with a 2 s stop: detection ~2.5 s before
-QUERY_TIMEOUT_S = 2.0
 RATE_TOLERANCE = 0.02
 P99_LIMIT_MS = 100.0
-BAD_TRIGGERS: list[bytes] = [
-    b"not json",
-    b'{"action": "explode"}',
-    b'{"action": "calibrate", "seconds": -5}',
-    b'{"action": "apply", "id": "no-such-id"}',  # well-formed: refused by the main loop
-]
-
-
-# ---------------------------------------------------------------------------- load process
-
-
-def _open_client(endpoint: str, timeout: float = 20.0) -> Any:
-    import zenoh
-
-    from agent.zenoh_config import client_config
-
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            return zenoh.open(client_config([endpoint], timeout=1.0))
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.2)
-
-
-def _first_reply(session: Any, key: str, payload: bytes | None) -> tuple[float | None, Any]:
-    """(seconds to the first reply or None, (ok, body)) of one get."""
-    t0 = time.perf_counter()
-    for reply in session.get(key, payload=payload, timeout=QUERY_TIMEOUT_S):
-        dt = time.perf_counter() - t0
-        ok = reply.ok is not None
-        sample = reply.ok if ok else reply.err
-        try:
-            body = json.loads(bytes(sample.payload.to_bytes()))
-        except (ValueError, AttributeError):
-            body = None
-        if not ok and body is None:  # zenoh's own "Timeout" error: not an answer
-            return None, (False, None)
-        return dt, (ok, body)
-    return None, (False, None)
-
-
-def _correct(kind: str, ok: bool, body: Any) -> bool:
-    if not isinstance(body, dict):
-        return False
-    if kind == "status":
-        return ok and "state" in body and "recorder" in body
-    if kind == "calibration":
-        return ok and "id" in body or not ok and body.get("reason") == "no calibration in force"
-    if kind == "history":
-        return ok and isinstance(body.get("entries"), list)
-    # A bad trigger: refused (an error reply when malformed, an answer when the loop refuses)
-    return body.get("accepted") is False
-
-
-def load_worker(cfg: dict[str, Any], out: Path) -> int:
-    """The load: sessions, subscribers, queries for cfg['seconds']; results into ``out``."""
-    from agent.api import robot_keys
-
-    keys = robot_keys(cfg["robot"])
-    sessions = [_open_client(cfg["endpoint"]) for _ in range(cfg["sessions"])]
-    lock = threading.Lock()
-    received: list[dict[str, int]] = [{} for _ in range(cfg["subscribers"])]
-
-    def counter(i: int):
-        def on_sample(sample: Any) -> None:
-            key = str(sample.key_expr).rsplit("/", 1)[-1]
-            with lock:
-                received[i][key] = received[i].get(key, 0) + 1
-
-        return on_sample
-
-    subs = [
-        sessions[i % len(sessions)].declare_subscriber(f"selfcal/{cfg['robot']}/**", counter(i))
-        for i in range(cfg["subscribers"])
-    ]
-    plan = [("status", keys.status, None), ("calibration", keys.calibration, None),
-            ("history", keys.history + "?limit=5", None)]
-    results: list[tuple[str, float, float | None, bool]] = []  # kind, t, latency, correct
-    errors: list[str] = []
-    start = time.monotonic() + 0.5
-    stop_at = start + cfg["seconds"]
-    per_session = cfg["rate"] / len(sessions)
-
-    def querier(index: int, session: Any) -> None:
-        n = 0
-        due = start + index / cfg["rate"]  # the sessions' queries interleave
-        while due < stop_at:
-            time.sleep(max(0.0, due - time.monotonic()))
-            k = n * len(sessions) + index  # a global sequence number
-            if k % 20 == 19:
-                kind, key, payload = "bad trigger", keys.trigger, BAD_TRIGGERS[k // 20 % 4]
-            else:
-                kind, key, payload = plan[k % 3]
-            latency, (ok, body) = _first_reply(session, key, payload)
-            good = latency is not None and _correct(kind, ok, body)
-            with lock:
-                results.append((kind, due - start, latency, good))
-                if latency is not None and not good and len(errors) < 10:
-                    errors.append(f"{kind}: {'ok' if ok else 'err'} {str(body)[:200]}")
-            n += 1
-            due += 1.0 / per_session
-
-    threads = [threading.Thread(target=querier, args=(i, s), daemon=True)
-               for i, s in enumerate(sessions)]
-    print("ready", flush=True)
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(cfg["seconds"] + 10 * QUERY_TIMEOUT_S)
-    time.sleep(0.5)
-    with lock:
-        report = {"results": results, "errors": errors, "received": [dict(r) for r in received]}
-    for sub in subs:
-        sub.undeclare()
-    for session in sessions:
-        session.close()
-    out.write_text(json.dumps(report), encoding="utf-8")
-    return 0
-
-
 # ---------------------------------------------------------------------------- the bench
 
 
@@ -330,149 +207,183 @@ def load_figures(report: dict[str, Any], statuses: int) -> dict[str, Any]:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
+def _arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="per phase (default 60)")
     parser.add_argument("--subscribers", type=int, default=50)
     parser.add_argument("--sessions", type=int, default=5)
     parser.add_argument("--rate", type=float, default=10.0, help="queries per second in all")
     parser.add_argument("--rss-slope", type=float, default=1.0, help="MiB/min (default 1)")
-    parser.add_argument("--load-worker", nargs=2, metavar=("CONFIG", "OUT"),
-                        help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.load_worker:
-        return load_worker(json.loads(args.load_worker[0]), Path(args.load_worker[1]))
     if not (5 <= args.seconds <= 600 and 1 <= args.subscribers <= 500
             and 1 <= args.sessions <= args.subscribers and 0.5 <= args.rate <= 100):
         parser.error("out of bounds: --seconds 5..600, --subscribers 1..500, "
                      "--sessions 1..subscribers, --rate 0.5..100")
+    return args
+
+
+class Soak:
+    """One soak run: the fake robot and the agent, the follower, the load process; the
+    RSS samples, the probes and the result as they come. ``close`` kills what is left."""
+
+    def __init__(self, args: argparse.Namespace, tmp: Path) -> None:
+        self.args, self.tmp, self.n = args, tmp, args.seconds
+        self.children: list[rig.Child] = []
+        self.watcher: rig.Watcher | None = None
+        self.follower: Follower | None = None
+        self.load: subprocess.Popen | None = None
+        self.rss: list[tuple[float, int]] = []
+        self.probes: list[tuple[float, float | None]] = []
+        self.sampling = threading.Event()
+        self.endpoint = f"tcp/127.0.0.1:{rig.free_port()}"
+        self.result: dict[str, Any] = {
+            "seconds": self.n, "subscribers": args.subscribers, "sessions": args.sessions,
+            "rate_hz": args.rate, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+            "date": datetime.now(UTC).isoformat(timespec="seconds")}
+
+    def start(self) -> rig.Child:
+        """The drive and the agent, timed so that the manoeuvre ends early in the load
+        phase; returns the agent once it records."""
+        sim = rig.simulate_demo(self.tmp / "sim", name=ROBOT, seed=1)
+        boot = 2.0 + WARMUP_S  # agent launch -> baseline start, about
+        # The manoeuvre's end (detection) about LOAD_LEAD_S into the load phase.
+        detect_after = 88.6  # s from the drive's start (measured; refined below)
+        lead = max(3.0, boot + self.n + LOAD_LEAD_S - detect_after)
+        fake, info = rig.start_fake_robot(sim["log"], sim["robot"], self.tmp, start_in_s=lead)
+        self.children.append(fake)
+        detect_at = info["end_at"] - DETECT_BEFORE_END_S  # epoch
+        launch_at = detect_at - (boot + self.n + LOAD_LEAD_S)
+        state = self.tmp / "state"
+        robot = rig.agent_robot_file(
+            sim["robot"], self.tmp / "agent.toml", nav350_port=info["nav350_port"],
+            can_port=info["can_port"], state_dir=state, listen=self.endpoint)
+        wait = launch_at - time.time()
+        if wait > 0:
+            print(f"waiting {wait:.0f} s for the drive to reach the agent's start", flush=True)
+            time.sleep(wait)
+        agent = rig.start_agent(robot, state, self.tmp)
+        self.children.append(agent)
+        threading.Thread(target=self._sample_rss, args=(agent.proc.pid,), daemon=True).start()
+        self.watcher = rig.Watcher(ROBOT, self.endpoint, timeout=30.0)
+        self.follower = Follower(self.watcher)
+        deadline = time.monotonic() + 30.0
+        while (s := self.follower.latest()) is None or s.get("state") != "recording":
+            if time.monotonic() > deadline or not agent.alive():
+                raise RuntimeError(f"the agent does not record: {agent.tail()}")
+            time.sleep(0.2)
+        time.sleep(WARMUP_S)
+        return agent
+
+    def _sample_rss(self, pid: int) -> None:
+        while not self.sampling.wait(1.0):
+            kib = rss_kib(pid)
+            if kib is not None:
+                self.rss.append((time.monotonic(), kib))
+
+    def probe_until(self, t_end: float, during_load: bool) -> None:
+        """1 Hz status probe; in the load phase also the technician's trigger."""
+        assert self.watcher is not None and self.follower is not None
+        watcher, follower = self.watcher, self.follower
+        triggered = False
+        load_start = time.monotonic()
+        while time.monotonic() < t_end:
+            t = time.monotonic()
+            t0 = time.perf_counter()
+            body = watcher.query(watcher.keys.status, timeout=QUERY_TIMEOUT_S)
+            self.probes.append((t, time.perf_counter() - t0 if body is not None else None))
+            if during_load and not triggered:
+                with follower.lock:
+                    auto_done = any(c.get("trigger") == "manoeuvre"
+                                    for _, c in follower.calibrations)
+                if auto_done or t - load_start > 0.6 * self.n:
+                    sent = time.monotonic()
+                    reply = watcher.query(watcher.keys.trigger, json.dumps(
+                        {"action": "calibrate", "seconds": 30}).encode(), timeout=5.0)
+                    self.result["trigger"] = {"at_s": sent - load_start, "reply": reply}
+                    print(f"trigger at {sent - load_start:.0f} s into the load: "
+                          f"{reply}", flush=True)
+                    triggered = True
+            time.sleep(max(0.0, t + 1.0 - time.monotonic()))
+
+    def start_load(self) -> Path:
+        """The load process (``bench.soak_load``), ready; where its report will be."""
+        args = self.args
+        cfg = {"endpoint": self.endpoint, "robot": ROBOT, "seconds": self.n,
+               "subscribers": args.subscribers, "sessions": args.sessions, "rate": args.rate}
+        out = self.tmp / "load.json"
+        self.load = subprocess.Popen(
+            [sys.executable, "-m", "bench.soak_load", json.dumps(cfg), str(out)],
+            stdout=subprocess.PIPE, text=True, cwd=ROOT)
+        assert self.load.stdout is not None
+        if self.load.stdout.readline().strip() != "ready":
+            raise RuntimeError("the load process did not start")
+        print(f"load: {args.subscribers} subscribers over {args.sessions} sessions, "
+              f"{args.rate:g} queries/s, {self.n:.0f} s", flush=True)
+        return out
+
+    def figures(self, b0: float, b1: float, l0: float, l1: float, report: dict[str, Any]) -> None:
+        """The two phases' figures, the calibrations and the RSS series into the result."""
+        assert self.follower is not None
+        follower, result = self.follower, self.result
+        result["baseline"] = phase_figures(follower, b0, b1, self.rss, self.probes)
+        result["load"] = phase_figures(follower, l0, l1, self.rss, self.probes)
+        result["load"]["queries"] = load_figures(
+            report, sum(1 for _ in follower.between(l0, l1)))
+        with follower.lock:
+            result["calibrations"] = [
+                {"at_s": t - l0, "trigger": c.get("trigger"), "accepted": c.get("accepted"),
+                 "reasons": c.get("reasons"), "elapsed_s": c.get("elapsed_s")}
+                for t, c in follower.calibrations]
+        # The whole run's RSS (after the warm-up) for the docs.
+        result["rss_series_mib"] = [(round(t - b0, 1), round(kib / 1024, 2))
+                                    for t, kib in self.rss]
+
+    def close(self) -> None:
+        self.sampling.set()
+        if self.load is not None and self.load.poll() is None:
+            self.load.kill()
+            self.load.wait()
+        if self.follower is not None:
+            self.follower.close()
+            self.follower = None
+        if self.watcher is not None:
+            self.watcher.close()
+            self.watcher = None
+        for child in reversed(self.children):
+            child.kill()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _arguments(argv)
     n = args.seconds
-    children: list[rig.Child] = []
-    watcher: rig.Watcher | None = None
-    follower: Follower | None = None
-    load: subprocess.Popen | None = None
-    rss: list[tuple[float, int]] = []
-    probes: list[tuple[float, float | None]] = []
-    sampling = threading.Event()
-    result: dict[str, Any] = {"seconds": n, "subscribers": args.subscribers,
-                              "sessions": args.sessions, "rate_hz": args.rate,
-                              "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-                              "date": datetime.now(UTC).isoformat(timespec="seconds")}
     with tempfile.TemporaryDirectory(prefix="selfcal-soak-") as tmp_name:
-        tmp = Path(tmp_name)
+        soak = Soak(args, Path(tmp_name))
         try:
-            sim = rig.simulate_demo(tmp / "sim", name=ROBOT, seed=1)
-            boot = 2.0 + WARMUP_S  # agent launch -> baseline start, about
-            # The manoeuvre's end (detection) about LOAD_LEAD_S into the load phase.
-            detect_after = 88.6  # s from the drive's start (measured; refined below)
-            lead = max(3.0, boot + n + LOAD_LEAD_S - detect_after)
-            fake, info = rig.start_fake_robot(sim["log"], sim["robot"], tmp, start_in_s=lead)
-            children.append(fake)
-            detect_at = info["end_at"] - DETECT_BEFORE_END_S  # epoch
-            launch_at = detect_at - (boot + n + LOAD_LEAD_S)
-            endpoint = f"tcp/127.0.0.1:{rig.free_port()}"
-            state = tmp / "state"
-            robot = rig.agent_robot_file(
-                sim["robot"], tmp / "agent.toml", nav350_port=info["nav350_port"],
-                can_port=info["can_port"], state_dir=state, listen=endpoint)
-            wait = launch_at - time.time()
-            if wait > 0:
-                print(f"waiting {wait:.0f} s for the drive to reach the agent's start", flush=True)
-                time.sleep(wait)
-            agent = rig.start_agent(robot, state, tmp)
-            children.append(agent)
-            pid = agent.proc.pid
-
-            def sample_rss() -> None:
-                while not sampling.wait(1.0):
-                    kib = rss_kib(pid)
-                    if kib is not None:
-                        rss.append((time.monotonic(), kib))
-
-            threading.Thread(target=sample_rss, daemon=True).start()
-            watcher = rig.Watcher(ROBOT, endpoint, timeout=30.0)
-            follower = Follower(watcher)
-            deadline = time.monotonic() + 30.0
-            while (s := follower.latest()) is None or s.get("state") != "recording":
-                if time.monotonic() > deadline or not agent.alive():
-                    raise RuntimeError(f"the agent does not record: {agent.tail()}")
-                time.sleep(0.2)
-            time.sleep(WARMUP_S)
-
-            def probe_until(t_end: float, during_load: bool) -> None:
-                """1 Hz status probe; in the load phase also the technician's trigger."""
-                triggered = False
-                load_start = time.monotonic()
-                while time.monotonic() < t_end:
-                    t = time.monotonic()
-                    t0 = time.perf_counter()
-                    body = watcher.query(watcher.keys.status, timeout=QUERY_TIMEOUT_S)
-                    probes.append((t, time.perf_counter() - t0 if body is not None else None))
-                    if during_load and not triggered:
-                        with follower.lock:
-                            auto_done = any(c.get("trigger") == "manoeuvre"
-                                            for _, c in follower.calibrations)
-                        if auto_done or t - load_start > 0.6 * n:
-                            sent = time.monotonic()
-                            reply = watcher.query(watcher.keys.trigger, json.dumps(
-                                {"action": "calibrate", "seconds": 30}).encode(), timeout=5.0)
-                            result["trigger"] = {"at_s": sent - load_start, "reply": reply}
-                            print(f"trigger at {sent - load_start:.0f} s into the load: "
-                                  f"{reply}", flush=True)
-                            triggered = True
-                    time.sleep(max(0.0, t + 1.0 - time.monotonic()))
-
+            agent = soak.start()
             print(f"baseline: {n:.0f} s without load", flush=True)
             b0 = time.monotonic()
-            probe_until(b0 + n, during_load=False)
+            soak.probe_until(b0 + n, during_load=False)
             b1 = time.monotonic()
-            cfg = {"endpoint": endpoint, "robot": ROBOT, "seconds": n,
-                   "subscribers": args.subscribers, "sessions": args.sessions, "rate": args.rate}
-            load_out = tmp / "load.json"
-            load = subprocess.Popen(
-                [sys.executable, __file__, "--load-worker", json.dumps(cfg), str(load_out)],
-                stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
-            assert load.stdout is not None
-            if load.stdout.readline().strip() != "ready":
-                raise RuntimeError("the load process did not start")
-            print(f"load: {args.subscribers} subscribers over {args.sessions} sessions, "
-                  f"{args.rate:g} queries/s, {n:.0f} s", flush=True)
+            load_out = soak.start_load()
             l0 = time.monotonic() + 0.5  # the load's first query
-            probe_until(l0 + n, during_load=True)
+            soak.probe_until(l0 + n, during_load=True)
             l1 = time.monotonic()
-            load.wait(timeout=10 * QUERY_TIMEOUT_S + 10)
+            assert soak.load is not None
+            soak.load.wait(timeout=10 * QUERY_TIMEOUT_S + 10)
             report = json.loads(load_out.read_text(encoding="utf-8"))
             time.sleep(1.2)  # the status that closes the load phase
-            sampling.set()
-            result["baseline"] = phase_figures(follower, b0, b1, rss, probes)
-            result["load"] = phase_figures(follower, l0, l1, rss, probes)
-            result["load"]["queries"] = load_figures(
-                report, sum(1 for _ in follower.between(l0, l1)))
-            with follower.lock:
-                result["calibrations"] = [
-                    {"at_s": t - l0, "trigger": c.get("trigger"), "accepted": c.get("accepted"),
-                     "reasons": c.get("reasons"), "elapsed_s": c.get("elapsed_s")}
-                    for t, c in follower.calibrations]
-            # The whole run's RSS (after the warm-up) for the docs.
-            result["rss_series_mib"] = [(round(t - b0, 1), round(kib / 1024, 2))
-                                        for t, kib in rss]
-            follower.close()
-            follower = None
-            watcher.close()
-            watcher = None
-            result["agent_exit"] = agent.stop()
+            soak.sampling.set()
+            soak.figures(b0, b1, l0, l1, report)
+            if soak.follower is not None:
+                soak.follower.close()
+                soak.follower = None
+            if soak.watcher is not None:
+                soak.watcher.close()
+                soak.watcher = None
+            soak.result["agent_exit"] = agent.stop()
         finally:
-            sampling.set()
-            if load is not None and load.poll() is None:
-                load.kill()
-                load.wait()
-            if follower is not None:
-                follower.close()
-            if watcher is not None:
-                watcher.close()
-            for child in reversed(children):
-                child.kill()
-    return report_and_verdict(result, args)
+            soak.close()
+    return report_and_verdict(soak.result, args)
 
 
 def _fmt(value: float | None, spec: str = ".1f") -> str:

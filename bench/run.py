@@ -1,5 +1,5 @@
-"""Run the benchmark set: ``python bench/run.py`` (standard, < 15 min on 2 cores) or
-``python bench/run.py --quick`` (< 2 min; exits 1 if accuracy or speed regress).
+"""Run the benchmark set: ``python -m bench.run`` (standard, < 15 min on 2 cores) or
+``python -m bench.run --quick`` (< 2 min; exits 1 if accuracy or speed regress).
 
 Results: bench/results/*.json, and a short table per benchmark on stdout.
 """
@@ -13,11 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench import accuracy, reference, sensitivity, speed  # noqa: E402
-from bench.common import (  # noqa: E402
+from bench import accuracy, reference, sensitivity, speed
+from bench.common import (
     DATA,
     Case,
     calibrate_case,
@@ -31,8 +28,8 @@ from bench.common import (  # noqa: E402
     table,
     unit,
 )
-from bench.stages import timed_calibration  # noqa: E402
-from drivers.sim.truth import TOLERANCE  # noqa: E402
+from bench.stages import timed_calibration
+from drivers.sim.truth import TOLERANCE
 
 # Quick-mode regression thresholds.
 QUICK = {

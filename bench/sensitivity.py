@@ -1,6 +1,6 @@
 """Sensitivity: accuracy vs manoeuvre length, segment length and pairing strategy.
 
-    python bench/sensitivity.py [--seeds N] [--jobs J]
+    python -m bench.sensitivity [--seeds N] [--jobs J]
 
 Scans: simulated tricycle logs (10 mm noise, clutter on), errors against truth, in units of
 the issue's tolerance. Pose stream: the real censi_lstraight log (no truth), differences
@@ -18,10 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import (  # noqa: E402
+from bench.common import (
     DATA,
     DEFAULT_TURNS,
     REPO,
@@ -36,9 +33,9 @@ from bench.common import (  # noqa: E402
     table,
     with_settings,
 )
-from calib.calibrate import Settings  # noqa: E402
-from contract.choices import PAIRINGS  # noqa: E402
-from drivers.sim.truth import TOLERANCE  # noqa: E402
+from calib.calibrate import Settings
+from contract.choices import PAIRINGS
+from drivers.sim.truth import TOLERANCE
 
 TURNS = (0.75, 1.0, 1.58)
 SEGMENTS = (0.25, 0.5, 1.0)

@@ -1,6 +1,6 @@
 """Speed and scale: calibration wall time vs log length, where the time goes, peak memory.
 
-    python bench/speed.py [--minutes 1 2.5 5 10 20] [--jobs J]
+    python -m bench.speed [--minutes 1 2.5 5 10 20] [--jobs J]
 
 Longer logs: more spiral turns (same radii and speed). Logs are simulated first (in
 parallel), then calibrated one at a time so the timings do not compete. Stages: log
@@ -19,11 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table  # noqa: E402
-from bench.stages import timed_calibration  # noqa: E402
+from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table
+from bench.stages import timed_calibration
 
 MINUTES = (1.0, 2.5, 5.0, 10.0, 20.0)
 MEMORY_TARGET_MB = 1024.0

@@ -1,19 +1,15 @@
 """Print the latest results (bench/results/*.json) as Markdown tables, for docs/benchmarks.md.
 
-python bench/summary.py
+python -m bench.summary
 """
 
 from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench import accuracy, reference, sensitivity, speed  # noqa: E402
-from bench.common import RESULTS  # noqa: E402
+from bench import accuracy, reference, sensitivity, speed
+from bench.common import RESULTS
 
 
 def _load(name: str) -> dict | None:
