@@ -1,6 +1,6 @@
 """The reference's formulation beside selfcal's default, on the same simulated log.
 
-    python bench/reference.py [--evaluations 10] [--seed 1]
+    python -m bench.reference [--evaluations 10] [--seed 1]
 
 Reference (Sousa et al., METHOD.md): pairs start -> j, scans not deskewed, EVERY cost
 evaluation re-runs ICP on every pair with the guess from the current parameters,
@@ -25,10 +25,7 @@ from pathlib import Path
 import nlopt
 import numpy as np
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import (  # noqa: E402
+from bench.common import (
     Case,
     describe,
     ensure_log,
@@ -38,19 +35,19 @@ from bench.common import (  # noqa: E402
     table,
     unit,
 )
-from bench.stages import timed_calibration  # noqa: E402
-from calib.calibrate import _seconds  # noqa: E402
-from calib.matching import MatchSettings, PairMatcher, scan_points  # noqa: E402
-from calib.models import get_model  # noqa: E402
-from calib.motions import laser_of_robot  # noqa: E402
-from calib.odometry import Odometry  # noqa: E402
-from calib.pairs import key_instants, make_pairs  # noqa: E402
-from calib.solve import Box  # noqa: E402
-from contract.arrays import LogData  # noqa: E402
+from bench.stages import timed_calibration
+from calib.keys import seconds as _seconds
+from calib.matching import MatchSettings, PairMatcher, scan_points
+from calib.models import get_model
+from calib.motions import laser_of_robot
+from calib.odometry import Odometry
+from calib.pairs import key_instants, make_pairs
+from calib.solve import Box
+from contract.arrays import LogData
 from contract.params import joint_clock, laser_pose
-from contract.robotfile import RobotSpec  # noqa: E402
-from contract.se2 import conjugate, relative  # noqa: E402
-from drivers.sim.truth import errors  # noqa: E402
+from contract.robotfile import RobotSpec
+from contract.se2 import conjugate, relative
+from drivers.sim.truth import errors
 
 PUBLISHED_EVALUATIONS = 200
 

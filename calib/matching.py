@@ -8,6 +8,7 @@ import numpy as np
 from kiss_icp.pybind import kiss_icp_pybind as kiss  # without kiss_icp's config (pydantic)
 from scipy.spatial import cKDTree
 
+from contract.result import DropReason
 from contract.se2 import from_matrix, to_matrix, transform_points
 
 
@@ -68,7 +69,8 @@ class Match:
     overlap: float
     rmse: float
     ok: bool
-    reason: str = ""
+    reason: str = ""  # for people
+    rejected: DropReason | None = None  # why not ok, as a value
 
 
 def scan_points(
@@ -129,7 +131,10 @@ class PairMatcher:
     def match(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
         s = self.settings
         if len(target) < 20 or len(source) < 20:
-            return Match(np.asarray(guess, float), 0.0, np.inf, False, "too few points")
+            return Match(
+                np.asarray(guess, float), 0.0, np.inf, False, "too few points",
+                DropReason.TOO_FEW_POINTS,
+            )
         target3 = kiss._Vector3dVector(_as3d(target))
         source3 = kiss._Vector3dVector(_as3d(source))
         lines = Target(target, s.line_neighbours)
@@ -176,14 +181,22 @@ class PairMatcher:
         of scans deskewed again: the pose barely moves)."""
         s = self.settings
         if len(target.points) < 20 or len(source) < 20:
-            return Match(np.asarray(pose, float), 0.0, np.inf, False, "too few points")
+            return Match(
+                np.asarray(pose, float), 0.0, np.inf, False, "too few points",
+                DropReason.TOO_FEW_POINTS,
+            )
         if s.line_iterations:
             pose = self.point_to_line(target, source, pose)
         overlap, rmse = self.quality(target, source, pose)
         if overlap < s.min_overlap:
-            return Match(pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}")
+            return Match(
+                pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}",
+                DropReason.OVERLAP,
+            )
         if rmse > s.max_rmse:
-            return Match(pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}")
+            return Match(
+                pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}", DropReason.RMSE
+            )
         return Match(pose, overlap, rmse, True)
 
     def point_to_line(

@@ -8,7 +8,7 @@ starting parameters: the initial guess, then the first pass's solution.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,6 +16,7 @@ from calib.matching import Match, MatchSettings, PairMatcher, Target, scan_point
 from calib.odometry import Odometry
 from contract.arrays import PoseStream, Scans
 from contract.params import joint_clock, laser_pose
+from contract.result import DropReason
 from contract.se2 import conjugate, inverse, relative
 
 
@@ -27,7 +28,8 @@ class LaserMotions:
     pairs: np.ndarray
     motion: np.ndarray
     ok: np.ndarray
-    reasons: list[str]
+    reasons: list[str]  # for people: "pair i-j: why"
+    rejections: list[DropReason] = field(default_factory=list)  # why, as values
 
 
 def pose_stream_motions(
@@ -108,14 +110,17 @@ def scan_motions(
     motion = np.zeros((len(pairs), 3))
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
+    rejections: list[DropReason] = []
     for n, m in enumerate(match_all(tasks, settings)):
         i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
         if not m.ok:
             reasons.append(f"pair {i}-{j}: {m.reason}")
+            assert m.rejected is not None, "a rejected match names its reason"
+            rejections.append(m.rejected)
         if progress:
             progress("match", n + 1, len(pairs))
-    return LaserMotions(key_times, pairs, motion, ok, reasons)
+    return LaserMotions(key_times, pairs, motion, ok, reasons, rejections)
 
 
 Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start, warm

@@ -19,12 +19,18 @@ calibration (keep a batch only when it adds information), applied to the key spa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from calib.cost import PairCost
+from calib.keys import KeySet, candidates, key_set
+from calib.motions import LaserMotions, scan_motions
 from calib.odometry import Odometry
-from calib.solve import Box
+from calib.pairs import make_pairs
+from calib.settings import Settings
+from calib.solve import Box, Solution, chi2_quantile
+from contract.arrays import LogData
 from contract.params import joint_clock, laser_pose
 from contract.se2 import relative
 
@@ -168,3 +174,107 @@ def choose(candidates: list[dict], default: float, n_params: int) -> tuple[dict,
     if np.isfinite(base["logdet"]) and gain < MIN_GAIN:
         return base, f"information (gain {gain:.2f} of a shorter spacing < {MIN_GAIN})"
     return best, "information"
+
+
+def choose_spacing(
+    log: LogData,
+    odometry: Odometry,
+    t0: int,
+    box: Box,
+    settings: Settings,
+    ks: KeySet,
+    motions: LaserMotions,
+    cost: PairCost,
+    solution: Solution,
+    margin: float,
+) -> tuple[KeySet, dict[str, Any]]:
+    """The key spacing for the refining pass, by information (calib/py): the
+    first pass's inlier pairs and a pilot of half-length pairs give the noise's growth
+    with length; each candidate spacing's pairs give the information at the solution."""
+    p1 = box.params(solution.x)
+    default = settings.segment_length
+    ratio = settings.segment_angle / settings.segment_length
+    info: dict[str, Any] = {"chosen_by": "default: too few pairs for a pilot"}
+    long_pairs = cost.pairs[solution.inliers]
+    if len(long_pairs) < 8:
+        return ks, info
+    long_err = cost.pair_errors(p1)[solution.inliers]
+    long_len = pair_lengths(odometry, motions.key_times, long_pairs, p1)
+    # The pilot: from the first key of evenly spread pairs to the scan halfway along.
+    found = candidates(log, t0)
+    dist, _ = odometry.travel(p1)
+    travel = np.interp(joint_clock(found, p1), odometry.times, dist)
+    pick = np.unique(np.linspace(0, len(long_pairs) - 1, PILOT_PAIRS).round().astype(int))
+    pilot: list[tuple[int, int]] = []
+    for i, j in long_pairs[pick]:
+        lo, hi = int(ks.keys[i]), int(ks.keys[j])
+        target = 0.5 * (travel[lo] + travel[hi])
+        mid = lo + int(np.argmin(np.abs(travel[lo : hi + 1] - target)))
+        if lo < mid < hi:
+            pilot.append((lo, mid))
+    if len(pilot) < 8:
+        return ks, info
+    pilot_keys = np.asarray(pilot).ravel()
+    pilot_times = found[pilot_keys]
+    pilot_pairs = np.arange(len(pilot_keys)).reshape(-1, 2)
+    if log.scans is None:  # a pose stream has no scans to match again
+        return ks, info
+    pm = scan_motions(
+        log.scans,
+        pilot_keys,
+        pilot_times,
+        pilot_pairs,
+        odometry,
+        t0,
+        p1,
+        settings.match,
+        settings.deskew,
+    )
+    if int(pm.ok.sum()) < 8:
+        info["chosen_by"] = "default: too few good pilot matches"
+        return ks, info
+    pc = PairCost(odometry, pilot_times, pilot_pairs[pm.ok], pm.motion[pm.ok])
+    short_err = pc.pair_errors(p1)
+    short_len = pair_lengths(odometry, pilot_times, pilot_pairs[pm.ok], p1)
+    noise = NoiseModel.fit(short_err, short_len, long_err, long_len)
+    # Good shares comparable with the first pass's (matched and within its chi-square).
+    rows = 3 if settings.use_heading else 2
+    white = short_err[:, :rows] / noise.sigmas(short_len)[:, :rows]
+    within = np.sum(white**2, axis=1) < chi2_quantile(settings.solve.trim_probability, rows)
+    shares = (float(within.sum()) / len(pm.ok), float(solution.inliers.sum()) / len(motions.ok))
+    rows_out: list[dict[str, Any]] = []
+    sets: dict[float, KeySet] = {}
+    for s in sorted({*CANDIDATES, default}):
+        c = (
+            ks
+            if s == default
+            else key_set(log, odometry, t0, p1, s, s * ratio, settings.gap_factor, margin)
+        )
+        pairs = make_pairs(len(c.keys), settings.pairing, c.groups)
+        lengths = pair_lengths(odometry, c.times, pairs, p1)
+        share = good_share(float(np.median(lengths)), noise, shares)
+        fisher = share * information(
+            odometry, c.times, pairs, box, solution.x, noise.sigmas(lengths), settings.use_heading
+        )
+        logdet, worst = score(fisher)
+        sets[s] = c
+        rows_out.append(
+            {
+                "segment_length": s,
+                "segment_angle": s * ratio,
+                "pairs": len(pairs),
+                "good_share": share,
+                "logdet": logdet,
+                "worst_sigma_fraction": worst,
+            }
+        )
+    best, why = choose(rows_out, default, len(box.names))
+    info = {
+        "chosen_by": why,
+        "first_pass_segment_length": default,
+        "pilot_pairs": int(pm.ok.sum()),
+        "noise_model": noise.to_json(),
+        "good_share": {"pilot": shares[0], "first_pass": shares[1]},
+        "candidates": rows_out,
+    }
+    return sets[best["segment_length"]], info
