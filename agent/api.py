@@ -29,6 +29,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from agent.requests import (
     DEFAULT_MAX_SECONDS,
     SCHEMA,
@@ -120,8 +122,6 @@ class FleetInterface:
         history: Callable[[int | None, datetime | None], list[dict]],
         max_seconds: float = DEFAULT_MAX_SECONDS,
     ) -> None:
-        import zenoh
-
         self.robot_id = check_robot_id(robot_id)
         self.keys = robot_keys(robot_id)
         self._on_trigger = on_trigger

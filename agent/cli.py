@@ -17,6 +17,7 @@ import shutil
 import sys
 import tempfile
 
+from agent.provenance import selfcal_version
 from agent.states import ExitCode
 
 COMMANDS = (
@@ -61,8 +62,6 @@ def _describe_all(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from agent.provenance import selfcal_version
-
     parser = argparse.ArgumentParser(
         prog="selfcal", description="Self-calibration of wheel odometry and 2D laser pose."
     )

@@ -22,6 +22,7 @@ import numpy as np
 from agent.detector import Detection, ManoeuvreDetector
 from agent.gates import evaluate
 from agent.health import DriverHealth, source_alive
+from agent.jobs import Job, WorkerProcess
 from agent.notify import Notifier, Watchdog
 from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
@@ -29,7 +30,6 @@ from agent.settings import AgentSettings
 from agent.states import AgentState, Phase, Trigger, WorkerExit
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
-from agent.worker import Job, WorkerProcess
 from contract.params import laser_pose
 from contract.robotfile import RobotSpec
 from drivers.source import Source

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from datetime import UTC, datetime
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,8 +19,6 @@ PACKAGE_VERSION = "0.1.0"  # pyproject's version, for a tree that is not install
 
 def selfcal_version() -> str:
     """The installed selfcal version (importlib.metadata), else the source tree's."""
-    from importlib.metadata import PackageNotFoundError, version
-
     try:
         return version("selfcal")
     except PackageNotFoundError:

@@ -12,6 +12,8 @@ from agent.recorder import EVENTS_TOPIC
 from contract.messages import event_message
 from contract.robotfile import RobotSpec
 from contract.writer import LogWriter
+from drivers.can.source import source_from_robot as can_source
+from drivers.nav350.source import source_from_robot as nav350_source
 from drivers.source import Source
 
 FLUSH_EVERY_S = 1.0
@@ -21,12 +23,8 @@ def sources_for(spec: RobotSpec) -> list[Source]:
     """One driver per configured section: [nav350] -> laser, [can] -> joints."""
     sources: list[Source] = []
     if spec.nav350 is not None:
-        from drivers.nav350.source import source_from_robot as nav350_source
-
         sources.append(nav350_source(spec))
     if spec.can is not None:
-        from drivers.can.source import source_from_robot as can_source
-
         sources.append(can_source(spec))
     return sources
 

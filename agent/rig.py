@@ -22,6 +22,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+import zenoh
+
+from agent.api import robot_keys
+from agent.zenoh_config import client_config
+from drivers.sim import drive as legs
+from drivers.sim.simulate import SimConfig, simulate, write
+
 START_DELAY_S = 8.0  # s between launching the fake robot and the log starting to play
 PRELUDE_LEGS = 3  # legs of ordinary driving before the manoeuvre in the demo drive
 
@@ -29,8 +36,6 @@ PRELUDE_LEGS = 3  # legs of ordinary driving before the manoeuvre in the demo dr
 def demo_drive(handedness: str = "cw") -> Any:
     """About 15 s of ordinary driving (straights, a turn each way, a stop), then a compact
     calibration manoeuvre (2.0 -> 0.6 m, 1.15 turns each way at 0.35 m/s): about 75 s."""
-    from drivers.sim import drive as legs
-
     prelude = (
         legs.Straight(2.0, 0.4),
         legs.Arc(1.5, 1.0, 0.35),
@@ -44,8 +49,6 @@ def demo_drive(handedness: str = "cw") -> Any:
 
 def simulate_demo(out: Path, name: str = "demo", seed: int = 1) -> dict[str, Path]:
     """The demo drive of a tricycle (one person walking by) into ``out``: log, robot, truth."""
-    from drivers.sim.simulate import SimConfig, simulate, write
-
     return write(simulate(SimConfig(seed=seed, drive=demo_drive(), people=1)), out, name)
 
 
@@ -163,11 +166,6 @@ class Watcher:
     """A fleet client: status and calibration of one robot, and its liveliness, as events."""
 
     def __init__(self, robot_id: str, endpoint: str, timeout: float = 10.0) -> None:
-        import zenoh
-
-        from agent.api import robot_keys
-        from agent.zenoh_config import client_config
-
         self.keys = robot_keys(robot_id)
         self.events: queue.Queue[tuple[str, Any]] = queue.Queue()
         deadline = time.monotonic() + timeout
@@ -197,8 +195,6 @@ class Watcher:
         return handle
 
     def _alive(self, sample: Any) -> None:
-        import zenoh
-
         self.events.put(("alive", sample.kind == zenoh.SampleKind.PUT))
 
     def query(self, key: str, payload: bytes | None = None, timeout: float = 5.0) -> Any:

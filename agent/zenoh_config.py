@@ -3,8 +3,8 @@
 Precedence for the agent: ``[zenoh] config`` (a JSON5 file) > the table's ``mode``/``listen``/
 ``connect`` > ``ZENOH_CONFIG`` > the default, a peer listening on ``tcp/127.0.0.1:7447``.
 Multicast scouting is off unless ``multicast_scouting = true`` (or a config file turns it on
-explicitly); gossip is off for configurations built from keys. ``zenoh`` itself is imported
-inside the functions that need it, so the robot-file loader and ``selfcal --help`` stay fast.
+explicitly); gossip is off for configurations built from keys. The command-line flags
+themselves are ``agent.zenoh_args`` (no zenoh import: ``selfcal --help`` stays fast).
 """
 
 from __future__ import annotations
@@ -17,11 +17,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+import zenoh
+
+from agent.zenoh_args import DEFAULT_ENDPOINT, DEFAULT_TIMEOUT, ENV
+
 MODES = ("peer", "client", "router")
 KEYS = ("mode", "listen", "connect", "config", "multicast_scouting")
-ENV = "ZENOH_CONFIG"
-DEFAULT_TIMEOUT = 5.0
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9+-]*/\S+$")
 
 
@@ -82,8 +83,6 @@ def validate_zenoh_table(table: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 def _from_file(path: Path, origin: str):
-    import zenoh
-
     if not path.is_file():
         raise ValueError(f"{origin}: zenoh config file not found: {path}")
     try:
@@ -93,8 +92,6 @@ def _from_file(path: Path, origin: str):
 
 
 def _from_keys(mode: str, listen: Sequence[str], connect: Sequence[str]):
-    import zenoh
-
     cfg = zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
@@ -156,22 +153,6 @@ def client_config(
         cfg.insert_json5("connect/timeout_ms", str(max(1, round(seconds * 1000))))
     _scouting(cfg, None)
     return cfg
-
-
-def add_client_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--connect``, ``--config`` and ``--timeout``, shared by the fleet-side commands."""
-    parser.add_argument(
-        "--connect", action="append", metavar="ENDPOINT",
-        help=f"zenoh endpoint of the robot or a router (default {DEFAULT_ENDPOINT}; repeatable)",
-    )
-    parser.add_argument(
-        "--config", type=Path, metavar="FILE",
-        help=f"zenoh JSON5 configuration (TLS, credentials); default ${ENV}",
-    )
-    parser.add_argument(
-        "--timeout", type=float, metavar="S",
-        help=f"seconds to wait for the connection and for an answer (default {DEFAULT_TIMEOUT:g})",
-    )
 
 
 def client_config_from_args(args: argparse.Namespace):

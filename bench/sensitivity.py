@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from bench.common import (
     DATA,
@@ -124,16 +125,12 @@ def _mean(records: list[dict], key: str, **tags: object) -> dict[str, float]:
 
 
 def plots(scan_res: dict, censi_res: dict) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     IMG.mkdir(parents=True, exist_ok=True)
     for r in scan_res["records"]:
         r["scaled"] = _scaled(r)
     out = []
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    fig = Figure(figsize=(6, 3.6), dpi=90)
+    ax = fig.subplots()
     names = list(_mean(scan_res["records"], "scaled", turns=TURNS[-1]))
     for r in scan_res["records"]:
         r["scaled_sigma"] = {n: v / TOLERANCE[n] for n, v in r.get("sigma", {}).items() if v}
@@ -153,9 +150,9 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
     fig.tight_layout()
     out.append(IMG / "sensitivity_turns.png")
     fig.savefig(out[-1])
-    plt.close(fig)
 
-    fig, axes = plt.subplots(2, 3, figsize=(10, 6), dpi=80, sharey="row")
+    fig = Figure(figsize=(10, 6), dpi=80)
+    axes = fig.subplots(2, 3, sharey="row")
     for row, (res, key, ylabel) in enumerate(
         (
             (scan_res, "scaled", "scans: |error| / tolerance"),
@@ -182,7 +179,6 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
     fig.tight_layout()
     out.append(IMG / "sensitivity_segments.png")
     fig.savefig(out[-1])
-    plt.close(fig)
     return out
 
 

@@ -19,6 +19,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from matplotlib.figure import Figure
+
 from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table
 from bench.stages import timed_calibration
 
@@ -94,14 +96,10 @@ def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
 
 def plot(res: dict) -> Path:
     """Stacked stage times vs log length -> docs/img/speed_scale.png."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = sorted(res["runs"], key=lambda r: r["duration_s"])
     x = [r["duration_s"] / 60 for r in runs]
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    fig = Figure(figsize=(6, 3.6), dpi=90)
+    ax = fig.subplots()
     stages = ("read_s", "deskew_s", "match_s", "optimise_s")
     ax.stackplot(x, [[r[s] for r in runs] for s in stages], labels=[s[:-2] for s in stages])
     ax.set(
@@ -114,7 +112,6 @@ def plot(res: dict) -> Path:
     path = REPO / "docs" / "img" / "speed_scale.png"
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 

@@ -7,6 +7,7 @@ starting parameters: the initial guess, then the first pass's solution.
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
@@ -155,7 +156,6 @@ def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
-    import multiprocessing
 
     chunk = max(1, min(8, len(tasks) // (4 * workers)))
     context = multiprocessing.get_context("forkserver")

@@ -1,53 +1,28 @@
-"""What a person reads: the short summary and the PNG plots of a calibration."""
+"""The PNG plots of a calibration: trajectories, per-pair errors, the cost history.
+
+matplotlib's object API (a ``Figure`` on its own Agg canvas): no pyplot, no backend to
+choose, nothing global. The text summary is ``calib.summary``.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from calib.calibrate import Details, Result
 from contract.files import atomic_path
-from contract.params import human_unit, joint_clock, laser_pose
+from contract.params import joint_clock, laser_pose
 from contract.se2 import compose, conjugate, relative
 
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
 
-DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
-
-
-def display(name: str, value: float | None) -> str:
-    """A parameter in human units: degrees for angles, mm for lengths, ms for time."""
-    if value is None:
-        return "-"
-    factor, unit = human_unit(name)
-    return f"{value * factor:.{DECIMALS[unit]}f} {unit}".rstrip()
-
-
-def summary(result: Result) -> str:
-    lines = [
-        f"robot {result.robot} ({result.model}): {result.pairs} pairs used, "
-        f"{result.rejected_pairs} rejected, {result.evaluations} evaluations, "
-        f"{result.elapsed_s:.1f} s",
-        f"cost (sum of squared position errors) {result.cost_initial:.4g} -> "
-        f"{result.cost_final:.4g} m^2",
-        f"{'parameter':20s} {'initial':>14s} {'calibrated':>14s} {'1-sigma':>12s}",
-    ]
-    for name, value in result.parameters.items():
-        sd = result.uncertainty.get(name)
-        if sd is None and value == result.initial[name]:
-            lines.append(f"{name:20s} {display(name, value):>14s} {'(fixed)':>14s}")
-            continue
-        lines.append(
-            f"{name:20s} {display(name, result.initial[name]):>14s} "
-            f"{display(name, value):>14s} {display(name, sd):>12s}"
-        )
-    if not result.observable:
-        lines.append(f"NOT OBSERVABLE: {', '.join(result.unobservable)}")
-    lines += [f"warning: {w}" for w in result.warnings]
-    return "\n".join(lines)
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A figure on its own Agg canvas (PNG; nothing of pyplot's global state)."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _details(result: Result) -> Details:
@@ -86,8 +61,6 @@ def trajectory_figure(result: Result) -> Figure:
     The panels sit side by side or, for a long thin drive, one above the other, each
     fitted to the data; the legend is the figure's, below the panels, off the data.
     """
-    import matplotlib.pyplot as plt
-
     d = _details(result)
     odometry = d.odometry
     panels = []
@@ -104,7 +77,8 @@ def trajectory_figure(result: Result) -> Figure:
     else:
         rows, cols = 1, 2
         figsize = (12.0, float(np.clip(5.5 / ratio + 1.5, 4.0, 10.0)))
-    fig, axes = plt.subplots(rows, cols, figsize=figsize)
+    fig = _figure(figsize)
+    axes = fig.subplots(rows, cols)
     for ax, title, (full, laser) in zip(axes, ("before", "after"), panels, strict=True):
         ax.plot(full[:, 0], full[:, 1], "-", lw=1, label="wheel odometry")
         ax.plot(laser[:, 0], laser[:, 1], ".-", ms=3, lw=0.8, label="laser (scan matching)")
@@ -121,10 +95,9 @@ def trajectory_figure(result: Result) -> Figure:
 
 def residuals_figure(result: Result) -> Figure:
     """Per-pair position and heading errors before and after; the legend above the plots."""
-    import matplotlib.pyplot as plt
-
     d = _details(result)
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    fig = _figure((10, 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
     inl = d.inliers
     idx = np.arange(len(inl))
     for err, label in ((d.errors_before, "before"), (d.errors_after, "after")):
@@ -153,10 +126,9 @@ def evaluation_costs(result: Result) -> np.ndarray:
 
 def cost_figure(result: Result) -> Figure:
     """The whole optimisation (every pass and stage) in the summary's units, m^2."""
-    import matplotlib.pyplot as plt
-
     costs = evaluation_costs(result)
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig = _figure((9, 4.5))
+    ax = fig.subplots()
     evals = np.arange(1, len(costs) + 1)
     if len(costs):
         ax.semilogy(evals, costs, ".", ms=2, alpha=0.35, color="0.5", label="each evaluation")
@@ -180,22 +152,13 @@ def cost_figure(result: Result) -> Figure:
 
 
 def _save(fig: Figure, path: Path) -> None:
-    """Save as PNG atomically (``contract.files.atomic_path``); the figure is closed."""
-    import matplotlib.pyplot as plt
-
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-    finally:
-        plt.close(fig)
+    """Save as PNG atomically (``contract.files.atomic_path``)."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
 
 
 def write_plots(result: Result, directory: str | Path) -> list[Path]:
     """trajectories.png, residuals.png, cost.png in ``directory``; returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []

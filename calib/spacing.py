@@ -25,7 +25,7 @@ import numpy as np
 
 from calib.cost import PairCost
 from calib.keys import KeySet, candidates, key_set
-from calib.motions import LaserMotions, scan_motions
+from calib.motions import LaserMotions, laser_of_robot, scan_motions
 from calib.odometry import Odometry
 from calib.pairs import make_pairs
 from calib.settings import Settings
@@ -127,8 +127,6 @@ def information(
     p = box.params(x)
     poses = odometry.poses_at(joint_clock(key_times, p), p)
     robot = relative(poses[pairs[:, 0]], poses[pairs[:, 1]])
-    from calib.motions import laser_of_robot
-
     extrinsic = np.array(laser_pose(p))
     cost = PairCost(odometry, key_times, pairs, laser_of_robot(extrinsic, robot))
     rows = 3 if use_heading else 2

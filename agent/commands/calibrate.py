@@ -28,6 +28,7 @@ from agent.outputs import (
     write_with_fallback,
 )
 from agent.states import ExitCode
+from contract.choices import PAIRINGS
 
 if TYPE_CHECKING:
     from calib.calibrate import Result, Settings
@@ -39,8 +40,6 @@ EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from contract.choices import PAIRINGS  # calib.pairs.STRATEGIES, without numpy
-
     p = sub.add_parser("calibrate", help="calibrate odometry and laser pose from an MCAP log")
     p.add_argument(
         "log", type=Path, help="MCAP log in the selfcal log contract, or a ROS 2 bag directory"
@@ -175,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     from agent.provenance import provenance
     from agent.robotfile import RobotFileError, load_robot
     from calib.calibrate import InsufficientData, calibrate
-    from calib.report import summary
+    from calib.summary import summary
     from contract.log import load_log
     from contract.mcap_source import LogError
 

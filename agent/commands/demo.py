@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import queue
 import shutil
 import sys
 import time
@@ -104,8 +105,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _follow(watcher: Any, agent: Any, timeout: float) -> dict[str, Any] | None:
     """Print state changes until a calibration entry arrives; the entry or None."""
-    import queue
-
     deadline = time.monotonic() + timeout
     last = None
     while time.monotonic() < deadline:

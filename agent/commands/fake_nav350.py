@@ -15,14 +15,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from agent.states import ExitCode
+from drivers.nav350.defaults import DEFAULT_PORTS
 
 if TYPE_CHECKING:
     from drivers.nav350.scansource import ScanSource
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from drivers.nav350.defaults import DEFAULT_PORTS
-
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
     p.add_argument("--port", type=int, help="TCP port, 0 = any free (default 2111 / 2112)")
     p.add_argument("--framing", choices=sorted(DEFAULT_PORTS), default="cola-a")
@@ -43,7 +42,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from contract.mcap_source import LogError
-    from drivers.nav350.defaults import DEFAULT_PORTS
     from drivers.nav350.fake import FakeNav350
     from drivers.nav350.scansource import ReplaySource, WorldSource
 

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from agent.argtypes import number
 from agent.outputs import OutputError, check_directory
 from agent.states import ExitCode
+from contract.params import MODELS
 
 if TYPE_CHECKING:
     from drivers.sim.simulate import SimConfig
@@ -23,8 +24,6 @@ def _name(text: str) -> str:
 
 
 def _add_sim_options(p: argparse.ArgumentParser) -> None:
-    from contract.params import MODELS  # a small table, no engine
-
     p.add_argument("--model", choices=tuple(MODELS), default="tricycle",
                    help="steering geometry (its own manoeuvre: docs/models.md)")
     p.add_argument("--seed", type=number(int, 0, None), default=1,

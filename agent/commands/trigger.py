@@ -14,8 +14,9 @@ import sys
 import time
 from typing import Any
 
+from agent.commands.watch import format_parameters
 from agent.states import ExitCode, Phase, Verdict
-from agent.zenoh_config import add_client_arguments, client_config_from_args
+from agent.zenoh_args import add_client_arguments
 
 NO_ANSWER = "no answer: robot not reachable or not authorised"
 
@@ -65,8 +66,6 @@ class Printer:
 
 
 def _result_text(entry: dict[str, Any]) -> str:
-    from agent.commands.watch import format_parameters
-
     verdict = Verdict.of(entry)
     reasons = "; ".join(map(str, entry.get("reasons") or []))
     text = f"result: {entry.get('id')} {verdict}" + (f" ({reasons})" if reasons else "")
@@ -78,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from agent.api import check_robot_id, robot_keys
+    from agent.zenoh_config import client_config_from_args
 
     try:
         keys = robot_keys(check_robot_id(args.robot))

@@ -15,7 +15,8 @@ from datetime import UTC, datetime
 from typing import Any
 
 from agent.states import ExitCode, Verdict
-from agent.zenoh_config import add_client_arguments, client_config_from_args
+from agent.zenoh_args import add_client_arguments
+from contract.params import human_unit
 
 COLUMNS = ("ROBOT", "ALIVE", "STATE", "PROGRESS", "LAST RESULT", "PARAMETERS", "WHEN")
 
@@ -41,8 +42,6 @@ def chunk_pattern(pattern: str) -> str:
 
 def format_parameters(params: dict[str, Any], sigma: dict[str, Any] | None = None) -> str:
     """``name=value unit`` (mm, deg, ms) for each parameter, with ``±sigma`` when known."""
-    from contract.params import human_unit
-
     parts = []
     for name, value in params.items():
         if not isinstance(value, int | float):
@@ -153,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from agent.api import robot_keys
+    from agent.zenoh_config import client_config_from_args
 
     try:
         keys = robot_keys(chunk_pattern(args.pattern))

@@ -17,6 +17,8 @@ import numpy as np
 from contract.arrays import PoseStream, Scans
 from contract.log import read_log
 from drivers.nav350.convert import nav_mdeg, ranges_mm
+from drivers.sim.scanner import ScannerModel, scan
+from drivers.sim.world import make_world, raycast
 
 
 @dataclass(eq=False)
@@ -86,9 +88,6 @@ class WorldSource:
     def __init__(
         self, rate_hz: float = 8.0, seed: int = 0, radius: float = 2.0, speed: float = 0.4
     ) -> None:
-        from drivers.sim.scanner import ScannerModel
-        from drivers.sim.world import make_world
-
         self.rate_hz = rate_hz
         self.seed = seed
         self.radius = radius
@@ -107,9 +106,6 @@ class WorldSource:
         return np.column_stack((self.radius * np.cos(a), self.radius * np.sin(a), a + np.pi / 2.0))
 
     def scan(self, k: int) -> FakeScan:
-        from drivers.sim.scanner import scan
-        from drivers.sim.world import raycast
-
         t = k / self.rate_hz
         rng = np.random.default_rng((self.seed, k))
         ranges = scan(self.model, t, self.laser_pose_at, self.segments, rng)

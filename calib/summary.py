@@ -1,0 +1,42 @@
+"""The short summary a person reads after a calibration: each parameter before and after,
+in human units (degrees, mm, ms), its 1-sigma, and the warnings."""
+
+from __future__ import annotations
+
+from contract.params import human_unit
+from contract.result import Result
+
+DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
+
+
+def display(name: str, value: float | None) -> str:
+    """A parameter in human units: degrees for angles, mm for lengths, ms for time."""
+    if value is None:
+        return "-"
+    factor, unit = human_unit(name)
+    return f"{value * factor:.{DECIMALS[unit]}f} {unit}".rstrip()
+
+
+def summary(result: Result) -> str:
+    """The result in lines for a terminal."""
+    lines = [
+        f"robot {result.robot} ({result.model}): {result.pairs} pairs used, "
+        f"{result.rejected_pairs} rejected, {result.evaluations} evaluations, "
+        f"{result.elapsed_s:.1f} s",
+        f"cost (sum of squared position errors) {result.cost_initial:.4g} -> "
+        f"{result.cost_final:.4g} m^2",
+        f"{'parameter':20s} {'initial':>14s} {'calibrated':>14s} {'1-sigma':>12s}",
+    ]
+    for name, value in result.parameters.items():
+        sd = result.uncertainty.get(name)
+        if sd is None and value == result.initial[name]:
+            lines.append(f"{name:20s} {display(name, value):>14s} {'(fixed)':>14s}")
+            continue
+        lines.append(
+            f"{name:20s} {display(name, result.initial[name]):>14s} "
+            f"{display(name, value):>14s} {display(name, sd):>12s}"
+        )
+    if not result.observable:
+        lines.append(f"NOT OBSERVABLE: {', '.join(result.unobservable)}")
+    lines += [f"warning: {w}" for w in result.warnings]
+    return "\n".join(lines)
