@@ -338,17 +338,21 @@ class Soak:
         result["rss_series_mib"] = [(round(t - b0, 1), round(kib / 1024, 2))
                                     for t, kib in self.rss]
 
-    def close(self) -> None:
-        self.sampling.set()
-        if self.load is not None and self.load.poll() is None:
-            self.load.kill()
-            self.load.wait()
+    def close_clients(self) -> None:
+        """This process's Zenoh follower and watcher (before the agent stops)."""
         if self.follower is not None:
             self.follower.close()
             self.follower = None
         if self.watcher is not None:
             self.watcher.close()
             self.watcher = None
+
+    def close(self) -> None:
+        self.sampling.set()
+        if self.load is not None and self.load.poll() is None:
+            self.load.kill()
+            self.load.wait()
+        self.close_clients()
         for child in reversed(self.children):
             child.kill()
 
@@ -374,12 +378,7 @@ def main(argv: list[str] | None = None) -> int:
             time.sleep(1.2)  # the status that closes the load phase
             soak.sampling.set()
             soak.figures(b0, b1, l0, l1, report)
-            if soak.follower is not None:
-                soak.follower.close()
-                soak.follower = None
-            if soak.watcher is not None:
-                soak.watcher.close()
-                soak.watcher = None
+            soak.close_clients()
             soak.result["agent_exit"] = agent.stop()
         finally:
             soak.close()

@@ -255,7 +255,7 @@ def _result(
     )
     # The whole optimisation, for the report's cost plot in the summary's units.
     result.details = replace(
-        _details(cost, solution, unc, spec.initial, final, motions),
+        _details(cost, solution, unc, motions, spec.initial, final),
         evaluated=np.array(passes.points),
         stages=passes.stages,
         inlier_cost=inlier_cost,
@@ -265,12 +265,8 @@ def _result(
 
 
 def _details(
-    cost: PairCost,
-    solution: Solution,
-    unc: Uncertainty,
-    initial: dict[str, float],
-    final: dict[str, float],
-    motions: LaserMotions,
+    cost: PairCost, solution: Solution, unc: Uncertainty, motions: LaserMotions,
+    initial: dict[str, float], final: dict[str, float],
 ) -> Details:
     """Arrays a report plots: trajectories, per-pair errors, the cost history."""
     return Details(

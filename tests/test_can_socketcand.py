@@ -19,6 +19,7 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer, parse_send
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
+from tests.timing import collect
 
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
@@ -30,12 +31,6 @@ def _config(port: int) -> CanConfig:
     return CanConfig().with_bus(interface="socketcand", host="127.0.0.1", port=port, channel="can0")
 
 
-def _collect(src: CanJointSource, topic: str, n: int, timeout: float = 10.0) -> list[LogMessage]:
-    got: list[LogMessage] = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and sum(m.topic == topic for m in got) < n:
-        got += src.read(0.2)
-    return got
 
 
 def _joints(got: list[LogMessage], into: list[LogMessage]) -> int:
@@ -114,7 +109,7 @@ def test_robot_over_socketcand_to_joint_states_across_a_wrap(sample: tuple) -> N
             enc = JointFrameEncoder(config, load_dbc(config), counter_start=start)
             publish(srv, enc, stamps, wheel, steering, speed=math.inf)
             srv.error_frame(0x40)
-            got = _collect(src, "/can/frames", 2 * len(stamps) + 1)
+            got = collect(src, "/can/frames", 2 * len(stamps) + 1)
             stats = src.stats()
         finally:
             src.stop()
@@ -141,12 +136,12 @@ def test_garbage_and_a_dead_server_reconnect_without_spinning(sample: tuple) -> 
     try:
         assert srv.wait_for_client(5.0)
         publish(srv, enc, stamps[:10], wheel[:10], steering[:10], speed=math.inf)
-        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
+        assert _joints(collect(src, "/joint_states", 10), joints) == 10
         srv.send_text("< frame XYZ not-a-time 00 >")  # python-can's client raises on this
         _until(lambda: src.stats()["opens"] == 2 and src.stats()["connected"])
         assert srv.wait_for_client(5.0)
         publish(srv, enc, stamps[10:20], wheel[10:20], steering[10:20], speed=math.inf)
-        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
+        assert _joints(collect(src, "/joint_states", 10), joints) == 10
 
         srv.stop()  # the server dies: the client sees a closed socket
         _until(lambda: src.stats()["bus_lost"] == 2)
@@ -158,7 +153,7 @@ def test_garbage_and_a_dead_server_reconnect_without_spinning(sample: tuple) -> 
         srv = SocketcandServer(port=port).start()  # it comes back on the same port
         assert srv.wait_for_client(8.0)
         publish(srv, enc, stamps[20:30], wheel[20:30], steering[20:30], speed=math.inf)
-        assert _joints(_collect(src, "/joint_states", 10), joints) == 10
+        assert _joints(collect(src, "/joint_states", 10), joints) == 10
         assert src.stats()["internal_errors"] == 0
     finally:
         src.stop()
@@ -196,7 +191,7 @@ def test_fake_can_command_in_its_own_process(sample_tricycle: str) -> None:
         src = CanJointSource(_config(port), NAMES)
         src.start()
         try:
-            got = _collect(src, "/joint_states", count, timeout=15.0)
+            got = collect(src, "/joint_states", count, timeout=15.0)
             stats = src.stats()
         finally:
             src.stop()

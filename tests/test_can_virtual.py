@@ -13,8 +13,7 @@ import pytest
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import BACKOFF, CanJointSource
-from drivers.source import LogMessage
-from tests.timing import most_attempts, until
+from tests.timing import collect, most_attempts, until
 
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
@@ -26,12 +25,6 @@ def _virtual_config() -> CanConfig:
     return CanConfig().with_bus(interface="virtual", channel=f"selfcal-{uuid.uuid4().hex}")
 
 
-def _collect(src: CanJointSource, topic: str, n: int, timeout: float = 10.0) -> list[LogMessage]:
-    got: list[LogMessage] = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and sum(m.topic == topic for m in got) < n:
-        got += src.read(0.2)
-    return got
 
 
 def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
@@ -61,7 +54,7 @@ def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> No
                 config, load_dbc(config), counter_start=2**31 - 600_000 - round(wheel[0] / TICK)
             )
             assert publish(robot, enc, stamps, wheel, steering, speed=math.inf) == len(stamps)
-            got = _collect(src, "/joint_states", len(stamps))
+            got = collect(src, "/joint_states", len(stamps))
         stats = src.stats()
     finally:
         src.stop()
@@ -113,7 +106,7 @@ def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -
                     ),
                 ]
                 robot.send(junk[k % 3])
-            got = _collect(src, "/can/frames", 180)
+            got = collect(src, "/can/frames", 180)
         stats = src.stats()
     finally:
         src.stop()
@@ -157,7 +150,7 @@ def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
                 frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
                 for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
                     robot.send(msg)
-            got = _collect(src, "/can/frames", 25)
+            got = collect(src, "/can/frames", 25)
         stats = src.stats()
     finally:
         src.stop()
@@ -214,7 +207,7 @@ def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, sha
         with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
             enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=start)
             assert publish(bus, enc, stamps, left, right, speed=math.inf) == len(stamps)
-            got = _collect(src, "/joint_states", len(stamps))
+            got = collect(src, "/joint_states", len(stamps))
         stats = src.stats()
     finally:
         src.stop()

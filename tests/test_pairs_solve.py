@@ -12,6 +12,7 @@ from calib.pairs import key_instants, make_pairs
 from calib.solve import Box, Optimiser, SolveSettings, chi2_quantile
 from calib.uncertainty import assess
 from contract.se2 import conjugate, inverse, relative
+from drivers.sim.simulate import REFERENCE
 
 
 def test_key_instants_every_segment_length():
@@ -53,15 +54,7 @@ TRUE = {
     "laser_yaw": -0.0122,
     "time_offset": 0.0,
 }
-INITIAL = {
-    **TRUE,
-    "wheel_radius_left": 0.075,
-    "wheel_radius_right": 0.075,
-    "wheel_separation": 0.4,
-    "laser_x": 0.15,
-    "laser_y": 0.0,
-    "laser_yaw": 0.0,
-}
+INITIAL = dict(REFERENCE["differential"]["initial"])  # the simulator's differential robot
 BOUNDS = {
     "wheel_radius_left": 0.005,
     "wheel_radius_right": 0.005,

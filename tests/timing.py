@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 GENEROUS_S = 30.0  # a deadline for what takes well under a second on a quiet machine
 
@@ -32,3 +33,12 @@ def most_attempts(elapsed: float, initial: float, maximum: float, per_try: float
         attempts += 1
         wait = min(2 * wait, maximum)
     return attempts
+
+
+def collect(src: Any, topic: str, n: int, timeout: float = 10.0) -> list[Any]:
+    """What a driver ``src`` delivers until ``n`` messages on ``topic`` (or ``timeout`` s)."""
+    got: list[Any] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and sum(m.topic == topic for m in got) < n:
+        got += src.read(0.2)
+    return got
