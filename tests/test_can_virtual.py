@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 import uuid
+from typing import Any
 
 import can
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import BACKOFF, CanJointSource
+from drivers.source import LogMessage
 from tests.timing import collect, most_attempts, until
 
 NAMES = ("front_wheel", "steering")
@@ -34,6 +36,28 @@ def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
         time.sleep(0.01)
 
 
+def _play(
+    src: CanJointSource, channel: str, stamps: np.ndarray, first: np.ndarray,
+    second: np.ndarray, counter_start: Any,
+) -> tuple[list[LogMessage], list[LogMessage], dict[str, int]]:
+    """Publish two joints' samples on the virtual bus to ``src`` (at once, not paced): its
+    joint states (one per sample), its raw frames (two per sample) and its stats."""
+    src.start()
+    try:
+        _wait_connected(src)
+        with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
+            enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=counter_start)
+            assert publish(bus, enc, stamps, first, second, speed=math.inf) == len(stamps)
+            got = collect(src, "/joint_states", len(stamps))
+        stats = src.stats()
+    finally:
+        src.stop()
+    joints = [m for m in got if m.topic == "/joint_states"]
+    frames = [m for m in got if m.topic == "/can/frames"]
+    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    return joints, frames, stats
+
+
 @pytest.fixture(scope="module")
 def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     stamps, wheel, steering = joint_arrays(sample_tricycle)
@@ -42,25 +66,11 @@ def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> None:
     config = _virtual_config()
-    src = CanJointSource(config, NAMES)
-    src.start()
-    try:
-        _wait_connected(src)
-        stamps, wheel, steering = sample
-        with can.Bus(
-            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
-        ) as robot:
-            enc = JointFrameEncoder(
-                config, load_dbc(config), counter_start=2**31 - 600_000 - round(wheel[0] / TICK)
-            )
-            assert publish(robot, enc, stamps, wheel, steering, speed=math.inf) == len(stamps)
-            got = collect(src, "/joint_states", len(stamps))
-        stats = src.stats()
-    finally:
-        src.stop()
-    joints = [m for m in got if m.topic == "/joint_states"]
-    frames = [m for m in got if m.topic == "/can/frames"]
-    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    stamps, wheel, steering = sample
+    joints, frames, stats = _play(
+        CanJointSource(config, NAMES), config.bus["channel"], stamps, wheel, steering,
+        2**31 - 600_000 - round(wheel[0] / TICK),
+    )
     assert stats["wraps"] == 1 and stats["samples"] == len(stamps) and stats["unpaired"] == 0
     assert [m.message["name"] for m in joints[:1]] == [list(NAMES)]
     pos = np.array([m.message["position"] for m in joints])
@@ -200,20 +210,7 @@ def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, sha
         "left": 2**31 - round(left[mid] / TICK),
         "right": 2**31 - round(right[mid + 50] / TICK),
     }
-    src = source_from_robot(spec)
-    src.start()
-    try:
-        _wait_connected(src)
-        with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
-            enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=start)
-            assert publish(bus, enc, stamps, left, right, speed=math.inf) == len(stamps)
-            got = collect(src, "/joint_states", len(stamps))
-        stats = src.stats()
-    finally:
-        src.stop()
-    joints = [m for m in got if m.topic == "/joint_states"]
-    frames = [m for m in got if m.topic == "/can/frames"]
-    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    joints, frames, stats = _play(source_from_robot(spec), channel, stamps, left, right, start)
     assert {m.message["id"] for m in frames} == {0x181, 0x183}
     assert stats["left_wraps"] == 1 and stats["right_wraps"] == 1 and stats["wraps"] == 2
     assert stats["samples"] == len(stamps) and stats["unpaired"] == 0

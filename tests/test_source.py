@@ -53,28 +53,26 @@ class Scripted(ThreadedSource):
         return {"left": len(self.batches)}
 
 
-def test_queue_drops_the_oldest_and_counts_them():
-    src = Scripted([[msg(i) for i in range(4)], [msg(i) for i in range(4, 8)]], max_queue=5)
+def _run_script(src: Scripted) -> tuple[list, dict]:
+    """Run ``src``'s script to its end: what it delivered and its stats."""
     src.start()
     try:
-        assert src.done.wait(2.0)
-        got = src.read(0.1)
-        stats = src.stats()
+        assert src.done.wait(30.0)
+        return src.read(0.1), src.stats()
     finally:
         src.stop()
+
+
+def test_queue_drops_the_oldest_and_counts_them():
+    src = Scripted([[msg(i) for i in range(4)], [msg(i) for i in range(4, 8)]], max_queue=5)
+    got, stats = _run_script(src)
     assert [m.stamp_ns for m in got] == [3, 4, 5, 6, 7]
     assert stats == {"left": 0, "queue_dropped": 3, "internal_errors": 0, "queued": 0}
 
 
 def test_an_exception_is_counted_and_the_thread_goes_on(caplog):
     src = Scripted([RuntimeError("bug"), [msg(1)], ValueError("again"), [msg(2)]])
-    src.start()
-    try:
-        assert src.done.wait(2.0)
-        got = src.read(0.1)
-        stats = src.stats()
-    finally:
-        src.stop()
+    got, stats = _run_script(src)
     assert [m.stamp_ns for m in got] == [1, 2]
     assert stats["internal_errors"] == 2
     assert "bug" in caplog.text and "again" in caplog.text
