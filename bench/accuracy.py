@@ -249,15 +249,21 @@ def run_urg(seeds: int, jobs: int) -> dict:
     return out
 
 
+def model_section(title: str, m: dict, conditions: int, seeds: int) -> list[str]:
+    """One model's summary table under its title, then its failures."""
+    return [
+        f"\nAccuracy, {title}: {m['runs']} runs ({conditions} conditions x {seeds} seeds), "
+        f"{len(m['failures'])} failed",
+        table(SUMMARY_HEADERS, summary_rows(m["summary"])),
+        *(f"  failed: {f}" for f in m["failures"]),
+    ]
+
+
 def urg_report(urg: dict) -> str:
     parts = []
     for model, m in urg["by_model"].items():
-        parts.append(
-            f"\nAccuracy, 240-degree scanner (URG-04LX-like), {model}: {m['runs']} runs "
-            f"(2 conditions x {urg['seeds_per_condition']} seeds), {len(m['failures'])} failed"
-        )
-        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
-        parts += [f"  failed: {f}" for f in m["failures"]]
+        title = f"240-degree scanner (URG-04LX-like), {model}"
+        parts += model_section(title, m, 2, urg["seeds_per_condition"])
     return "\n".join(parts)
 
 
@@ -283,12 +289,7 @@ def report(result: dict) -> str:
     mc, rep = result["monte_carlo"], result["repeatability"]
     parts = []
     for model, m in mc["by_model"].items():
-        parts.append(
-            f"\nAccuracy, {model}: {m['runs']} runs (12 conditions x "
-            f"{mc['seeds_per_condition']} seeds), {len(m['failures'])} failed"
-        )
-        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
-        parts += [f"  failed: {f}" for f in m["failures"]]
+        parts += model_section(model, m, 12, mc["seeds_per_condition"])
         rows = []
         for noise, summ in m["by_noise"].items():
             if not summ:
