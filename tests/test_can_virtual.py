@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import uuid
+from collections.abc import Iterator
 from typing import Any
 
 import can
@@ -82,44 +84,50 @@ def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> No
     assert (raw["id"], raw["dlc"], raw["is_extended"], len(raw["data"])) == (0x181, 8, False, 8)
 
 
-def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -> None:
+@contextlib.contextmanager
+def _tricycle_on_a_virtual_bus() -> Iterator[tuple[CanJointSource, can.BusABC, JointFrameEncoder]]:
+    """A started tricycle source, the robot's side of its virtual bus, and an encoder."""
     config = _virtual_config()
     src = CanJointSource(config, NAMES)
     src.start()
     try:
         _wait_connected(src)
-        stamps, wheel, steering = sample
-        enc = JointFrameEncoder(config, load_dbc(config))
-        rng = np.random.default_rng(4)
         with can.Bus(
             interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
         ) as robot:
-            for k in range(60):
-                t = stamps[k] * 1e-9
-                for msg in enc.frames(wheel[k], steering[k], t):
-                    robot.send(msg)
-                junk = [
-                    can.Message(
-                        timestamp=t,
-                        arbitration_id=int(rng.integers(0x200, 0x7FF)),
-                        is_extended_id=False,
-                        data=rng.bytes(8),
-                    ),
-                    can.Message(
-                        timestamp=t,
-                        arbitration_id=0x181,
-                        is_extended_id=False,
-                        data=rng.bytes(int(rng.integers(0, 8))),
-                    ),
-                    can.Message(
-                        timestamp=t, arbitration_id=0x40, is_error_frame=True, data=bytes(8)
-                    ),
-                ]
-                robot.send(junk[k % 3])
-            got = collect(src, "/can/frames", 180)
-        stats = src.stats()
+            yield src, robot, JointFrameEncoder(config, load_dbc(config))
     finally:
         src.stop()
+
+
+def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -> None:
+    stamps, wheel, steering = sample
+    rng = np.random.default_rng(4)
+    with _tricycle_on_a_virtual_bus() as (src, robot, enc):
+        for k in range(60):
+            t = stamps[k] * 1e-9
+            for msg in enc.frames(wheel[k], steering[k], t):
+                robot.send(msg)
+            junk = [
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=int(rng.integers(0x200, 0x7FF)),
+                    is_extended_id=False,
+                    data=rng.bytes(8),
+                ),
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=0x181,
+                    is_extended_id=False,
+                    data=rng.bytes(int(rng.integers(0, 8))),
+                ),
+                can.Message(
+                    timestamp=t, arbitration_id=0x40, is_error_frame=True, data=bytes(8)
+                ),
+            ]
+            robot.send(junk[k % 3])
+        got = collect(src, "/can/frames", 180)
+        stats = src.stats()
     assert sum(m.topic == "/joint_states" for m in got) == 60
     assert (stats["unknown_id"], stats["wrong_dlc"], stats["error_frames"]) == (20, 20, 20)
     assert stats["bus_off"] == 20 and stats["frames"] == 180
@@ -146,24 +154,14 @@ def test_a_bus_that_cannot_open_is_retried_and_stop_is_prompt() -> None:
 
 
 def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
-    config = _virtual_config()
-    src = CanJointSource(config, NAMES)
-    src.start()
-    try:
-        _wait_connected(src)
-        stamps, wheel, steering = sample
-        enc = JointFrameEncoder(config, load_dbc(config))
-        with can.Bus(
-            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
-        ) as robot:
-            for k in range(20):
-                frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
-                for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
-                    robot.send(msg)
-            got = collect(src, "/can/frames", 25)
+    stamps, wheel, steering = sample
+    with _tricycle_on_a_virtual_bus() as (src, robot, enc):
+        for k in range(20):
+            frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
+            for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
+                robot.send(msg)
+        got = collect(src, "/can/frames", 25)
         stats = src.stats()
-    finally:
-        src.stop()
     assert sum(m.topic == "/joint_states" for m in got) == 5  # no sample invented
     assert stats["steering_stale"] == 1 and stats["stale_episodes"] == 1
     assert stats["unpaired"] == 14
