@@ -18,17 +18,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+from agent.commands import documented_parser
 from agent.states import ExitCode
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "demo",
-        help="a simulated robot calibrating itself end to end (fakes, agent, Zenoh)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = documented_parser(
+        sub, "demo", "a simulated robot calibrating itself end to end (fakes, agent, Zenoh)",
+        __doc__,
     )
     p.add_argument(
         "--output-dir", type=Path, default=Path("out/demo"),

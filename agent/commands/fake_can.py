@@ -17,6 +17,7 @@ from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from agent.commands import documented_parser
 from agent.states import ExitCode
 
 if TYPE_CHECKING:
@@ -27,11 +28,9 @@ DEFAULT_PORT = 29536
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
-        "fake-can",
-        help="serve a fake robot's CAN bus (socketcand protocol) on 127.0.0.1",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = documented_parser(
+        subparsers, "fake-can", "serve a fake robot's CAN bus (socketcand protocol) on 127.0.0.1",
+        __doc__,
     )
     p.add_argument("--log", type=Path, help="MCAP log whose /joint_states to publish")
     p.add_argument("--candump", type=Path, help="CAN log to replay (.log, .asc, .blf, .mcap)")

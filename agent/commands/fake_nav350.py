@@ -14,6 +14,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from agent.commands import standalone
 from agent.states import ExitCode
 from drivers.nav350.defaults import DEFAULT_PORTS
 
@@ -92,9 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="fake-nav350", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
+    return standalone("fake-nav350", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from agent.commands import documented_parser, standalone
 from agent.states import ExitCode
 from contract.files import atomic_write
 
@@ -48,11 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "fake-robot",
-        help="play a log as one robot: fake NAV350 + fake CAN bus on one clock",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = documented_parser(
+        sub, "fake-robot", "play a log as one robot: fake NAV350 + fake CAN bus on one clock",
+        __doc__,
     )
     add_arguments(p)
     p.set_defaults(func=run)
@@ -123,9 +122,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="fake-robot", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
+    return standalone("fake-robot", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":
