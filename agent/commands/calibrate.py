@@ -35,8 +35,27 @@ if TYPE_CHECKING:
     from contract.robotfile import RobotSpec
 
 
-# Files written beside the result when asked for: option dest -> what it holds.
-EXPORTS = ("ros_params", "calibration_toml", "urdf_snippet", "tf_static")
+# Files written beside the result when asked for: option dest -> (metavar, what it holds).
+EXPORTS = {
+    "ros_params": (
+        "FILE.yaml",
+        "also write the calibrated parameters as a ROS 2 parameter file "
+        "(ros__parameters; SI, rad) (default: none)",
+    ),
+    "calibration_toml": (
+        "FILE.toml",
+        "also write an [initial] table with the calibrated values in the robot file's "
+        "keys and units (default: none)",
+    ),
+    "urdf_snippet": (
+        "FILE.urdf", "also write the laser's pose as a fixed URDF joint (default: none)"
+    ),
+    "tf_static": (
+        "FILE.json",
+        "also write the laser's pose as a tf2_msgs/msg/TFMessage for /tf_static, "
+        "as JSON (default: none)",
+    ),
+}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -61,28 +80,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--workers", type=positive_int, metavar="N",
         help="processes matching scan pairs (default: every core; 1: this process only)",
     )
-    p.add_argument(
-        "--ros-params", type=Path, metavar="FILE.yaml",
-        help="also write the calibrated parameters as a ROS 2 parameter file "
-        "(ros__parameters; SI, rad) (default: none)",
-    )
-    p.add_argument(
-        "--ros-node", default="/**", help="node name the --ros-params file is for",
-    )
-    p.add_argument(
-        "--calibration-toml", type=Path, metavar="FILE.toml",
-        help="also write an [initial] table with the calibrated values in the robot file's "
-        "keys and units (default: none)",
-    )
-    p.add_argument(
-        "--urdf-snippet", type=Path, metavar="FILE.urdf",
-        help="also write the laser's pose as a fixed URDF joint (default: none)",
-    )
-    p.add_argument(
-        "--tf-static", type=Path, metavar="FILE.json",
-        help="also write the laser's pose as a tf2_msgs/msg/TFMessage for /tf_static, "
-        "as JSON (default: none)",
-    )
+    for dest, (metavar, text) in EXPORTS.items():
+        p.add_argument("--" + dest.replace("_", "-"), type=Path, metavar=metavar, help=text)
+        if dest == "ros_params":
+            p.add_argument(
+                "--ros-node", default="/**", help="node name the --ros-params file is for",
+            )
     p.add_argument("--base-frame", default="base_link", help="the robot frame of the exports")
     p.add_argument(
         "--laser-frame",
