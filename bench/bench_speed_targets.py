@@ -91,15 +91,8 @@ def run_cli(tree: Path, args: list[str]) -> tuple[float, float, int, float]:
 def calibrate_once(tree: Path, paths: dict[str, Path], out: Path) -> dict:
     wall, peak, code, cpu = run_cli(
         tree,
-        [
-            "calibrate",
-            str(paths["log"]),
-            "--robot",
-            str(paths["robot"]),
-            "--output",
-            str(out),
-            "--quiet",
-        ],
+        ["calibrate", str(paths["log"]), "--robot", str(paths["robot"]), "--output", str(out),
+         "--quiet"],
     )
     result = json.loads(out.read_text("utf-8"))
     truth = json.loads(paths["truth"].read_text("utf-8"))["true"]

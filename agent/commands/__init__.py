@@ -4,6 +4,8 @@ two helpers their parsers share."""
 from __future__ import annotations
 
 import argparse
+import signal
+import threading
 from collections.abc import Callable
 
 
@@ -27,3 +29,12 @@ def standalone(
     parser = argparse.ArgumentParser(prog=prog, description=(doc or "").splitlines()[0])
     add_arguments(parser)
     return run(parser.parse_args(argv))
+
+
+def stop_on_signals() -> threading.Event:
+    """An event SIGINT or SIGTERM sets (handlers only where signals can be: the main thread)."""
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    return stop

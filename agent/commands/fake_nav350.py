@@ -8,13 +8,11 @@ Also runnable as ``python -m agent.commands.fake_nav350``.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from agent.commands import standalone
+from agent.commands import standalone, stop_on_signals
 from agent.states import ExitCode
 from drivers.nav350.defaults import DEFAULT_PORTS
 
@@ -78,10 +76,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"selfcal: cannot listen on {args.host}:{port}: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     print(f"fake NAV350 listening on {args.host}:{fake.port} ({args.framing}), {what}", flush=True)
     try:
         while not stop.wait(0.5):

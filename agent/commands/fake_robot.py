@@ -15,13 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
-from agent.commands import documented_parser, standalone
+from agent.commands import documented_parser, standalone, stop_on_signals
 from agent.states import ExitCode
 from contract.files import atomic_write
 
@@ -95,10 +93,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"selfcal: cannot listen: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     try:
         info = {**robot.info(), "pid": os.getpid(), "log": str(args.log)}
         if args.ready_file is not None:

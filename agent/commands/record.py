@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from agent.argtypes import positive_float
+from agent.commands import stop_on_signals
 from agent.outputs import OutputError, check_file
 from agent.states import ExitCode
 from drivers.source import LogMessage, Source
@@ -78,10 +77,7 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return ExitCode.BAD_INPUT
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
 
     def show(counts: dict[str, int]) -> None:
         print("  ".join(f"{t}: {n}" for t, n in sorted(counts.items())), file=sys.stderr)
