@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +11,8 @@ import pytest
 from agent.commands import fake_can
 from drivers.can.config import CanConfig
 from drivers.can.source import CanJointSource
+from tests.processes import fake_can as fake_can_process
+from tests.timing import collect
 
 ROOT = Path(__file__).resolve().parents[1]
 TICK = 2 * np.pi / 163840
@@ -59,38 +57,16 @@ def test_bad_input_exits_2_naming_it(
 def test_candump_replay_in_its_own_process(tmp_path: Path) -> None:
     path = tmp_path / "robot.log"
     path.write_text(CANDUMP)
-    cmd = [
-        sys.executable,
-        "-m",
-        "agent.commands.fake_can",
-        "--candump",
-        str(path),
-        "--port",
-        "0",
-        "--speed",
-        "5",
-    ]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
-    try:
-        port = int(proc.stdout.readline().rsplit(":", 1)[1].split()[0])
+    with fake_can_process("--candump", str(path), "--speed", "5") as (proc, port):
         config = CanConfig().with_bus(interface="socketcand", host="127.0.0.1", port=port)
         src = CanJointSource(config, ("front_wheel", "steering"))
         src.start()
-        got = []
-        deadline = time.monotonic() + 10
         try:
-            while len(got) < 25 and time.monotonic() < deadline:
-                got += [m for m in src.read(0.2) if m.topic == "/joint_states"]
+            got = [m for m in collect(src, "/joint_states", 25) if m.topic == "/joint_states"]
             stats = src.stats()
         finally:
             src.stop()
         assert proc.wait(timeout=10) == 0
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=5)
-        proc.stdout.close()
     pos = np.array([m.message["position"] for m in got])
     assert len(got) == 25 and stats["wraps"] == 1
     np.testing.assert_allclose(pos[:, 0] - pos[0, 0], np.arange(25) * TICK, atol=1e-12)

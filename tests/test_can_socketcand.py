@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -19,6 +16,7 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer, parse_send
 from drivers.can.source import CanJointSource
 from drivers.source import LogMessage
+from tests.processes import fake_can
 from tests.timing import collect
 
 NAMES = ("front_wheel", "steering")
@@ -166,28 +164,9 @@ def test_fake_can_command_in_its_own_process(sample_tricycle: str) -> None:
     stamps, wheel, steering = joint_arrays(sample_tricycle)
     first, count = 1500, 60
     start = 2**31 - 100_000 - round(wheel[first] / TICK)
-    cmd = [
-        sys.executable,
-        "-m",
-        "agent.commands.fake_can",
-        "--log",
-        sample_tricycle,
-        "--port",
-        "0",
-        "--start",
-        str(first),
-        "--count",
-        str(count),
-        "--speed",
-        "4",
-        "--counter-start",
-        str(start),
-    ]
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        port = int(line.rsplit(":", 1)[1].split()[0])
+    args = ("--log", sample_tricycle, "--start", str(first), "--count", str(count),
+            "--speed", "4", "--counter-start", str(start))
+    with fake_can(*args) as (proc, port):
         src = CanJointSource(_config(port), NAMES)
         src.start()
         try:
@@ -196,11 +175,6 @@ def test_fake_can_command_in_its_own_process(sample_tricycle: str) -> None:
         finally:
             src.stop()
         assert proc.wait(timeout=10) == 0
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=5)
-        proc.stdout.close()
     joints = [m for m in got if m.topic == "/joint_states"]
     assert len(joints) == count and stats["wraps"] == 1
     pos = np.array([m.message["position"] for m in joints])
