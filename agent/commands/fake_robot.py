@@ -73,18 +73,10 @@ def run(args: argparse.Namespace) -> int:
             return ExitCode.BAD_INPUT
     try:
         spec = load_robot(args.robot)
+        same = ("nav350_port", "can_port", "channel", "framing", "start_at", "hold",
+                "clock_start_ms", "drift_ppm")  # the options named as VirtualRobot's arguments
         robot = VirtualRobot(
-            args.log,
-            spec,
-            base_dir=args.robot.parent,
-            nav350_port=args.nav350_port,
-            can_port=args.can_port,
-            channel=args.channel,
-            framing=args.framing,
-            start_at=args.start_at,
-            hold=args.hold,
-            clock_start_ms=args.clock_start_ms,
-            drift_ppm=args.drift_ppm,
+            args.log, spec, base_dir=args.robot.parent, **{k: getattr(args, k) for k in same}
         )
         robot.start()
     except (RobotFileError, LogError, CanConfigError, ValueError) as exc:

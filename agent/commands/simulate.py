@@ -60,13 +60,9 @@ def _config(args: argparse.Namespace) -> SimConfig:
     from drivers.sim.scanner import ScannerModel
     from drivers.sim.simulate import SimConfig
 
+    same = ("model", "seed", "people", "time_offset", "estimate_time_offset", "time_offset_bound")
     return SimConfig(
-        model=args.model,
-        seed=args.seed,
-        people=args.people,
-        time_offset=args.time_offset,
-        estimate_time_offset=args.estimate_time_offset,
-        time_offset_bound=args.time_offset_bound,
+        **{name: getattr(args, name) for name in same},  # the options named as the fields
         scanner=ScannerModel.urg04lx(range_sigma=args.range_sigma)
         if args.scanner == "urg04lx"
         else ScannerModel(range_sigma=args.range_sigma),

@@ -142,18 +142,17 @@ def sensor_pose(data: PoseData, stamp_ns: int) -> SensorPose | None:
     )
 
 
+SCAN_FIELDS = ("angle_min", "angle_increment", "time_increment", "scan_time", "intensities")
+CONFIG_FIELDS = ("range_min", "range_max", "frame_id")
+
+
 def scan_message(scan: Nav350Scan, cfg: Nav350Config) -> dict:
+    """A LaserScan of one revolution: its geometry from the scan, limits and frame from cfg."""
     return laser_scan_message(
         scan.stamp_ns,
         scan.ranges,
-        angle_min=scan.angle_min,
-        angle_increment=scan.angle_increment,
-        time_increment=scan.time_increment,
-        scan_time=scan.scan_time,
-        range_min=cfg.range_min,
-        range_max=cfg.range_max,
-        frame_id=cfg.frame_id,
-        intensities=scan.intensities,
+        **{k: getattr(scan, k) for k in SCAN_FIELDS},
+        **{k: getattr(cfg, k) for k in CONFIG_FIELDS},
     )
 
 
