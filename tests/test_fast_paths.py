@@ -4,6 +4,9 @@ against the generic CDR decoder, parallel scan matching against matching in-proc
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -23,6 +26,14 @@ FIELDS = (
     "range_max",
 )
 
+
+
+def _decoded(path: Path) -> Iterator[tuple[Any, Any]]:
+    """(raw record, generically decoded message) of every message in an MCAP file."""
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, record, generic in reader.iter_decoded_messages():
+            yield record, generic
 
 @pytest.mark.parametrize("frame_id", ["", "l", "laser", "laser_link_front"])
 @pytest.mark.parametrize("intensities", [False, True])
@@ -46,27 +57,24 @@ def test_fast_scan_decoder_equals_the_generic_one(tmp_path, frame_id, intensitie
                 frame_id=frame_id,
                 intensities=rng.uniform(0, 9, n) if intensities else None,
             )
-    with open(path, "rb") as f:
-        for _, _, record, generic in make_reader(
-            f, decoder_factories=[DecoderFactory()]
-        ).iter_decoded_messages():
-            fast = decode_laser_scan(record.data)
-            assert fast is not None
-            assert (fast.header.stamp.sec, fast.header.stamp.nanosec, fast.header.frame_id) == (
-                generic.header.stamp.sec,
-                generic.header.stamp.nanosec,
-                generic.header.frame_id,
-            )
-            for name in FIELDS:
-                assert getattr(fast, name) == getattr(generic, name), name
-            np.testing.assert_array_equal(fast.ranges, np.asarray(generic.ranges, np.float32))
-            np.testing.assert_array_equal(
-                fast.intensities, np.asarray(generic.intensities, np.float32)
-            )
-            # Bytes that do not lay out as a LaserScan are left to the generic decoder.
-            assert decode_laser_scan(record.data[:-8]) is None
-            assert decode_laser_scan(record.data + bytes(8)) is None
-            assert decode_laser_scan(b"\x00\x00" + record.data[2:]) is None  # big-endian
+    for record, generic in _decoded(path):
+        fast = decode_laser_scan(record.data)
+        assert fast is not None
+        assert (fast.header.stamp.sec, fast.header.stamp.nanosec, fast.header.frame_id) == (
+            generic.header.stamp.sec,
+            generic.header.stamp.nanosec,
+            generic.header.frame_id,
+        )
+        for name in FIELDS:
+            assert getattr(fast, name) == getattr(generic, name), name
+        np.testing.assert_array_equal(fast.ranges, np.asarray(generic.ranges, np.float32))
+        np.testing.assert_array_equal(
+            fast.intensities, np.asarray(generic.intensities, np.float32)
+        )
+        # Bytes that do not lay out as a LaserScan are left to the generic decoder.
+        assert decode_laser_scan(record.data[:-8]) is None
+        assert decode_laser_scan(record.data + bytes(8)) is None
+        assert decode_laser_scan(b"\x00\x00" + record.data[2:]) is None  # big-endian
 
 
 @pytest.mark.parametrize("names", [["w"], ["front_wheel", "steering"], ["left", "right", "xyz"]])
@@ -77,21 +85,18 @@ def test_fast_joint_state_decoder_equals_the_generic_one(tmp_path, names):
             w.joint_state(
                 "/joint_states", 10**8 * k + 7, names, [0.1 * k + j for j in range(len(names))]
             )
-    with open(path, "rb") as f:
-        for _, _, record, generic in make_reader(
-            f, decoder_factories=[DecoderFactory()]
-        ).iter_decoded_messages():
-            fast = decode_joint_state(record.data)
-            assert fast is not None
-            assert (fast.header.stamp.sec, fast.header.stamp.nanosec) == (
-                generic.header.stamp.sec,
-                generic.header.stamp.nanosec,
-            )
-            assert fast.name == list(generic.name)
-            for field in ("position", "velocity", "effort"):
-                np.testing.assert_array_equal(getattr(fast, field), getattr(generic, field))
-            assert decode_joint_state(record.data[:-4]) is None
-            assert decode_joint_state(record.data + bytes(8)) is None
+    for record, generic in _decoded(path):
+        fast = decode_joint_state(record.data)
+        assert fast is not None
+        assert (fast.header.stamp.sec, fast.header.stamp.nanosec) == (
+            generic.header.stamp.sec,
+            generic.header.stamp.nanosec,
+        )
+        assert fast.name == list(generic.name)
+        for field in ("position", "velocity", "effort"):
+            np.testing.assert_array_equal(getattr(fast, field), getattr(generic, field))
+        assert decode_joint_state(record.data[:-4]) is None
+        assert decode_joint_state(record.data + bytes(8)) is None
 
 
 def test_parallel_matching_equals_matching_in_process(shared_data, monkeypatch):

@@ -122,19 +122,25 @@ def test_dropped_connection_reconnects_and_redoes_start_up(fake):
     assert fake.stats["requests"] >= 2 * 7  # the start-up sequence went again
 
 
-def test_answer_delayed_past_the_reply_timeout(fake):
-    stats = run_with_fault(fake, "delay", seconds=0.8)
-    assert stats["reply_timeouts"] == 1 and stats["reconnects"] == 1
+# (fault, its parameters, the client's counters after it), each a test of its own
+COUNTED = {
+    "answer_delayed_past_the_reply_timeout": (
+        "delay", {"seconds": 0.8}, {"reply_timeouts": 1, "reconnects": 1}
+    ),
+    "sfa_is_counted_and_polling_goes_on": ("sfa", {"code": 5}, {"sfa_5": 1, "connects": 1}),
+    "repeated_sfa_starts_over": (
+        "sfa", {"count": 3, "code": 0xD}, {"sfa_D": 3, "startup_failures": 1, "reconnects": 1}
+    ),
+    "wrong_operating_mode_redoes_start_up": (
+        "error", {"code": 1}, {"startup_failures": 1, "reconnects": 1}
+    ),
+}
 
 
-def test_sfa_is_counted_and_polling_goes_on(fake):
-    stats = run_with_fault(fake, "sfa", code=5)
-    assert stats["sfa_5"] == 1 and stats["connects"] == 1
-
-
-def test_repeated_sfa_starts_over(fake):
-    stats = run_with_fault(fake, "sfa", count=3, code=0xD)
-    assert stats["sfa_D"] == 3 and stats["startup_failures"] == 1 and stats["reconnects"] == 1
+@pytest.mark.parametrize(("kind", "params", "expected"), COUNTED.values(), ids=COUNTED)
+def test_fault_is_counted_and_recovered(fake, kind, params, expected):
+    stats = run_with_fault(fake, kind, **params)
+    assert {k: stats.get(k) for k in expected} == expected
 
 
 def test_error_code_4_still_yields_the_scan_without_pose(fake):
@@ -154,11 +160,6 @@ def test_other_error_codes_drop_the_answer(fake):
     stats = run_with_fault(fake, "error", code=7)
     assert stats["error_code_7"] == 1 and stats["connects"] == 1
     assert stats["scans"] == stats["answers"] - 1
-
-
-def test_wrong_operating_mode_redoes_start_up(fake):
-    stats = run_with_fault(fake, "error", code=1)
-    assert stats["startup_failures"] == 1 and stats["reconnects"] == 1
 
 
 def test_garbage_between_frames_is_counted_and_skipped(fake_ab):
