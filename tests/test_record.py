@@ -14,21 +14,9 @@ from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer
 from drivers.nav350.fake import FakeNav350
 from drivers.nav350.scansource import ReplaySource
+from tests.robots import TRICYCLE
 
-ROBOT = """
-[robot]
-id = "bench-robot"
-model = "tricycle"
-[joints]
-wheel = "front_wheel"
-steering = "steering"
-[initial]
-wheel_diameter = 0.1522
-wheelbase = 0.5891
-steering_offset_deg = -56.72
-laser_x = 0.194
-laser_y = 0.0
-laser_yaw_deg = 0.0
+ROBOT = TRICYCLE.replace('id = "jarvis-01"', 'id = "bench-robot"') + """
 [nav350]
 host = "127.0.0.1"
 port = {nav_port}
