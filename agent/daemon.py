@@ -2,8 +2,7 @@
 
 One main loop owns every part; nothing else mutates them. Zenoh callbacks only hand
 requests to the loop (and wait a moment for its answer), the calibration runs in its own
-low-priority process. States: starting, waiting_for_data, recording, manoeuvre,
-calibrating, applied, rejected, fault (a driver down while the rest records), stopping.
+low-priority process. Its states, triggers and job phases: ``agent.states``.
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ from agent.notify import Notifier, Watchdog
 from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
-from agent.states import AgentState, Phase, Trigger, WorkerExit
+from agent.states import AgentState, Phase, Trigger, WorkerExit, job_phase
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from contract.params import laser_pose
@@ -309,12 +308,7 @@ class Agent:
         if self.fleet is not None:
             self.fleet.publish_calibration(entry)
         self.outcome_until = time.monotonic() + OUTCOME_SHOWN_S
-        if entry["accepted"]:
-            phase = Phase.DONE
-        elif code == WorkerExit.CANCELLED:
-            phase = Phase.CANCELLED
-        else:
-            phase = Phase.REJECTED if code == WorkerExit.OK else Phase.FAILED
+        phase = job_phase(entry["accepted"], code)
         self.last_outcome = {"job": pending.job_id, "action": "calibrate", "phase": phase,
                              "message": "; ".join(reasons)}
         self._set_state(AgentState.APPLIED if entry["accepted"] else AgentState.REJECTED)

@@ -21,81 +21,37 @@ import contextlib
 import json
 import math
 import os
-import re
 import shutil
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-from mcap.reader import make_reader
-
+from agent.latency import (
+    LATENCY_EDGES_MS,
+    LATENCY_EDGES_NS,
+    latency_histogram,
+    latency_percentiles,
+)
 from agent.retention import Pins, Segment, to_delete
-from agent.salvage import ACTIVE, SalvageReport, final_name, fsync_dir, salvage_active, salvage_file
+from agent.salvage import (
+    SalvageReport,
+    final_name,
+    fsync_dir,
+    salvage_active,
+    salvage_file,
+)
+from agent.segments import active_name, index_existing, last_seq, opened_and_seq, safe_id
 from contract.messages import event_message, tf_message, transform_message
 from contract.writer import LogWriter
 from drivers.source import LogMessage
 
 EVENTS_TOPIC = "/selfcal/events"
 TF_STATIC_TOPIC = "/tf_static"
-_NAME = re.compile(r"^(?P<robot>.+)_(?P<time>\d{8}T\d{6})_(?P<seq>\d+)\.mcap$")
-_SEQ = re.compile(r"_\d{8}T\d{6}_(?P<seq>\d+)\.mcap")
 _BACKLOG = 100  # events kept while no file can be written
-# Upper edges (ms) of the driver-to-disk latency histogram in ``stats()``: cumulative counts
-# since start, so that a client differencing two snapshots gets any interval's percentiles
-# (the reservoir's p50/p99 mix everything since start).
-LATENCY_EDGES_MS: tuple[int, ...] = (
-    *range(5, 200, 5), 200, 250, 300, 400, 500, 750, 1000, 2000, 5000, 10000,
-)
-_LATENCY_EDGES_NS = [e * 1_000_000 for e in LATENCY_EDGES_MS]
-
 _DELETED_SHOWN = 20  # file names retention deleted, kept for the status (a count for all)
-
-
-def _safe_id(robot_id: str) -> str:
-    return re.sub(r"[^A-Za-z0-9.-]+", "-", robot_id).strip("-") or "robot"
-
-
-def latency_summary(values_ms: np.ndarray) -> dict[str, float | None]:
-    """The median, 99th percentile and maximum of latencies in ms (None: no samples)."""
-    if len(values_ms) == 0:
-        return {"p50": None, "p99": None, "max": None}
-    p50, p99 = np.percentile(values_ms, [50, 99])
-    return {"p50": float(p50), "p99": float(p99), "max": float(np.max(values_ms))}
-
-
-def _percentiles(samples: deque[int]) -> dict[str, float | int | None]:
-    """``latency_summary`` of latencies in ns, with their count."""
-    values = np.fromiter(samples, dtype=np.int64, count=len(samples)) / 1e6
-    return {"n": len(values), **latency_summary(values)}
-
-
-def _histogram(counts: list[int]) -> dict[str, int]:
-    """The non-empty buckets as ``{upper edge ms: count}`` (``"inf"``: beyond the last)."""
-    edges = [str(e) for e in LATENCY_EDGES_MS] + ["inf"]
-    return {edge: n for edge, n in zip(edges, counts, strict=True) if n}
-
-
-def histogram_percentile(hist: dict[str, int], q: float) -> float | None:
-    """The upper edge (ms) of the bucket holding the ``q`` quantile (0..1) of ``hist``.
-
-    ``hist`` is a ``latency_hist_ms`` or the difference of two: an upper bound, to the
-    bucket's width, of that percentile; None when empty; inf when beyond the last edge.
-    """
-    buckets = sorted((math.inf if k == "inf" else float(k), n) for k, n in hist.items() if n)
-    total = sum(n for _, n in buckets)
-    if total == 0:
-        return None
-    rank, seen = q * total, 0
-    for edge, n in buckets:
-        seen += n
-        if seen >= rank:
-            return edge
-    return buckets[-1][0]
 
 
 def _finite(value: Any) -> Any:
@@ -112,19 +68,6 @@ def _finite(value: Any) -> Any:
 def open_file(path: Path) -> IO[bytes]:
     """Create a segment file (never overwriting); tests replace it to simulate a full disk."""
     return open(path, "xb")  # noqa: SIM115 - closed by the recorder
-
-
-def _data_range(path: Path) -> tuple[int | None, int | None]:
-    """First and last log time of a finished file from its summary (None, None if none)."""
-    try:
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-    except Exception:  # noqa: BLE001 - a damaged file is indexed without a range
-        return None, None
-    stats = summary.statistics if summary else None
-    if stats is None or stats.message_count == 0:
-        return None, None
-    return stats.message_start_time, stats.message_end_time
 
 
 class _Open:
@@ -179,7 +122,7 @@ class SegmentRecorder:
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.salvaged: list[SalvageReport] = salvage_active(self.log_dir)  # before anything
-        self.robot = _safe_id(robot_id)
+        self.robot = safe_id(robot_id)
         self.segment_ns = None if segment_s is None else int(segment_s * 1e9)
         self.flush_ns = int(flush_s * 1e9)
         self.chunk_ns = int(chunk_s * 1e9)
@@ -189,11 +132,8 @@ class SegmentRecorder:
         self.chunk_size = chunk_size
         self.pins = Pins()
         self._lock = threading.RLock()
-        self._segments: list[Segment] = self._index_existing()
-        self._seq = max(
-            (int(m["seq"]) for p in self.log_dir.iterdir() if (m := _SEQ.search(p.name))),
-            default=0,
-        )
+        self._segments: list[Segment] = index_existing(self.log_dir, self.robot)
+        self._seq = last_seq(self.log_dir)
         self._open: _Open | None = None
         self._failed_path: Path | None = None
         self._retry_at = 0
@@ -323,7 +263,7 @@ class SegmentRecorder:
         done = self.clock()
         for r in segment.in_chunk:
             self._latency.append(done - r)
-            self._latency_hist[bisect.bisect_left(_LATENCY_EDGES_NS, done - r)] += 1
+            self._latency_hist[bisect.bisect_left(LATENCY_EDGES_NS, done - r)] += 1
         segment.unsynced.extend(segment.in_chunk)
         segment.in_chunk.clear()
         segment.chunk_topics.clear()
@@ -347,14 +287,11 @@ class SegmentRecorder:
 
     # ------------------------------------------------------------------ segments
 
-    def _name(self, now: int, seq: int) -> Path:
-        stamp = datetime.fromtimestamp(now / 1e9, tz=UTC).strftime("%Y%m%dT%H%M%S")
-        return self.log_dir / f"{self.robot}_{stamp}_{seq:06d}{ACTIVE}"
-
     def _open_segment(self, now: int) -> None:
         try:
             self._seq += 1
-            segment = _Open(self._name(now, self._seq), now, self._seq, self.chunk_size)
+            path = active_name(self.log_dir, self.robot, now, self._seq)
+            segment = _Open(path, now, self._seq, self.chunk_size)
         except OSError as exc:
             self._note_failure(exc, now)
             return
@@ -420,27 +357,8 @@ class SegmentRecorder:
     def _add_finished(self, path: Path | None, start: int | None, end: int | None) -> None:
         if path is None:
             return
-        match = _NAME.match(path.name)
-        opened, seq = self._parse(match) if match else (0, 0)
+        opened, seq = opened_and_seq(path)
         self._segments.append(Segment(path, opened, seq, path.stat().st_size, start, end))
-
-    @staticmethod
-    def _parse(match: re.Match[str]) -> tuple[int, int]:
-        when = datetime.strptime(match["time"], "%Y%m%dT%H%M%S").replace(tzinfo=UTC)
-        return int(when.timestamp()) * 1_000_000_000, int(match["seq"])
-
-    def _index_existing(self) -> list[Segment]:
-        """Finished segments of this robot already in the directory, their ranges from the
-        files' summaries."""
-        found = []
-        for path in sorted(self.log_dir.glob("*.mcap")):
-            match = _NAME.match(path.name)
-            if not match or match["robot"] != self.robot:
-                continue
-            opened, seq = self._parse(match)
-            start, end = _data_range(path)
-            found.append(Segment(path, opened, seq, path.stat().st_size, start, end))
-        return found
 
     def seal(self) -> Path | None:
         """Finish the current segment now and start a new one; the finished file, if any."""
@@ -536,9 +454,10 @@ class SegmentRecorder:
                 "counts": dict(self._counts),
                 "dropped": dict(self._dropped),
                 "invalid": dict(self._invalid),
-                "latency_ms": _percentiles(self._latency),  # received -> written out to the OS
-                "sync_latency_ms": _percentiles(self._sync_latency),  # received -> fsynced
-                "latency_hist_ms": _histogram(self._latency_hist),
+                # received -> written out to the OS; -> fsynced
+                "latency_ms": latency_percentiles(self._latency),
+                "sync_latency_ms": latency_percentiles(self._sync_latency),
+                "latency_hist_ms": latency_histogram(self._latency_hist),
                 "bytes": active + sum(s.size for s in self._segments),
                 "current_file": self._open.path.name if self._open is not None else None,
                 "files": len(self._segments),

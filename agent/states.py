@@ -57,6 +57,16 @@ class Verdict(StrEnum):
 
 
 
+def job_phase(accepted: bool, code: int) -> Phase:
+    """A finished job's phase: done (accepted), cancelled, rejected by the gates (the
+    worker succeeded) or failed (it did not)."""
+    if accepted:
+        return Phase.DONE
+    if code == WorkerExit.CANCELLED:
+        return Phase.CANCELLED
+    return Phase.REJECTED if code == WorkerExit.OK else Phase.FAILED
+
+
 class WorkerExit(IntEnum):
     """The calibration worker's exit code (CANCELLED: the daemon stopped it)."""
 

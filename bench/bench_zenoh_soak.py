@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from agent import rig
-from agent.recorder import histogram_percentile, latency_summary
+from agent.latency import histogram_percentile, latency_summary
 from bench.soak_load import QUERY_TIMEOUT_S
 
 ROOT = Path(__file__).resolve().parents[1]

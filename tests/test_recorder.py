@@ -24,6 +24,7 @@ from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
 import agent.recorder as recorder_module
+from agent.latency import histogram_percentile
 from agent.recorder import EVENTS_TOPIC, TF_STATIC_TOPIC, SegmentRecorder
 from agent.recording import record
 from agent.salvage import salvage_active
@@ -326,15 +327,15 @@ def test_the_latency_histogram_counts_every_sample_and_differences_give_an_inter
     hist1, hist2 = first["latency_hist_ms"], second["latency_hist_ms"]
     assert sum(hist1.values()) == first["latency_ms"]["n"]
     assert sum(hist2.values()) == second["latency_ms"]["n"]
-    assert recorder_module.histogram_percentile(hist1, 0.99) <= 100.0  # 50 ms chunks + 50
+    assert histogram_percentile(hist1, 0.99) <= 100.0  # 50 ms chunks + 50
     later = {k: n - hist1.get(k, 0) for k, n in hist2.items()}
     assert sum(later.values()) == 30
     # The slow interval alone (the whole run's reservoir mixes both).
-    assert recorder_module.histogram_percentile(later, 0.99) == 300.0
-    assert recorder_module.histogram_percentile(later, 0.5) == 200.0
-    assert recorder_module.histogram_percentile(later, 0.2) == 100.0
-    assert recorder_module.histogram_percentile({}, 0.99) is None
-    assert recorder_module.histogram_percentile({"inf": 1}, 0.5) == math.inf
+    assert histogram_percentile(later, 0.99) == 300.0
+    assert histogram_percentile(later, 0.5) == 200.0
+    assert histogram_percentile(later, 0.2) == 100.0
+    assert histogram_percentile({}, 0.99) is None
+    assert histogram_percentile({"inf": 1}, 0.5) == math.inf
 
 
 CHILD = textwrap.dedent(
