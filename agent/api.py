@@ -32,6 +32,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import zenoh
+
 from agent.requests import (
     DEFAULT_MAX_SECONDS,
     SCHEMA,
@@ -126,8 +128,6 @@ class FleetInterface:
         max_seconds: float = DEFAULT_MAX_SECONDS,
         watch: Callable[[int | None], list[dict]] | None = None,
     ) -> None:
-        import zenoh
-
         self.robot_id = check_robot_id(robot_id)
         self.keys = robot_keys(robot_id)
         self._on_trigger = on_trigger

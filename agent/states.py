@@ -30,6 +30,8 @@ class Trigger(StrEnum):
     MANOEUVRE = "manoeuvre"
     STARTUP = "startup"
     REQUEST = "request"
+    DRIFT = "drift"  # a confirmed drift applied (the history's trigger)
+    WATCH = "watch"  # a drift watch window's calibration (never a history entry)
 
 
 class Phase(StrEnum):
@@ -55,6 +57,23 @@ class Verdict(StrEnum):
     def of(cls, entry: dict[str, object]) -> Verdict:
         return cls.ACCEPTED if entry.get("accepted") else cls.REJECTED
 
+
+class WatchVerdict(StrEnum):
+    """A drift watch window's judgement against the calibration in force."""
+
+    CONSISTENT = "consistent"
+    DRIFT = "drift"
+    INSUFFICIENT = "insufficient"
+
+
+def job_phase(accepted: bool, code: int) -> Phase:
+    """A finished job's phase: done (accepted), cancelled, rejected by the gates (the
+    worker succeeded) or failed (it did not)."""
+    if accepted:
+        return Phase.DONE
+    if code == WorkerExit.CANCELLED:
+        return Phase.CANCELLED
+    return Phase.REJECTED if code == WorkerExit.OK else Phase.FAILED
 
 
 class WorkerExit(IntEnum):

@@ -1,6 +1,6 @@
 """Accuracy against simulator truth: Monte Carlo over seeds and conditions, and repeatability.
 
-    python bench/accuracy.py [--seeds N] [--jobs J] [--geometries-only]
+    python -m bench.accuracy [--seeds N] [--jobs J] [--geometries-only]
 
 Conditions: both models x range noise (5, 10, 20 mm) x clutter (a walking person and 1%
 outlier beams) off/on x time offset off/on (estimated when on). Per parameter: mean error,
@@ -15,12 +15,8 @@ import argparse
 import itertools
 import math
 import sys
-from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import (  # noqa: E402
+from bench.common import (
     SUMMARY_HEADERS,
     Case,
     calibrate_case,
@@ -32,7 +28,7 @@ from bench.common import (  # noqa: E402
     table,
     unit,
 )
-from drivers.sim.simulate import REFERENCE  # noqa: E402
+from drivers.sim.simulate import REFERENCE
 
 MODELS = ("tricycle", "differential")
 NOISE = (0.005, 0.01, 0.02)
@@ -253,15 +249,21 @@ def run_urg(seeds: int, jobs: int) -> dict:
     return out
 
 
+def model_section(title: str, m: dict, conditions: int, seeds: int) -> list[str]:
+    """One model's summary table under its title, then its failures."""
+    return [
+        f"\nAccuracy, {title}: {m['runs']} runs ({conditions} conditions x {seeds} seeds), "
+        f"{len(m['failures'])} failed",
+        table(SUMMARY_HEADERS, summary_rows(m["summary"])),
+        *(f"  failed: {f}" for f in m["failures"]),
+    ]
+
+
 def urg_report(urg: dict) -> str:
     parts = []
     for model, m in urg["by_model"].items():
-        parts.append(
-            f"\nAccuracy, 240-degree scanner (URG-04LX-like), {model}: {m['runs']} runs "
-            f"(2 conditions x {urg['seeds_per_condition']} seeds), {len(m['failures'])} failed"
-        )
-        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
-        parts += [f"  failed: {f}" for f in m["failures"]]
+        title = f"240-degree scanner (URG-04LX-like), {model}"
+        parts += model_section(title, m, 2, urg["seeds_per_condition"])
     return "\n".join(parts)
 
 
@@ -287,12 +289,7 @@ def report(result: dict) -> str:
     mc, rep = result["monte_carlo"], result["repeatability"]
     parts = []
     for model, m in mc["by_model"].items():
-        parts.append(
-            f"\nAccuracy, {model}: {m['runs']} runs (12 conditions x "
-            f"{mc['seeds_per_condition']} seeds), {len(m['failures'])} failed"
-        )
-        parts.append(table(SUMMARY_HEADERS, summary_rows(m["summary"])))
-        parts += [f"  failed: {f}" for f in m["failures"]]
+        parts += model_section(model, m, 12, mc["seeds_per_condition"])
         rows = []
         for noise, summ in m["by_noise"].items():
             if not summ:

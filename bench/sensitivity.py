@@ -1,6 +1,6 @@
 """Sensitivity: accuracy vs manoeuvre length, segment length and pairing strategy.
 
-    python bench/sensitivity.py [--seeds N] [--jobs J]
+    python -m bench.sensitivity [--seeds N] [--jobs J]
 
 Scans: simulated tricycle logs (10 mm noise, clutter on), errors against truth, in units of
 the issue's tolerance. Pose stream: the real censi_lstraight log (no truth), differences
@@ -17,11 +17,9 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from bench.common import (  # noqa: E402
+from bench.common import (
     DATA,
     DEFAULT_TURNS,
     REPO,
@@ -36,9 +34,9 @@ from bench.common import (  # noqa: E402
     table,
     with_settings,
 )
-from calib.calibrate import Settings  # noqa: E402
-from contract.choices import PAIRINGS  # noqa: E402
-from drivers.sim.truth import TOLERANCE  # noqa: E402
+from calib.calibrate import Settings
+from contract.choices import PAIRINGS
+from drivers.sim.truth import TOLERANCE
 
 TURNS = (0.75, 1.0, 1.58)
 SEGMENTS = (0.25, 0.5, 1.0)
@@ -127,16 +125,12 @@ def _mean(records: list[dict], key: str, **tags: object) -> dict[str, float]:
 
 
 def plots(scan_res: dict, censi_res: dict) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     IMG.mkdir(parents=True, exist_ok=True)
     for r in scan_res["records"]:
         r["scaled"] = _scaled(r)
     out = []
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    fig = Figure(figsize=(6, 3.6), dpi=90)
+    ax = fig.subplots()
     names = list(_mean(scan_res["records"], "scaled", turns=TURNS[-1]))
     for r in scan_res["records"]:
         r["scaled_sigma"] = {n: v / TOLERANCE[n] for n, v in r.get("sigma", {}).items() if v}
@@ -156,9 +150,9 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
     fig.tight_layout()
     out.append(IMG / "sensitivity_turns.png")
     fig.savefig(out[-1])
-    plt.close(fig)
 
-    fig, axes = plt.subplots(2, 3, figsize=(10, 6), dpi=80, sharey="row")
+    fig = Figure(figsize=(10, 6), dpi=80)
+    axes = fig.subplots(2, 3, sharey="row")
     for row, (res, key, ylabel) in enumerate(
         (
             (scan_res, "scaled", "scans: |error| / tolerance"),
@@ -185,7 +179,6 @@ def plots(scan_res: dict, censi_res: dict) -> list[Path]:
     fig.tight_layout()
     out.append(IMG / "sensitivity_segments.png")
     fig.savefig(out[-1])
-    plt.close(fig)
     return out
 
 

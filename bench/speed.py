@@ -1,6 +1,6 @@
 """Speed and scale: calibration wall time vs log length, where the time goes, peak memory.
 
-    python bench/speed.py [--minutes 1 2.5 5 10 20] [--jobs J]
+    python -m bench.speed [--minutes 1 2.5 5 10 20] [--jobs J]
 
 Longer logs: more spiral turns (same radii and speed). Logs are simulated first (in
 parallel), then calibrated one at a time so the timings do not compete. Stages: log
@@ -19,11 +19,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from matplotlib.figure import Figure
 
-from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table  # noqa: E402
-from bench.stages import timed_calibration  # noqa: E402
+from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table
+from bench.stages import timed_calibration
 
 MINUTES = (1.0, 2.5, 5.0, 10.0, 20.0)
 MEMORY_TARGET_MB = 1024.0
@@ -97,14 +96,10 @@ def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
 
 def plot(res: dict) -> Path:
     """Stacked stage times vs log length -> docs/img/speed_scale.png."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = sorted(res["runs"], key=lambda r: r["duration_s"])
     x = [r["duration_s"] / 60 for r in runs]
-    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=90)
+    fig = Figure(figsize=(6, 3.6), dpi=90)
+    ax = fig.subplots()
     stages = ("read_s", "deskew_s", "match_s", "optimise_s")
     ax.stackplot(x, [[r[s] for r in runs] for s in stages], labels=[s[:-2] for s in stages])
     ax.set(
@@ -117,7 +112,6 @@ def plot(res: dict) -> Path:
     path = REPO / "docs" / "img" / "speed_scale.png"
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
-    plt.close(fig)
     return path
 
 

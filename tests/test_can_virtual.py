@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import uuid
+from collections.abc import Iterator
+from typing import Any
 
 import can
 import numpy as np
@@ -14,7 +17,7 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.source import BACKOFF, CanJointSource
 from drivers.source import LogMessage
-from tests.timing import most_attempts, until
+from tests.timing import collect, most_attempts, until
 
 NAMES = ("front_wheel", "steering")
 TICK = 2 * math.pi / 163840
@@ -26,12 +29,6 @@ def _virtual_config() -> CanConfig:
     return CanConfig().with_bus(interface="virtual", channel=f"selfcal-{uuid.uuid4().hex}")
 
 
-def _collect(src: CanJointSource, topic: str, n: int, timeout: float = 10.0) -> list[LogMessage]:
-    got: list[LogMessage] = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and sum(m.topic == topic for m in got) < n:
-        got += src.read(0.2)
-    return got
 
 
 def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
@@ -39,6 +36,28 @@ def _wait_connected(src: CanJointSource, timeout: float = 5.0) -> None:
     while not src.stats()["connected"]:
         assert time.monotonic() < deadline, "the source did not open its bus"
         time.sleep(0.01)
+
+
+def _play(
+    src: CanJointSource, channel: str, stamps: np.ndarray, first: np.ndarray,
+    second: np.ndarray, counter_start: Any,
+) -> tuple[list[LogMessage], list[LogMessage], dict[str, int]]:
+    """Publish two joints' samples on the virtual bus to ``src`` (at once, not paced): its
+    joint states (one per sample), its raw frames (two per sample) and its stats."""
+    src.start()
+    try:
+        _wait_connected(src)
+        with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
+            enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=counter_start)
+            assert publish(bus, enc, stamps, first, second, speed=math.inf) == len(stamps)
+            got = collect(src, "/joint_states", len(stamps))
+        stats = src.stats()
+    finally:
+        src.stop()
+    joints = [m for m in got if m.topic == "/joint_states"]
+    frames = [m for m in got if m.topic == "/can/frames"]
+    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    return joints, frames, stats
 
 
 @pytest.fixture(scope="module")
@@ -49,25 +68,11 @@ def sample(sample_tricycle: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> None:
     config = _virtual_config()
-    src = CanJointSource(config, NAMES)
-    src.start()
-    try:
-        _wait_connected(src)
-        stamps, wheel, steering = sample
-        with can.Bus(
-            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
-        ) as robot:
-            enc = JointFrameEncoder(
-                config, load_dbc(config), counter_start=2**31 - 600_000 - round(wheel[0] / TICK)
-            )
-            assert publish(robot, enc, stamps, wheel, steering, speed=math.inf) == len(stamps)
-            got = _collect(src, "/joint_states", len(stamps))
-        stats = src.stats()
-    finally:
-        src.stop()
-    joints = [m for m in got if m.topic == "/joint_states"]
-    frames = [m for m in got if m.topic == "/can/frames"]
-    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    stamps, wheel, steering = sample
+    joints, frames, stats = _play(
+        CanJointSource(config, NAMES), config.bus["channel"], stamps, wheel, steering,
+        2**31 - 600_000 - round(wheel[0] / TICK),
+    )
     assert stats["wraps"] == 1 and stats["samples"] == len(stamps) and stats["unpaired"] == 0
     assert [m.message["name"] for m in joints[:1]] == [list(NAMES)]
     pos = np.array([m.message["position"] for m in joints])
@@ -79,44 +84,50 @@ def test_virtual_robot_to_joint_states_across_an_int32_wrap(sample: tuple) -> No
     assert (raw["id"], raw["dlc"], raw["is_extended"], len(raw["data"])) == (0x181, 8, False, 8)
 
 
-def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -> None:
+@contextlib.contextmanager
+def _tricycle_on_a_virtual_bus() -> Iterator[tuple[CanJointSource, can.BusABC, JointFrameEncoder]]:
+    """A started tricycle source, the robot's side of its virtual bus, and an encoder."""
     config = _virtual_config()
     src = CanJointSource(config, NAMES)
     src.start()
     try:
         _wait_connected(src)
-        stamps, wheel, steering = sample
-        enc = JointFrameEncoder(config, load_dbc(config))
-        rng = np.random.default_rng(4)
         with can.Bus(
             interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
         ) as robot:
-            for k in range(60):
-                t = stamps[k] * 1e-9
-                for msg in enc.frames(wheel[k], steering[k], t):
-                    robot.send(msg)
-                junk = [
-                    can.Message(
-                        timestamp=t,
-                        arbitration_id=int(rng.integers(0x200, 0x7FF)),
-                        is_extended_id=False,
-                        data=rng.bytes(8),
-                    ),
-                    can.Message(
-                        timestamp=t,
-                        arbitration_id=0x181,
-                        is_extended_id=False,
-                        data=rng.bytes(int(rng.integers(0, 8))),
-                    ),
-                    can.Message(
-                        timestamp=t, arbitration_id=0x40, is_error_frame=True, data=bytes(8)
-                    ),
-                ]
-                robot.send(junk[k % 3])
-            got = _collect(src, "/can/frames", 180)
-        stats = src.stats()
+            yield src, robot, JointFrameEncoder(config, load_dbc(config))
     finally:
         src.stop()
+
+
+def test_bad_frames_on_the_bus_are_counted_and_decoding_goes_on(sample: tuple) -> None:
+    stamps, wheel, steering = sample
+    rng = np.random.default_rng(4)
+    with _tricycle_on_a_virtual_bus() as (src, robot, enc):
+        for k in range(60):
+            t = stamps[k] * 1e-9
+            for msg in enc.frames(wheel[k], steering[k], t):
+                robot.send(msg)
+            junk = [
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=int(rng.integers(0x200, 0x7FF)),
+                    is_extended_id=False,
+                    data=rng.bytes(8),
+                ),
+                can.Message(
+                    timestamp=t,
+                    arbitration_id=0x181,
+                    is_extended_id=False,
+                    data=rng.bytes(int(rng.integers(0, 8))),
+                ),
+                can.Message(
+                    timestamp=t, arbitration_id=0x40, is_error_frame=True, data=bytes(8)
+                ),
+            ]
+            robot.send(junk[k % 3])
+        got = collect(src, "/can/frames", 180)
+        stats = src.stats()
     assert sum(m.topic == "/joint_states" for m in got) == 60
     assert (stats["unknown_id"], stats["wrong_dlc"], stats["error_frames"]) == (20, 20, 20)
     assert stats["bus_off"] == 20 and stats["frames"] == 180
@@ -143,24 +154,14 @@ def test_a_bus_that_cannot_open_is_retried_and_stop_is_prompt() -> None:
 
 
 def test_stale_steering_is_flagged_in_stats(sample: tuple) -> None:
-    config = _virtual_config()
-    src = CanJointSource(config, NAMES)
-    src.start()
-    try:
-        _wait_connected(src)
-        stamps, wheel, steering = sample
-        enc = JointFrameEncoder(config, load_dbc(config))
-        with can.Bus(
-            interface="virtual", channel=config.bus["channel"], preserve_timestamps=True
-        ) as robot:
-            for k in range(20):
-                frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
-                for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
-                    robot.send(msg)
-            got = _collect(src, "/can/frames", 25)
+    stamps, wheel, steering = sample
+    with _tricycle_on_a_virtual_bus() as (src, robot, enc):
+        for k in range(20):
+            frames = enc.frames(wheel[k], steering[k], stamps[k] * 1e-9)
+            for msg in frames if k < 5 else frames[:1]:  # the steering sensor falls silent
+                robot.send(msg)
+        got = collect(src, "/can/frames", 25)
         stats = src.stats()
-    finally:
-        src.stop()
     assert sum(m.topic == "/joint_states" for m in got) == 5  # no sample invented
     assert stats["steering_stale"] == 1 and stats["stale_episodes"] == 1
     assert stats["unpaired"] == 14
@@ -207,20 +208,7 @@ def test_differential_robot_records_both_wheels_across_their_wraps(tmp_path, sam
         "left": 2**31 - round(left[mid] / TICK),
         "right": 2**31 - round(right[mid + 50] / TICK),
     }
-    src = source_from_robot(spec)
-    src.start()
-    try:
-        _wait_connected(src)
-        with can.Bus(interface="virtual", channel=channel, preserve_timestamps=True) as bus:
-            enc = JointFrameEncoder(src.config, load_dbc(src.config), counter_start=start)
-            assert publish(bus, enc, stamps, left, right, speed=math.inf) == len(stamps)
-            got = _collect(src, "/joint_states", len(stamps))
-        stats = src.stats()
-    finally:
-        src.stop()
-    joints = [m for m in got if m.topic == "/joint_states"]
-    frames = [m for m in got if m.topic == "/can/frames"]
-    assert len(joints) == len(stamps) and len(frames) == 2 * len(stamps)
+    joints, frames, stats = _play(source_from_robot(spec), channel, stamps, left, right, start)
     assert {m.message["id"] for m in frames} == {0x181, 0x183}
     assert stats["left_wraps"] == 1 and stats["right_wraps"] == 1 and stats["wraps"] == 2
     assert stats["samples"] == len(stamps) and stats["unpaired"] == 0

@@ -11,23 +11,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import queue
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from agent.commands import documented_parser
 from agent.states import ExitCode
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "demo",
-        help="a simulated robot calibrating itself end to end (fakes, agent, Zenoh)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = documented_parser(
+        sub, "demo", "a simulated robot calibrating itself end to end (fakes, agent, Zenoh)",
+        __doc__,
     )
     p.add_argument(
         "--output-dir", type=Path, default=Path("out/demo"),
@@ -104,8 +104,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _follow(watcher: Any, agent: Any, timeout: float) -> dict[str, Any] | None:
     """Print state changes until a calibration entry arrives; the entry or None."""
-    import queue
-
     deadline = time.monotonic() + timeout
     last = None
     while time.monotonic() < deadline:

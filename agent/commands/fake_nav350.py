@@ -8,21 +8,19 @@ Also runnable as ``python -m agent.commands.fake_nav350``.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from agent.commands import standalone, stop_on_signals
 from agent.states import ExitCode
+from drivers.nav350.defaults import DEFAULT_PORTS
 
 if TYPE_CHECKING:
     from drivers.nav350.scansource import ScanSource
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from drivers.nav350.defaults import DEFAULT_PORTS
-
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default loopback)")
     p.add_argument("--port", type=int, help="TCP port, 0 = any free (default 2111 / 2112)")
     p.add_argument("--framing", choices=sorted(DEFAULT_PORTS), default="cola-a")
@@ -51,7 +49,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from contract.mcap_source import LogError
-    from drivers.nav350.defaults import DEFAULT_PORTS
     from drivers.nav350.fake import FakeNav350
     from drivers.nav350.scansource import ReplaySource, WorldSource
 
@@ -89,10 +86,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"selfcal: cannot listen on {args.host}:{port}: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     print(f"fake NAV350 listening on {args.host}:{fake.port} ({args.framing}), {what}", flush=True)
     try:
         while not stop.wait(0.5):
@@ -104,9 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="fake-nav350", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
+    return standalone("fake-nav350", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

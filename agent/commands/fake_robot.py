@@ -15,12 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
+from agent.commands import documented_parser, standalone, stop_on_signals
 from agent.states import ExitCode
 from contract.files import atomic_write
 
@@ -48,11 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "fake-robot",
-        help="play a log as one robot: fake NAV350 + fake CAN bus on one clock",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = documented_parser(
+        sub, "fake-robot", "play a log as one robot: fake NAV350 + fake CAN bus on one clock",
+        __doc__,
     )
     add_arguments(p)
     p.set_defaults(func=run)
@@ -76,18 +73,10 @@ def run(args: argparse.Namespace) -> int:
             return ExitCode.BAD_INPUT
     try:
         spec = load_robot(args.robot)
+        same = ("nav350_port", "can_port", "channel", "framing", "start_at", "hold",
+                "clock_start_ms", "drift_ppm")  # the options named as VirtualRobot's arguments
         robot = VirtualRobot(
-            args.log,
-            spec,
-            base_dir=args.robot.parent,
-            nav350_port=args.nav350_port,
-            can_port=args.can_port,
-            channel=args.channel,
-            framing=args.framing,
-            start_at=args.start_at,
-            hold=args.hold,
-            clock_start_ms=args.clock_start_ms,
-            drift_ppm=args.drift_ppm,
+            args.log, spec, base_dir=args.robot.parent, **{k: getattr(args, k) for k in same}
         )
         robot.start()
     except (RobotFileError, LogError, CanConfigError, ValueError) as exc:
@@ -96,10 +85,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"selfcal: cannot listen: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     try:
         info = {**robot.info(), "pid": os.getpid(), "log": str(args.log)}
         if args.ready_file is not None:
@@ -123,9 +109,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="fake-robot", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
+    return standalone("fake-robot", __doc__, add_arguments, run, argv)
 
 
 if __name__ == "__main__":

@@ -18,10 +18,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from agent.states import WatchVerdict
 from contract.params import human_unit, is_angle
 from contract.watchspec import WatchSpec
 
-CONSISTENT, DRIFT, INSUFFICIENT = "consistent", "drift", "insufficient"
+CONSISTENT, DRIFT, INSUFFICIENT = (
+    WatchVerdict.CONSISTENT, WatchVerdict.DRIFT, WatchVerdict.INSUFFICIENT
+)
 
 
 @dataclass(frozen=True)

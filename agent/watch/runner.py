@@ -19,20 +19,21 @@ from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 from agent.gates import evaluate
+from agent.jobs import Job, WorkerProcess
 from agent.requests import TriggerReply
+from agent.states import Trigger
 from agent.store import new_id
 from agent.times import iso, utc_now
 from agent.watch.confirm import Confirmed, Confirmer, window_of
 from agent.watch.judge import DRIFT, INSUFFICIENT, judge
 from agent.watch.store import WatchStore
 from agent.watch.windows import Motion, Planner
-from agent.worker import Job, WorkerProcess
 
 if TYPE_CHECKING:
     from agent.daemon import Agent
 
 log = logging.getLogger("selfcal.agent.watch")
-TRIGGER = "drift"  # the history trigger of an applied drift
+TRIGGER = Trigger.DRIFT  # the history trigger of an applied drift
 
 
 class WatchRunner:
@@ -120,7 +121,7 @@ class WatchRunner:
             start_ns=window[0],
             end_ns=window[1],
             initial=agent.store.initial(),
-            trigger="watch",
+            trigger=Trigger.WATCH,
             dir=self.jobs_dir,
         )
         settings = agent.settings
