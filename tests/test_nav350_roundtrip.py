@@ -132,8 +132,10 @@ def test_recorded_log_reads_back_like_the_original(replay, tmp_path):
         fake.stop()
     back = read_log(path, joint_names=("w",)).scans
     assert back is not None and len(back.stamps_ns) == 20
-    k0 = fake.served[0][0]
-    orig = replay.scans.ranges[k0 : k0 + 20]
+    # The scans the fake answered with: consecutive, unless a late request made it skip
+    # to the scan in progress (a loaded machine), so by index, not as a run from the first.
+    served = [k for k, _, _ in list(fake.served)[:20]]
+    orig = replay.scans.ranges[served]
     fin = np.isfinite(orig)
     assert np.array_equal(np.isfinite(back.ranges), fin)
     assert np.max(np.abs(back.ranges[fin] - orig[fin])) <= 0.001
