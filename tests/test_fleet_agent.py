@@ -60,6 +60,8 @@ def test_the_service_follows_the_real_agent_and_relays_a_technicians_requests(tm
                 agent.kill()
                 wait_for("offline", lambda: not svc.api(f"/api/robots/{ROBOT}")["alive"],
                          timeout=60)
+                status, body = request("POST", url, {"action": "arm"}, token=TOKEN)
+                assert status == 504 and "no answer" in body["error"], body
                 alerts = svc.api("/api/alerts")["alerts"]
                 assert {(a["robot"], a["kind"]) for a in alerts} == {
                     (ROBOT, "offline"), (ROBOT, "stale")}  # stale: never calibrated

@@ -137,9 +137,10 @@ def test_technician_actions_need_a_matching_token_and_are_logged(tmp_path):
             [logged, *_] = svc.api("/api/actions")["actions"]
             assert logged["who"] == "alice" and logged["robot"] == R
             assert logged["request"] == {"schema": 1, "action": "calibrate", "seconds": 60.0}
-            status, body = request("POST", svc.url + "/api/robots/ghost/actions",
-                                   {"action": "arm"}, token="s3cret-token-of-alice")
-            assert status == 504 and "no answer" in body["error"]
+            for ghost in ("ghost", "*", "r$*"):  # only a robot heard of, never a pattern
+                status, body = request("POST", svc.url + f"/api/robots/{ghost}/actions",
+                                       {"action": "arm"}, token="s3cret-token-of-alice")
+                assert status == 404 and "unknown robot" in body["error"], ghost
 
 
 def test_two_services_share_one_postgresql_database(tmp_path):

@@ -120,6 +120,8 @@ def create_app(store: Store, settings: views.Settings, *,
         name = actions.who(tokens, request.headers.get("authorization"))
         if name is None:
             return _error(401, "a technician's bearer token is needed")
+        if await run_in_threadpool(store.robot, robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
         try:
             body = json.loads(await request.body())
             req = actions.trigger_request(body)
