@@ -2,8 +2,8 @@
 
 Robots (the agent's interface stub), a router and the service run as processes; the browser
 only reaches 127.0.0.1 (every other host name resolves to nothing). Screenshots go to the
-test's tmp dir; ``SELFCAL_FLEET_SCREENSHOT=PATH`` also copies the fleet table's there (how
-docs/img/fleet.png is made).
+test's tmp dir; ``SELFCAL_FLEET_SCREENSHOT=PATH`` also copies the fleet table's there and a
+robot page's beside it as ``*-robot.png`` (how docs/img/fleet.png and fleet-robot.png are made).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import contextlib
 import json
 import os
 import shutil
+from pathlib import Path
 
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service as DriverService
@@ -120,6 +121,9 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         assert [m[1:] for m in marks] == [[4, 2, 2]] * 6
         assert count(driver, "#history tbody tr") == 4
         assert driver.save_screenshot(str(tmp_path / "robot-01.png"))
+        if os.environ.get("SELFCAL_FLEET_SCREENSHOT"):
+            docs = Path(os.environ["SELFCAL_FLEET_SCREENSHOT"])
+            shutil.copy(tmp_path / "robot-01.png", docs.with_name(docs.stem + "-robot.png"))
 
         driver.get(svc.url + f"/robots/{ROBOTS[1]}")
         wait.until(lambda d: count(d, "#zplot svg.plot") == 2)

@@ -22,7 +22,7 @@ function frame(title, xs, lo, hi, unit) {
     svg("line", { class: "axis", x1: M.l, y1: H - M.b, x2: W - M.r, y2: H - M.b }),
     svg("line", { class: "axis", x1: M.l, y1: M.t, x2: M.l, y2: H - M.b }));
   for (const v of [ylo + pad, (ylo + yhi) / 2, yhi - pad]) {
-    root.append(svg("text", { x: 2, y: Y(v) + 4 }, v.toPrecision(5)));
+    root.append(svg("text", { x: 2, y: Y(v) + 4 }, String(Number(v.toPrecision(5)))));
   }
   const day = t => new Date(t).toISOString().slice(0, 10);
   root.append(svg("text", { x: X(x0), y: H - 8 }, day(x0)));
