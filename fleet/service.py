@@ -1,12 +1,14 @@
 """The running service: a store, a Zenoh session with the ingest, and the web app on uvicorn.
 
 ``serve`` blocks until SIGTERM/SIGINT (uvicorn's handlers), then stops the ingest (writing
-what it queued), closes the session and the database.
+what it queued), closes the session and the database; SIGTERM then returns 0.
 """
 
 from __future__ import annotations
 
 import logging
+import signal
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,6 +89,11 @@ def serve(zenoh_config: Any, options: Options,
                  "technician actions enabled" if tokens else "read-only")
         if on_ready is not None:
             on_ready(url)
+        # uvicorn catches SIGTERM, shuts down, restores the handler it found and raises the
+        # signal again: with the default handler that would kill us before the queued
+        # events are written. A no-op handler makes SIGTERM a clean exit 0.
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, lambda *_: None)
         server.run()
         return 0
     finally:

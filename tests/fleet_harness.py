@@ -88,16 +88,19 @@ class Service:
 
 
 @contextlib.contextmanager
-def service(endpoint: str, db: str | Path, *args: str, http_port: int | None = None,
+def service(endpoint: str | None, db: str | Path, *args: str, http_port: int | None = None,
             log_dir: Path | None = None, timeout: float = 60.0) -> Iterator[Service]:
     """``selfcal fleet --connect endpoint --db db``; yield once its API answers; stop it.
+
+    With ``endpoint`` None, ``args`` say how to join (``--listen ...``).
 
     Its stderr goes to ``log_dir`` (default: the SQLite file's directory)."""
     http_port = http_port or free_port()
     log_dir = log_dir or Path(db).parent
     err = open(log_dir / f"fleet-{http_port}.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
-        [sys.executable, "-m", "agent.cli", "fleet", "--connect", endpoint, "--db", str(db),
+        [sys.executable, "-m", "agent.cli", "fleet",
+         *(["--connect", endpoint] if endpoint else []), "--db", str(db),
          "--http", f"127.0.0.1:{http_port}", *args],
         stdout=subprocess.DEVNULL, stderr=err, text=True, env=env(), cwd=ROOT)
     svc = Service(proc, f"http://127.0.0.1:{http_port}")

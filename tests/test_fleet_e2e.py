@@ -8,7 +8,14 @@ import signal
 
 from tests.fleet_harness import request, router, service, wait_for
 from tests.pg_harness import postgres
-from tests.zenoh_harness import client_config, get, open_session, stub, write_config
+from tests.zenoh_harness import (
+    client_config,
+    free_port,
+    get,
+    open_session,
+    stub,
+    write_config,
+)
 
 R = "r1"
 DRIFT = {"schema": 1, "robot": R, "drifted": ["laser_yaw"], "z": {"laser_yaw": 75.2},
@@ -90,6 +97,7 @@ def test_a_restarted_service_backfills_and_a_killed_robot_shows_offline(tmp_path
             try:
                 with service(endpoint, db) as svc:
                     wait_for("backfill", lambda: len(svc.entries(R)) == 2)
+                assert svc.proc.returncode == 0  # SIGTERM: queued events written, then exit 0
                 # While the service is down, the robot calibrates.
                 [(ok, reply)] = get(client, f"selfcal/{R}/trigger", json.dumps(
                     {"schema": 1, "action": "calibrate", "seconds": 60}).encode())
@@ -165,3 +173,14 @@ def test_two_services_share_one_postgresql_database(tmp_path):
                 wait_for("all entries", lambda s=svc: [_bare(e) for e in s.entries(R)] == history)
                 assert svc.api("/api/stats")["rows"]["calibrations"] == 3
                 assert svc.api("/api/stats")["rows"]["robots"] == 1
+
+
+def test_the_service_as_a_listening_peer(tmp_path):
+    port = free_port()
+    robot_cfg = write_config(tmp_path / "robot.json5",
+                             client_config(f"tcp/127.0.0.1:{port}", timeout_ms=20000))
+    with service(None, tmp_path / "fleet.sqlite", "--listen", f"tcp/127.0.0.1:{port}") as svc, \
+            stub(robot_cfg, R, timeout=30):
+        robot = wait_for("robot seen", lambda: (r := svc.maybe(f"/api/robots/{R}")) and
+                         r["alive"] and r["status"] and r)
+        assert robot["status"]["robot"] == R and len(svc.entries(R)) == 2

@@ -56,7 +56,16 @@ def run(args: argparse.Namespace) -> int:
     from agent.journal import setup_logging
 
     setup_logging(args.log_level)
-    from fleet.service import Options, ServiceError, serve
+    try:
+        import sqlalchemy  # noqa: F401
+        import starlette  # noqa: F401
+        import uvicorn  # noqa: F401
+
+        from fleet.service import Options, ServiceError, serve
+    except ImportError as exc:
+        print(f"selfcal fleet needs its web stack ({exc.name} is missing): "
+              "pip install 'selfcal[fleet]'", file=sys.stderr)
+        return 2
 
     try:
         config = zenoh_config_of(args)
