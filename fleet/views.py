@@ -81,9 +81,9 @@ def summaries(store: Store, settings: Settings, now: datetime | None = None) -> 
     return out
 
 
-def summary(store: Store, robot_id: str, settings: Settings,
-            now: datetime | None = None) -> dict[str, Any] | None:
-    """One robot's summary plus its downsampled status history and drift events."""
+def summary(store: Store, robot_id: str, settings: Settings, now: datetime | None = None,
+            history: int = 500) -> dict[str, Any] | None:
+    """One robot's summary plus its drift events and the last ``history`` statuses kept."""
     row = store.robot(robot_id)
     if row is None:
         return None
@@ -97,7 +97,7 @@ def summary(store: Store, robot_id: str, settings: Settings,
              "drift": drifts[0] if drifts else None}
     robot["alerts"] = alerts_of(robot, settings, now)
     robot["drifts"] = drifts
-    robot["status_history"] = store.status_history(robot_id)
+    robot["status_history"] = store.status_history(robot_id, history) if history else []
     return robot
 
 

@@ -82,6 +82,10 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                 status, body = request("GET", svc.url + f"/api/robots/{R}/calibrations?limit=x")
                 assert status == 400 and "limit" in body["error"]
                 assert request("GET", svc.url + "/api/robots/nobody")[0] == 404
+                status, body = request("GET", svc.url + f"/api/robots/{R}?history=-1")
+                assert status == 400 and "history must be" in body["error"]
+                assert svc.api(f"/api/robots/{R}?history=0")["status_history"] == []
+                assert len(svc.api(f"/api/robots/{R}?history=1")["status_history"]) == 1
                 token.undeclare()
                 junk.undeclare()
             finally:

@@ -36,12 +36,13 @@ def _error(status: int, reason: str) -> JSONResponse:
     return JSONResponse({"error": reason}, status_code=status)
 
 
-def _limit(request: Request) -> int | None:
-    text = request.query_params.get("limit")
+def _count(request: Request, name: str, low: int = 1) -> int | None:
+    text = request.query_params.get(name)
     if text is None:
         return None
-    if not text.isdigit() or int(text) < 1:
-        raise ValueError(f"limit must be a positive integer, got {text!r}")
+    if not text.isdigit() or int(text) < low:
+        what = "a positive integer" if low else "an integer >= 0"
+        raise ValueError(f"{name} must be {what}, got {text!r}")
     return int(text)
 
 
@@ -80,13 +81,18 @@ def create_app(store: Store, settings: views.Settings, *,
 
     def api_robot(request: Request) -> Response:
         robot = request.path_params["robot"]
-        found = views.summary(store, robot, settings)
+        try:
+            history = _count(request, "history", low=0)
+        except ValueError as exc:
+            return _error(400, str(exc))
+        found = views.summary(store, robot, settings,
+                              history=500 if history is None else min(history, 20_000))
         return _error(404, f"unknown robot {robot!r}") if found is None else JSONResponse(found)
 
     def api_calibrations(request: Request) -> Response:
         robot = request.path_params["robot"]
         try:
-            limit = _limit(request)
+            limit = _count(request, "limit")
         except ValueError as exc:
             return _error(400, str(exc))
         if store.robot(robot) is None:
