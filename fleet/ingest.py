@@ -25,6 +25,7 @@ log = logging.getLogger(__name__)
 PREFIX = "selfcal"
 KINDS = ("status", "calibration", "drift")
 PRUNE_EVERY_S = 3600.0
+MAX_HISTORY = 1000  # the agent's largest history limit
 BACKFILL_TRIES = 6  # a robot whose history query got no answer is asked again: 1, 2, 4... s
 
 
@@ -198,8 +199,15 @@ class Ingest:
                 log.warning("no history from %s after %d tries", robot, BACKFILL_TRIES)
 
     def backfill(self, robot: str) -> bool:
-        """Query a robot's calibration history, queue its entries; whether it answered."""
-        selector = f"{PREFIX}/{robot}/calibration/history?limit={self.backfill_limit}"
+        """Query a robot's calibration history, queue its entries; whether it answered.
+
+        A robot seen before is asked for what it made since its newest stored entry; a new
+        one for its last ``backfill_limit`` entries.
+        """
+        newest = self.store.newest_created(robot)
+        query = (f"since={newest};limit={MAX_HISTORY}" if newest and _iso(newest)
+                 else f"limit={self.backfill_limit}")
+        selector = f"{PREFIX}/{robot}/calibration/history?{query}"
         answered = False
         for reply in self.session.get(selector, timeout=self.query_timeout):
             if reply.ok is None:

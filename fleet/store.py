@@ -147,7 +147,9 @@ class Store:
         return out
 
     def write(self, events: list[Event]) -> dict[str, int]:
-        """Store a batch in one transaction; counts of new calibrations and drift events."""
+        """Store a batch: robots and statuses in one transaction, then the new entries (a
+        crash in between loses none: the next start backfills them). Counts of new
+        calibrations and drift events."""
         received = now_iso()
         latest: dict[str, Event] = {}
         history: list[dict[str, Any]] = []
@@ -261,6 +263,12 @@ class Store:
             newest, (c.robot == newest.c.robot) & (c.created == newest.c.created))
         with self.engine.connect() as conn:
             return {r: json.loads(b) for r, b in conn.execute(q)}
+
+    def newest_created(self, robot: str) -> str | None:
+        """When the robot's newest stored calibration was made (its ``created``), if any."""
+        c = t.calibrations.c
+        with self.engine.connect() as conn:
+            return conn.execute(select(func.max(c.created)).where(c.robot == robot)).scalar()
 
     def in_force(self) -> dict[str, dict[str, Any]]:
         """Each robot's calibration in force (the id its status names), when stored."""
