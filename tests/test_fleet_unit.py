@@ -6,14 +6,20 @@ from __future__ import annotations
 import ctypes.util
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from tests.test_systemd_unit import MAX_EXPOSURE, MDWE_CHILD, ROOT, parse_unit, values
+from tests.test_systemd_unit import (
+    MAX_EXPOSURE,
+    MDWE_CHILD,
+    ROOT,
+    need_tool,
+    parse_unit,
+    values,
+)
 
 UNIT = ROOT / "systemd" / "selfcal-fleet.service"
 AGENT_UNIT = ROOT / "systemd" / "selfcal-agent.service"
@@ -54,13 +60,6 @@ def test_the_zenoh_example_is_the_fleet_account_as_a_client() -> None:
     assert "--zenoh-config /etc/selfcal/zenoh/fleet-service.json5" in UNIT.read_text()
 
 
-def _tool(name: str) -> str:
-    path = shutil.which(name)
-    if path is None:
-        pytest.fail(f"{name} not found: install systemd")
-    return path
-
-
 def _runnable(tmp_path: Path) -> Path:
     selfcal = Path(sys.executable).parent / "selfcal"
     text = UNIT.read_text().replace("/opt/selfcal/venv/bin/selfcal", str(selfcal))
@@ -70,7 +69,7 @@ def _runnable(tmp_path: Path) -> Path:
 
 
 def test_systemd_analyze_verify_and_exposure(tmp_path: Path) -> None:
-    tool = _tool("systemd-analyze")
+    tool = need_tool("systemd-analyze")
     unit = _runnable(tmp_path)
     proc = subprocess.run([tool, "verify", str(unit)], capture_output=True, text=True,
                           timeout=120)
@@ -108,7 +107,9 @@ print("ok")
 def test_the_web_stack_works_under_memory_deny_write_execute(tmp_path: Path) -> None:
     libseccomp = ctypes.util.find_library("seccomp")
     if libseccomp is None:
-        pytest.fail("libseccomp not found (Debian: libseccomp2)")
+        if os.environ.get("SELFCAL_NO_SYSTEMD") == "1":
+            pytest.skip("libseccomp not installed and SELFCAL_NO_SYSTEMD=1")
+        pytest.fail("libseccomp not found (Debian: libseccomp2); or set SELFCAL_NO_SYSTEMD=1")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, "-c", FLEET_CHILD, libseccomp, str(tmp_path / "fleet.sqlite")]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
