@@ -27,11 +27,12 @@ def _stop(proc: subprocess.Popen) -> None:
 
 
 @contextlib.contextmanager
-def router(port: int | None = None) -> Iterator[str]:
-    """``selfcal router`` on a free loopback port; yield its endpoint once it listens."""
+def router(*args: str, port: int | None = None) -> Iterator[str]:
+    """``selfcal router ARGS`` on a free loopback port; yield its endpoint once it listens."""
     port = port or free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    proc = subprocess.Popen([sys.executable, "-m", "agent.cli", "router", "--listen", endpoint],
+    proc = subprocess.Popen([sys.executable, "-m", "agent.cli", "router", "--listen", endpoint,
+                             *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env(), cwd=ROOT)
     try:

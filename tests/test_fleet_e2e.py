@@ -188,3 +188,17 @@ def test_the_service_as_a_listening_peer(tmp_path):
         robot = wait_for("robot seen", lambda: (r := svc.maybe(f"/api/robots/{R}")) and
                          r["alive"] and r["status"] and r)
         assert robot["status"]["robot"] == R and len(svc.entries(R)) == 2
+
+
+def test_a_second_site_joins_through_its_router(tmp_path):
+    """Robots of site B on B's router, B's router connected to A's, the service on A's."""
+    with router() as site_a, router("--connect", site_a) as site_b:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(site_b))
+        with service(site_a, tmp_path / "fleet.sqlite") as svc, stub(robot_cfg, "b-01") as robot:
+            seen = wait_for("site B's robot", lambda: (r := svc.maybe("/api/robots/b-01"))
+                            and r["alive"] and r["status"] and len(svc.entries("b-01")) == 2
+                            and r, timeout=60)
+            assert seen["status"]["robot"] == "b-01"
+            robot.terminate()
+            robot.wait(15)
+            wait_for("offline", lambda: not svc.api("/api/robots/b-01")["alive"], timeout=60)
