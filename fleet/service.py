@@ -55,6 +55,7 @@ def serve(zenoh_config: Any, options: Options,
     import zenoh
 
     from fleet.ingest import Ingest
+    from fleet.live import watch_windows
     from fleet.web.app import create_app
 
     try:
@@ -79,8 +80,11 @@ def serve(zenoh_config: Any, options: Options,
         def trigger(robot: str, request: dict[str, Any]) -> dict[str, Any] | None:
             return actions.send_trigger(session, robot, request, options.query_timeout)
 
+        def watch(robot: str, limit: int) -> dict[str, Any] | None:
+            return watch_windows(session, robot, limit, options.query_timeout)
+
         app = create_app(store, views.Settings(stale_days=options.stale_days),
-                         stats=ingest.stats, tokens=tokens, trigger=trigger)
+                         stats=ingest.stats, tokens=tokens, trigger=trigger, watch=watch)
         config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                 access_log=False, lifespan="off")
         server = uvicorn.Server(config)

@@ -34,6 +34,20 @@ def _when(iso: Any) -> datetime | None:
     return when if when.tzinfo else when.replace(tzinfo=UTC)
 
 
+def _newest_drift(robot: dict[str, Any]) -> dict[str, Any] | None:
+    """The newest confirmed drift known: the last drift event stored, or the one the status's
+    ``watch`` object carries when newer (a drift put while the service was down)."""
+    event = robot.get("drift")
+    watch = ((robot.get("status") or {}).get("watch") or {})
+    current = watch.get("drift") if isinstance(watch, dict) else None
+    if not isinstance(current, dict) or not isinstance(current.get("drifted"), list):
+        return event
+    if event is None or (_when(current.get("since")) or datetime.min.replace(tzinfo=UTC)) > (
+            _when(event.get("since")) or datetime.min.replace(tzinfo=UTC)):
+        return current
+    return event
+
+
 def alerts_of(robot: dict[str, Any], settings: Settings, now: datetime) -> list[dict[str, Any]]:
     """The alerts of one summary (see module doc)."""
     rid, out = robot["robot"], []
@@ -48,7 +62,7 @@ def alerts_of(robot: dict[str, Any], settings: Settings, now: datetime) -> list[
     if last is not None and last.get("accepted") is False:
         reasons = "; ".join(map(str, last.get("reasons") or [])) or "no reason given"
         alert("rejected", f"{last.get('id')} rejected: {reasons}", last.get("created"))
-    drift = robot.get("drift")
+    drift = _newest_drift(robot)
     if drift is not None and not drift.get("applied"):
         since = _when(drift.get("since"))
         later = last is not None and last.get("accepted") and since is not None and (

@@ -83,6 +83,11 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
                  "watch": ["w-1", "w-2"], "mode": "propose", "applied": None}
         client.put(f"selfcal/{ROBOTS[1]}/drift", json.dumps(drift).encode())
         wait_for("drift stored", lambda: svc.api(f"/api/robots/{ROBOTS[1]}")["drift"])
+        windows = [{"id": f"w-{i}", "verdict": "consistent", "created": f"2026-12-17T0{i}:00:00Z",
+                    "z": {"laser_yaw": 0.5 * i - 1.0}} for i in range(5)]
+        watch = client.declare_queryable(f"selfcal/{ROBOTS[0]}/watch", lambda q: q.reply(
+            f"selfcal/{ROBOTS[0]}/watch", json.dumps({"windows": windows}).encode()))
+        stack.callback(watch.undeclare)
         driver = stack.enter_context(browser())
         wait = WebDriverWait(driver, 30, poll_frequency=0.2)
 
@@ -120,6 +125,9 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         # cal-0..cal-3: a 2-sigma bar each; cal-1 and cal-3 rejected, cal-0 and cal-2 accepted
         assert [m[1:] for m in marks] == [[4, 2, 2]] * 6
         assert count(driver, "#history tbody tr") == 4
+        # The robot's watch windows (asked live): one z plot, a point per window.
+        wait.until(lambda d: count(d, "#zplot svg.plot circle") == 5)
+        assert attrs(driver, "#zplot svg.plot", "data-param") == ["laser_yaw"]
         assert driver.save_screenshot(str(tmp_path / "robot-01.png"))
         if os.environ.get("SELFCAL_FLEET_SCREENSHOT"):
             docs = Path(os.environ["SELFCAL_FLEET_SCREENSHOT"])

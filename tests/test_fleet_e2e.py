@@ -88,6 +88,21 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                 assert len(svc.api(f"/api/robots/{R}?history=1")["status_history"]) == 1
                 token.undeclare()
                 junk.undeclare()
+                # The robot's drift-watch windows, asked live and passed on unchanged.
+                windows = [{"id": f"w-{i}", "verdict": "consistent", "z": {"laser_yaw": 0.1 * i},
+                            "created": f"2026-12-17T10:0{i}:00+00:00"} for i in range(3)]
+                answer = client.declare_queryable(f"selfcal/{R}/watch", lambda q: q.reply(
+                    f"selfcal/{R}/watch", json.dumps({"windows": windows, "schema": 1,
+                                                       "robot": R}).encode()))
+                assert svc.api(f"/api/robots/{R}/watch?limit=3") == {"robot": R,
+                                                                      "windows": windows}
+                answer.undeclare()
+                refuse = client.declare_queryable(f"selfcal/{R}/watch", lambda q: q.reply_err(
+                    json.dumps({"reason": "no drift watch on this robot"}).encode()))
+                assert svc.api(f"/api/robots/{R}/watch") == {
+                    "robot": R, "windows": [], "reason": "no drift watch on this robot"}
+                refuse.undeclare()
+                assert request("GET", svc.url + "/api/robots/nobody/watch")[0] == 404
             finally:
                 client.close()
 

@@ -198,3 +198,21 @@ def test_csv_has_a_row_per_entry_with_parameters_and_sigmas():
     assert rows[0] == "id,created,accepted,trigger,job,reasons,laser_yaw,laser_yaw_sigma"
     assert rows[1].startswith("c1,") and rows[1].endswith(",a; b,0.001,0.0001")
     assert len(rows) == 3
+
+
+def test_a_drift_the_status_carries_raises_the_alert_without_its_event(db):
+    """A drift put while the service was down still shows: the status's watch carries it."""
+    store = Store(db)
+    watch = {"mode": "propose", "last": {"id": "w-9", "verdict": "drift", "at": iso(40),
+                                         "drifted": ["laser_x"]},
+             "drift": {"drifted": ["laser_x"], "z": {"laser_x": 9.0}, "since": iso(30),
+                       "watch": ["w-8", "w-9"], "mode": "propose", "applied": None,
+                       "at": iso(41)}, "running": None}
+    raw = payload(robot="r1", time=iso(50), state="recording", calibration="cal-0",
+                  watch=watch)
+    store.write([calibration("r1", "cal-0", iso(0)), decode("status", "r1", raw)])
+    [robot] = summaries(store, Settings(stale_days=1e6), now=datetime(2026, 1, 2, tzinfo=UTC))
+    assert robot["drift"] is None  # no drift event stored ...
+    [alert] = [a for a in robot["alerts"] if a["kind"] == "drift"]  # ... but the alert is up
+    assert alert["message"] == "drift confirmed: laser_x" and alert["since"] == iso(30)
+    store.close()

@@ -3,7 +3,8 @@
 Pages: ``/`` (the fleet table) and ``/robots/<id>`` (history and plots), drawn in the
 browser from the JSON API: ``/api/robots``, ``/api/robots/<id>``,
 ``/api/robots/<id>/calibrations`` (``?limit=N``), ``/api/robots/<id>/calibrations.csv``,
-``/api/alerts``, ``/api/stats``, ``/api/actions``. ``POST /api/robots/<id>/actions`` sends
+``/api/alerts``, ``/api/stats``, ``/api/actions``, ``/api/robots/<id>/watch`` (the robot's
+recent drift-watch windows, asked live). ``POST /api/robots/<id>/actions`` sends
 a trigger query for a technician whose bearer token is in the token file; without a token
 file the service is read-only (403).
 """
@@ -30,6 +31,7 @@ from fleet.store import Store
 log = logging.getLogger(__name__)
 HERE = Path(__file__).resolve().parent
 Trigger = Callable[[str, dict[str, Any]], "dict[str, Any] | None"]
+Watch = Callable[[str, int], "dict[str, Any] | None"]
 
 
 def _error(status: int, reason: str) -> JSONResponse:
@@ -56,8 +58,9 @@ def units() -> dict[str, list[Any]]:
 def create_app(store: Store, settings: views.Settings, *,
                stats: Callable[[], dict[str, Any]] | None = None,
                tokens: dict[str, str] | None = None,
-               trigger: Trigger | None = None) -> Starlette:
-    """The web application over ``store``; ``trigger(robot, request)`` sends an action."""
+               trigger: Trigger | None = None, watch: Watch | None = None) -> Starlette:
+    """The web application over ``store``; ``trigger(robot, request)`` sends an action,
+    ``watch(robot, limit)`` asks a robot for its recent drift-watch windows."""
     templates = Jinja2Templates(directory=str(HERE / "templates"))
     writable = bool(tokens) and trigger is not None
     unit_json = json.dumps(units())
@@ -108,6 +111,21 @@ def create_app(store: Store, settings: views.Settings, *,
                         headers={"content-disposition":
                                  f'attachment; filename="{robot}-calibrations.csv"'})
 
+    async def api_watch(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        try:
+            limit = _count(request, "limit") or 50
+        except ValueError as exc:
+            return _error(400, str(exc))
+        if await run_in_threadpool(store.robot, robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
+        if watch is None:
+            return _error(503, "this service asks no robot (no zenoh session)")
+        found = await run_in_threadpool(watch, robot, limit)
+        if found is None:
+            return _error(504, f"no answer from {robot}: not reachable or not authorised")
+        return JSONResponse({"robot": robot, **found})
+
     def api_alerts(request: Request) -> Response:
         alerts = [a for r in views.summaries(store, settings) for a in r["alerts"]]
         return JSONResponse({"alerts": alerts})
@@ -148,6 +166,7 @@ def create_app(store: Store, settings: views.Settings, *,
         Route("/api/robots/{robot}/calibrations", api_calibrations),
         Route("/api/robots/{robot}/calibrations.csv", api_calibrations_csv),
         Route("/api/robots/{robot}/actions", post_action, methods=["POST"]),
+        Route("/api/robots/{robot}/watch", api_watch),
         Route("/api/alerts", api_alerts),
         Route("/api/stats", api_stats),
         Route("/api/actions", api_actions),

@@ -16,7 +16,7 @@ function rowOf(r) {
     reasons: last && !last.accepted ? (last.reasons || []).join("; ") : "",
     accepted: last ? last.accepted : null,
     drift: drift && !drift.applied ? (drift.drifted || []).join(", ") : "",
-    watch: (st.watch || {}).verdict || "",
+    watch: ((st.watch || {}).last || {}).verdict || "",
     alerts: r.alerts.map(a => a.kind).join(" "), alertList: r.alerts,
   };
 }

@@ -49,8 +49,8 @@ function parameterPlot(name, entries) {
   return f.root;
 }
 
-function zSeries(robot) {
-  // z of each judged window the status reported (watch.z), and of each confirmed drift.
+function zSeries(robot, windows) {
+  // z of each judged window (asked from the robot, when it answers) and of each drift event.
   const series = {};
   const add = (when, z) => {
     if (!when || !z || typeof z !== "object") return;
@@ -58,10 +58,7 @@ function zSeries(robot) {
       if (typeof v === "number") (series[k] = series[k] || []).push({ t: Date.parse(when), v });
     }
   };
-  for (const st of robot.status_history || []) {
-    const w = st.watch || {};
-    add(w.time || w.when || st.time, w.z);
-  }
+  for (const w of windows) add(w.created, w.z);
   for (const d of robot.drifts || []) add(d.since, d.z);
   return series;
 }
@@ -89,9 +86,14 @@ function historyTable(entries) {
       .join(" ")))));
 }
 
+let windows = [], polls = 0;
+
 async function refresh() {
   const base = "/api/robots/" + encodeURIComponent(ROBOT);
   const [robot, cals] = await Promise.all([getJSON(base), getJSON(base + "/calibrations")]);
+  if (polls++ % 5 === 0 && robot.alive) {  // the robot's own watch windows, every 10 s
+    windows = await getJSON(base + "/watch?limit=100").then(w => w.windows).catch(() => windows);
+  }
   const st = robot.status || {};
   document.getElementById("summary").textContent = (robot.alive ? "alive" : "offline") +
     " · " + (st.state || "?") + " · calibration in force " + ((robot.in_force || {}).id || "none") +
@@ -102,7 +104,7 @@ async function refresh() {
   const names = [...new Set(entries.flatMap(e => Object.keys(e.parameters || {})))];
   document.getElementById("plots").replaceChildren(
     ...names.map(n => parameterPlot(n, oldestFirst)).filter(Boolean));
-  const z = zSeries(robot);
+  const z = zSeries(robot, windows);
   const zs = Object.entries(z).map(([k, pts]) => zPlot(k, pts));
   document.getElementById("zplot").replaceChildren(
     ...(zs.length ? zs : [el("p", { class: "muted" }, "no watch window reported yet")]));
