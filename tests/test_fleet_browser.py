@@ -23,6 +23,7 @@ from tests.fleet_harness import router, service, wait_for
 from tests.zenoh_harness import client_config, get, open_session, stub, write_config
 
 ROBOTS = ("jarvis-01", "jarvis-02")
+WATCHED = "jarvis-03"
 CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 
 
@@ -83,17 +84,23 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
                  "watch": ["w-1", "w-2"], "mode": "propose", "applied": None}
         client.put(f"selfcal/{ROBOTS[1]}/drift", json.dumps(drift).encode())
         wait_for("drift stored", lambda: svc.api(f"/api/robots/{ROBOTS[1]}")["drift"])
+        # A third robot played by this session: alive, a status, watch windows with z.
         windows = [{"id": f"w-{i}", "verdict": "consistent", "created": f"2026-12-17T0{i}:00:00Z",
                     "z": {"laser_yaw": 0.5 * i - 1.0}} for i in range(5)]
-        watch = client.declare_queryable(f"selfcal/{ROBOTS[0]}/watch", lambda q: q.reply(
-            f"selfcal/{ROBOTS[0]}/watch", json.dumps({"windows": windows}).encode()))
+        watch = client.declare_queryable(f"selfcal/{WATCHED}/watch", lambda q: q.reply(
+            f"selfcal/{WATCHED}/watch", json.dumps({"windows": windows}).encode()))
+        token = client.liveliness().declare_token(f"selfcal/{WATCHED}/alive")
         stack.callback(watch.undeclare)
+        stack.callback(token.undeclare)
+        client.put(f"selfcal/{WATCHED}/status", json.dumps(
+            {"schema": 1, "robot": WATCHED, "state": "recording", "calibration": None}).encode())
+        wait_for("third robot", lambda: (r := svc.maybe(f"/api/robots/{WATCHED}")) and r["alive"])
         driver = stack.enter_context(browser())
         wait = WebDriverWait(driver, 30, poll_frequency=0.2)
 
         driver.get(svc.url + "/")
-        wait.until(lambda d: count(d, "#fleet tbody tr") == 2)
-        assert attrs(driver, "#fleet tbody tr", "data-robot") == list(ROBOTS)
+        wait.until(lambda d: count(d, "#fleet tbody tr") == 3)
+        assert attrs(driver, "#fleet tbody tr", "data-robot") == [*ROBOTS, WATCHED]
         rows = texts(driver, "#fleet tbody tr")
         assert "accepted cal-2" in rows[0] and "laser_yaw" in rows[1]
         assert not any(a.startswith(f"{ROBOTS[0]}: rejected") for a in texts(driver, "#alerts li"))
@@ -104,12 +111,12 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         assert any(a.startswith(f"{ROBOTS[1]}: drift") for a in texts(driver, "#alerts li"))
         # Sorting by robot, descending, and filtering.
         driver.find_element(By.CSS_SELECTOR, '#fleet th[data-key="robot"]').click()
-        wait.until(lambda d: attrs(d, "#fleet tbody tr", "data-robot")[:1] == [ROBOTS[1]])
+        wait.until(lambda d: attrs(d, "#fleet tbody tr", "data-robot")[:1] == [WATCHED])
         driver.find_element(By.ID, "filter").send_keys("cal-3")
         wait.until(lambda d: count(d, "#fleet tbody tr") == 1)
         driver.find_element(By.ID, "filter").clear()
         driver.find_element(By.ID, "filter").send_keys(" ")  # clear() fires no input event
-        wait.until(lambda d: count(d, "#fleet tbody tr") == 2)
+        wait.until(lambda d: count(d, "#fleet tbody tr") == 3)
         shot = tmp_path / "fleet.png"
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
         if os.environ.get("SELFCAL_FLEET_SCREENSHOT"):
@@ -125,9 +132,6 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         # cal-0..cal-3: a 2-sigma bar each; cal-1 and cal-3 rejected, cal-0 and cal-2 accepted
         assert [m[1:] for m in marks] == [[4, 2, 2]] * 6
         assert count(driver, "#history tbody tr") == 4
-        # The robot's watch windows (asked live): one z plot, a point per window.
-        wait.until(lambda d: count(d, "#zplot svg.plot circle") == 5)
-        assert attrs(driver, "#zplot svg.plot", "data-param") == ["laser_yaw"]
         assert driver.save_screenshot(str(tmp_path / "robot-01.png"))
         if os.environ.get("SELFCAL_FLEET_SCREENSHOT"):
             docs = Path(os.environ["SELFCAL_FLEET_SCREENSHOT"])
@@ -137,3 +141,9 @@ def test_the_dashboard_lists_robots_draws_plots_and_shows_a_new_rejection(tmp_pa
         wait.until(lambda d: count(d, "#zplot svg.plot") == 2)
         assert set(attrs(driver, "#zplot svg.plot", "data-param")) == {"laser_yaw", "laser_x"}
         assert driver.save_screenshot(str(tmp_path / "robot-02.png"))
+
+        # The robot's own watch windows (asked live): one z plot, a point per window.
+        driver.get(svc.url + f"/robots/{WATCHED}")
+        wait.until(lambda d: count(d, "#zplot svg.plot circle") == 5)
+        assert attrs(driver, "#zplot svg.plot", "data-param") == ["laser_yaw"]
+        assert driver.save_screenshot(str(tmp_path / "robot-03.png"))

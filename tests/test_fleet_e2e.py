@@ -88,19 +88,23 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                 assert len(svc.api(f"/api/robots/{R}?history=1")["status_history"]) == 1
                 token.undeclare()
                 junk.undeclare()
-                # The robot's drift-watch windows, asked live and passed on unchanged.
+                # A robot's drift-watch windows, asked live and passed on unchanged (robot
+                # "w1" played by this session, so that only its queryable answers).
+                client.put("selfcal/w1/status", json.dumps(
+                    {"schema": 1, "robot": "w1", "state": "recording"}).encode())
+                wait_for("w1 known", lambda: svc.maybe("/api/robots/w1"))
                 windows = [{"id": f"w-{i}", "verdict": "consistent", "z": {"laser_yaw": 0.1 * i},
                             "created": f"2026-12-17T10:0{i}:00+00:00"} for i in range(3)]
-                answer = client.declare_queryable(f"selfcal/{R}/watch", lambda q: q.reply(
-                    f"selfcal/{R}/watch", json.dumps({"windows": windows, "schema": 1,
-                                                       "robot": R}).encode()))
-                assert svc.api(f"/api/robots/{R}/watch?limit=3") == {"robot": R,
-                                                                      "windows": windows}
+                answer = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply(
+                    "selfcal/w1/watch", json.dumps({"windows": windows, "schema": 1,
+                                                     "robot": "w1"}).encode()))
+                assert svc.api("/api/robots/w1/watch?limit=3") == {"robot": "w1",
+                                                                    "windows": windows}
                 answer.undeclare()
-                refuse = client.declare_queryable(f"selfcal/{R}/watch", lambda q: q.reply_err(
+                refuse = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply_err(
                     json.dumps({"reason": "no drift watch on this robot"}).encode()))
-                assert svc.api(f"/api/robots/{R}/watch") == {
-                    "robot": R, "windows": [], "reason": "no drift watch on this robot"}
+                assert svc.api("/api/robots/w1/watch") == {
+                    "robot": "w1", "windows": [], "reason": "no drift watch on this robot"}
                 refuse.undeclare()
                 assert request("GET", svc.url + "/api/robots/nobody/watch")[0] == 404
             finally:

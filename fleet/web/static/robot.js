@@ -24,7 +24,8 @@ function frame(title, xs, lo, hi, unit) {
   for (const v of [ylo + pad, (ylo + yhi) / 2, yhi - pad]) {
     root.append(svg("text", { x: 2, y: Y(v) + 4 }, String(Number(v.toPrecision(5)))));
   }
-  const day = t => new Date(t).toISOString().slice(0, 10);
+  const day = t => span < 2 * 86400e3 ? new Date(t).toISOString().slice(5, 16).replace("T", " ")
+    : new Date(t).toISOString().slice(0, 10);
   root.append(svg("text", { x: X(x0), y: H - 8 }, day(x0)));
   if (xs.length > 1) root.append(svg("text", { x: X(x1), y: H - 8, "text-anchor": "end" }, day(x1)));
   return { root, X, Y };
