@@ -4,7 +4,8 @@ Processes, loopback only: ``selfcal router``; ``selfcal fleet`` (SQLite) as a cl
 ``bench/fleet_load.py`` playing N robots through the router (status 1 Hz, liveliness,
 calibrations, drift events, robots coming and going, in the agent's schema). While the load
 runs, this process times the dashboard and the API (``/``, ``/api/robots``, ``/api/alerts``,
-a robot's page data) and samples the service's CPU and memory from /proc.
+a robot's page data; each answer computed afresh) and samples the service's CPU and memory
+from /proc.
 
 Figures: calibration and drift events lost (made by the robots but not in the database
 once everyone is back and the backfill is done: must be 0), status lag p50/p99 (the
@@ -59,12 +60,18 @@ def fetch_ms(url: str) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
-def http_times(base: str, robot: str, repeat: int) -> dict[str, dict[str, float]]:
+def http_times(base: str, robot: str, repeat: int, gap: float) -> dict[str, dict[str, float]]:
+    """p50 and max of ``repeat`` GETs of each page; ``gap`` s apart, so that every answer is
+    computed afresh (the service shares a fleet summary for 1 s between dashboards)."""
     paths = ["/", "/api/robots", "/api/alerts", f"/robots/{robot}", f"/api/robots/{robot}",
              f"/api/robots/{robot}/calibrations"]
     out = {}
     for path in paths:
-        times = sorted(fetch_ms(base + path) for _ in range(repeat))
+        times = []
+        for _ in range(repeat):
+            times.append(fetch_ms(base + path))
+            time.sleep(gap)
+        times.sort()
         out[path] = {"p50_ms": round(statistics.median(times), 1),
                      "max_ms": round(times[-1], 1)}
     return out
@@ -146,8 +153,8 @@ def run(args: argparse.Namespace, work: Path) -> dict[str, Any]:
                      text=True)
         assert load.stdout is not None and load.stdout.readline().strip() == "ready"
         t0, cpu0, rcpu0 = time.monotonic(), cpu_seconds(service.pid), cpu_seconds(router.pid)
-        time.sleep(args.seconds * 0.7)
-        times = http_times(f"http://{http}", "bot-0000", args.http_repeat)
+        time.sleep(args.seconds * 0.2)
+        times = http_times(f"http://{http}", "bot-0000", args.http_repeat, gap=1.1)
         assert load.stdout.readline().strip() == "done"
         wall = time.monotonic() - t0
         cpu = (cpu_seconds(service.pid) - cpu0) / wall * 100
@@ -202,7 +209,8 @@ def main() -> int:
                    help="the service's downsampling during the run (more rows to measure)")
     p.add_argument("--settle", type=float, default=120.0,
                    help="seconds to wait for the backfill after the load stops")
-    p.add_argument("--http-repeat", type=int, default=10)
+    p.add_argument("--http-repeat", type=int, default=6,
+                   help="GETs of each page, 1.1 s apart, from 20 %% into the run")
     args = p.parse_args()
     with tempfile.TemporaryDirectory(prefix="selfcal-bench-fleet-") as tmp:
         result = run(args, Path(tmp))

@@ -62,9 +62,9 @@ def test_the_service_follows_the_real_agent_and_relays_a_technicians_requests(tm
                          timeout=60)
                 status, body = request("POST", url, {"action": "arm"}, token=TOKEN)
                 assert status == 504 and "no answer" in body["error"], body
-                alerts = svc.api("/api/alerts")["alerts"]
-                assert {(a["robot"], a["kind"]) for a in alerts} == {
-                    (ROBOT, "offline"), (ROBOT, "stale")}  # stale: never calibrated
+                # (the fleet-wide summary is shared for up to 1 s: wait for it to catch up)
+                wait_for("offline alert", lambda: {(a["robot"], a["kind"]) for a in svc.api(
+                    "/api/alerts")["alerts"]} == {(ROBOT, "offline"), (ROBOT, "stale")})
     finally:
         for child in reversed(children):
             child.kill()

@@ -66,9 +66,9 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                                                   "history": 1}
                 drift = wait_for("drift", lambda: svc.api(f"/api/robots/{R}")["drift"])
                 assert drift == DRIFT
-                alerts = svc.api("/api/alerts")["alerts"]
-                assert {"robot": R, "kind": "drift", "message": "drift confirmed: laser_yaw",
-                        "since": DRIFT["since"]} in alerts
+                wait_for("drift alert", lambda: {
+                    "robot": R, "kind": "drift", "message": "drift confirmed: laser_yaw",
+                    "since": DRIFT["since"]} in svc.api("/api/alerts")["alerts"])
                 assert svc.proc.poll() is None
                 status_after = svc.api(f"/api/robots/{R}")["status"]["time"]
                 wait_for("status still flowing",
@@ -138,8 +138,8 @@ def test_a_restarted_service_backfills_and_a_killed_robot_shows_offline(tmp_path
                     robot.wait(10)
                     wait_for("offline", lambda: not svc.api(f"/api/robots/{R}")["alive"],
                              timeout=60)
-                    kinds = [a["kind"] for a in svc.api("/api/alerts")["alerts"]]
-                    assert "offline" in kinds
+                    wait_for("offline alert", lambda: "offline" in [
+                        a["kind"] for a in svc.api("/api/alerts")["alerts"]])
             finally:
                 client.close()
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,8 +32,13 @@ from fleet.store import Store
 
 log = logging.getLogger(__name__)
 HERE = Path(__file__).resolve().parent
+SUMMARY_TTL_S = 1.0  # every open dashboard polls every 2 s: they share one computation
 Trigger = Callable[[str, dict[str, Any]], "dict[str, Any] | None"]
 Watch = Callable[[str, int], "dict[str, Any] | None"]
+
+
+def _encode(body: Any) -> bytes:
+    return json.dumps(body, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
 
 
 def _error(status: int, reason: str) -> JSONResponse:
@@ -64,6 +71,18 @@ def create_app(store: Store, settings: views.Settings, *,
     templates = Jinja2Templates(directory=str(HERE / "templates"))
     writable = bool(tokens) and trigger is not None
     unit_json = json.dumps(units())
+    cache: dict[str, Any] = {"at": -1e9, "robots": None}
+    cache_lock = threading.Lock()
+
+    def fleet_view() -> dict[str, Any]:
+        """Every robot's summary, and the encoded bodies, computed at most once a TTL."""
+        with cache_lock:
+            if time.monotonic() - cache["at"] > SUMMARY_TTL_S:
+                robots = views.summaries(store, settings)
+                alerts = [a for r in robots for a in r["alerts"]]
+                cache.update(at=time.monotonic(), robots=_encode({"robots": robots}),
+                             alerts=_encode({"alerts": alerts}))
+            return cache
 
     def page(request: Request, name: str, **context: Any) -> Response:
         return templates.TemplateResponse(
@@ -80,7 +99,7 @@ def create_app(store: Store, settings: views.Settings, *,
         return page(request, "robot.html", robot=robot)
 
     def api_robots(request: Request) -> Response:
-        return JSONResponse({"robots": views.summaries(store, settings)})
+        return Response(fleet_view()["robots"], media_type="application/json")
 
     def api_robot(request: Request) -> Response:
         robot = request.path_params["robot"]
@@ -127,8 +146,7 @@ def create_app(store: Store, settings: views.Settings, *,
         return JSONResponse({"robot": robot, **found})
 
     def api_alerts(request: Request) -> Response:
-        alerts = [a for r in views.summaries(store, settings) for a in r["alerts"]]
-        return JSONResponse({"alerts": alerts})
+        return Response(fleet_view()["alerts"], media_type="application/json")
 
     def api_stats(request: Request) -> Response:
         return JSONResponse({"ingest": stats() if stats else None, "rows": store.counts(),
