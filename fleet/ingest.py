@@ -27,6 +27,7 @@ KINDS = ("status", "calibration", "drift")
 PRUNE_EVERY_S = 3600.0
 MAX_HISTORY = 1000  # the agent's largest history limit
 BACKFILL_TRIES = 6  # a robot whose history query got no answer is asked again: 1, 2, 4... s
+BACKFILL_WORKERS = 4
 
 
 class BadPayload(ValueError):
@@ -102,7 +103,10 @@ class Ingest:
         self.backfills: Counter[str] = Counter()  # history queries: retried, failed
         self.lags: deque[float] = deque(maxlen=200_000)  # status time to commit, seconds
         self._events: queue.Queue[Event | None] = queue.Queue()
-        self._backfills: queue.Queue[str | None] = queue.Queue()
+        self._backfills: queue.Queue[tuple[str, int] | None] = queue.Queue()
+        self._retries: list[tuple[float, str, int]] = []  # (due, robot, attempt), a heap
+        self._retry_due = threading.Condition()
+        self._alive: set[str] = set()
         self._lock = threading.Lock()
         self._subs: list[Any] = []
         self._threads: list[threading.Thread] = []
@@ -111,7 +115,9 @@ class Ingest:
     # -- lifecycle ----------------------------------------------------------------------
     def start(self) -> None:
         self._threads = [threading.Thread(target=self._write_loop, name="fleet-writer"),
-                         threading.Thread(target=self._backfill_loop, name="fleet-backfill")]
+                         threading.Thread(target=self._retry_loop, name="fleet-retry")]
+        self._threads += [threading.Thread(target=self._backfill_loop, name=f"fleet-backfill-{k}")
+                          for k in range(BACKFILL_WORKERS)]
         for thread in self._threads:
             thread.start()
         declare = self.session.declare_subscriber
@@ -125,7 +131,10 @@ class Ingest:
             sub.undeclare()
         self._subs = []
         self._stopping.set()
-        self._backfills.put(None)
+        with self._retry_due:
+            self._retry_due.notify_all()
+        for _ in range(BACKFILL_WORKERS):
+            self._backfills.put(None)
         self._events.put(None)
         for thread in self._threads:
             thread.join(30)
@@ -166,8 +175,10 @@ class Ingest:
         alive = "DELETE" not in str(sample.kind)
         self._count(self.heard, "alive")
         self._events.put(Event("alive", robot, now_iso(), alive=alive))
+        with self._lock:
+            (self._alive.add if alive else self._alive.discard)(robot)
         if alive:
-            self._backfills.put(robot)
+            self._backfills.put((robot, 0))
 
     def _count(self, counter: Counter[str], kind: str) -> None:
         with self._lock:
@@ -175,28 +186,40 @@ class Ingest:
 
     # -- threads ------------------------------------------------------------------------
     def _backfill_loop(self) -> None:
-        """Backfill robots as they appear; a query that got no answer is retried later."""
-        retries: list[tuple[float, str, int]] = []  # (due, robot, attempt), a heap
-        while True:
-            wait = max(0.0, retries[0][0] - time.monotonic()) if retries else None
-            try:
-                robot, attempt = self._backfills.get(timeout=wait), 0
-            except queue.Empty:
-                _, robot, attempt = heapq.heappop(retries)
-            if robot is None:
-                return
+        """Backfill robots as they appear (several at once: a query may wait its timeout)."""
+        while (item := self._backfills.get()) is not None:
+            robot, attempt = item
             try:
                 answered = self.backfill(robot)
             except Exception:  # a failed query must not stop the next robot's
                 log.exception("history backfill of %s", robot)
                 answered = False
-            if not answered and attempt < BACKFILL_TRIES - 1:
+            if answered:
+                continue
+            with self._lock:
+                still_here = robot in self._alive
+            if not still_here:
+                continue  # it left: asked again when it comes back
+            if attempt < BACKFILL_TRIES - 1:
                 self._count(self.backfills, "retried")
-                delay = min(60.0, 2.0 ** attempt)
-                heapq.heappush(retries, (time.monotonic() + delay, robot, attempt + 1))
-            elif not answered:
+                with self._retry_due:
+                    heapq.heappush(self._retries, (time.monotonic() + min(60.0, 2.0 ** attempt),
+                                                   robot, attempt + 1))
+                    self._retry_due.notify()
+            else:
                 self._count(self.backfills, "failed")
                 log.warning("no history from %s after %d tries", robot, BACKFILL_TRIES)
+
+    def _retry_loop(self) -> None:
+        """Hand each retry back to the backfill workers when it is due."""
+        with self._retry_due:
+            while not self._stopping.is_set():
+                now = time.monotonic()
+                while self._retries and self._retries[0][0] <= now:
+                    _, robot, attempt = heapq.heappop(self._retries)
+                    self._backfills.put((robot, attempt))
+                wait = self._retries[0][0] - now if self._retries else None
+                self._retry_due.wait(wait)
 
     def backfill(self, robot: str) -> bool:
         """Query a robot's calibration history, queue its entries; whether it answered.

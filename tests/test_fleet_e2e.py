@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import signal
+import time
 
 from tests.fleet_harness import request, router, service, wait_for
 from tests.pg_harness import postgres
@@ -221,3 +222,25 @@ def test_a_second_site_joins_through_its_router(tmp_path):
             robot.terminate()
             robot.wait(15)
             wait_for("offline", lambda: not svc.api("/api/robots/b-01")["alive"], timeout=60)
+
+
+def test_a_history_query_that_gets_no_answer_is_asked_again(tmp_path):
+    """A robot alive before its history queryable answers is backfilled by a later try."""
+    entry = {"id": "late-1", "accepted": True, "created": "2026-12-17T08:00:00+00:00",
+             "parameters": {"laser_yaw": 0.001}}
+    with router() as endpoint, service(endpoint, tmp_path / "fleet.sqlite") as svc:
+        client = open_session(client_config(endpoint))
+        try:
+            token = client.liveliness().declare_token("selfcal/late/alive")
+            wait_for("alive", lambda: (r := svc.maybe("/api/robots/late")) and r["alive"])
+            time.sleep(2.0)  # the first tries find nobody answering
+            history = client.declare_queryable(
+                "selfcal/late/calibration/history",
+                lambda q: q.reply("selfcal/late/calibration/history",
+                                  json.dumps({"entries": [entry]}).encode()))
+            assert wait_for("backfilled by a retry", lambda: svc.entries("late")) == [entry]
+            assert svc.api("/api/stats")["ingest"]["backfill"]["retried"] >= 1
+            history.undeclare()
+            token.undeclare()
+        finally:
+            client.close()
