@@ -34,6 +34,20 @@ def _when(iso: Any) -> datetime | None:
     return when if when.tzinfo else when.replace(tzinfo=UTC)
 
 
+def _newest_drift(robot: dict[str, Any]) -> dict[str, Any] | None:
+    """The newest confirmed drift known: the last drift event stored, or the one the status's
+    ``watch`` object carries when newer (a drift put while the service was down)."""
+    event = robot.get("drift")
+    watch = ((robot.get("status") or {}).get("watch") or {})
+    current = watch.get("drift") if isinstance(watch, dict) else None
+    if not isinstance(current, dict) or not isinstance(current.get("drifted"), list):
+        return event
+    if event is None or (_when(current.get("since")) or datetime.min.replace(tzinfo=UTC)) > (
+            _when(event.get("since")) or datetime.min.replace(tzinfo=UTC)):
+        return current
+    return event
+
+
 def alerts_of(robot: dict[str, Any], settings: Settings, now: datetime) -> list[dict[str, Any]]:
     """The alerts of one summary (see module doc)."""
     rid, out = robot["robot"], []
@@ -48,7 +62,7 @@ def alerts_of(robot: dict[str, Any], settings: Settings, now: datetime) -> list[
     if last is not None and last.get("accepted") is False:
         reasons = "; ".join(map(str, last.get("reasons") or [])) or "no reason given"
         alert("rejected", f"{last.get('id')} rejected: {reasons}", last.get("created"))
-    drift = robot.get("drift")
+    drift = _newest_drift(robot)
     if drift is not None and not drift.get("applied"):
         since = _when(drift.get("since"))
         later = last is not None and last.get("accepted") and since is not None and (
@@ -81,9 +95,9 @@ def summaries(store: Store, settings: Settings, now: datetime | None = None) -> 
     return out
 
 
-def summary(store: Store, robot_id: str, settings: Settings,
-            now: datetime | None = None) -> dict[str, Any] | None:
-    """One robot's summary plus its downsampled status history and drift events."""
+def summary(store: Store, robot_id: str, settings: Settings, now: datetime | None = None,
+            history: int = 500) -> dict[str, Any] | None:
+    """One robot's summary plus its drift events and the last ``history`` statuses kept."""
     row = store.robot(robot_id)
     if row is None:
         return None
@@ -97,7 +111,7 @@ def summary(store: Store, robot_id: str, settings: Settings,
              "drift": drifts[0] if drifts else None}
     robot["alerts"] = alerts_of(robot, settings, now)
     robot["drifts"] = drifts
-    robot["status_history"] = store.status_history(robot_id)
+    robot["status_history"] = store.status_history(robot_id, history) if history else []
     return robot
 
 

@@ -60,9 +60,11 @@ def test_the_service_follows_the_real_agent_and_relays_a_technicians_requests(tm
                 agent.kill()
                 wait_for("offline", lambda: not svc.api(f"/api/robots/{ROBOT}")["alive"],
                          timeout=60)
-                alerts = svc.api("/api/alerts")["alerts"]
-                assert {(a["robot"], a["kind"]) for a in alerts} == {
-                    (ROBOT, "offline"), (ROBOT, "stale")}  # stale: never calibrated
+                status, body = request("POST", url, {"action": "arm"}, token=TOKEN)
+                assert status == 504 and "no answer" in body["error"], body
+                # (the fleet-wide summary is shared for up to 1 s: wait for it to catch up)
+                wait_for("offline alert", lambda: {(a["robot"], a["kind"]) for a in svc.api(
+                    "/api/alerts")["alerts"]} == {(ROBOT, "offline"), (ROBOT, "stale")})
     finally:
         for child in reversed(children):
             child.kill()

@@ -5,10 +5,18 @@ from __future__ import annotations
 
 import json
 import signal
+import time
 
 from tests.fleet_harness import request, router, service, wait_for
 from tests.pg_harness import postgres
-from tests.zenoh_harness import client_config, get, open_session, stub, write_config
+from tests.zenoh_harness import (
+    client_config,
+    free_port,
+    get,
+    open_session,
+    stub,
+    write_config,
+)
 
 R = "r1"
 DRIFT = {"schema": 1, "robot": R, "drifted": ["laser_yaw"], "z": {"laser_yaw": 75.2},
@@ -59,9 +67,9 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                                                   "history": 1}
                 drift = wait_for("drift", lambda: svc.api(f"/api/robots/{R}")["drift"])
                 assert drift == DRIFT
-                alerts = svc.api("/api/alerts")["alerts"]
-                assert {"robot": R, "kind": "drift", "message": "drift confirmed: laser_yaw",
-                        "since": DRIFT["since"]} in alerts
+                wait_for("drift alert", lambda: {
+                    "robot": R, "kind": "drift", "message": "drift confirmed: laser_yaw",
+                    "since": DRIFT["since"]} in svc.api("/api/alerts")["alerts"])
                 assert svc.proc.poll() is None
                 status_after = svc.api(f"/api/robots/{R}")["status"]["time"]
                 wait_for("status still flowing",
@@ -75,8 +83,31 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                 status, body = request("GET", svc.url + f"/api/robots/{R}/calibrations?limit=x")
                 assert status == 400 and "limit" in body["error"]
                 assert request("GET", svc.url + "/api/robots/nobody")[0] == 404
+                status, body = request("GET", svc.url + f"/api/robots/{R}?history=-1")
+                assert status == 400 and "history must be" in body["error"]
+                assert svc.api(f"/api/robots/{R}?history=0")["status_history"] == []
+                assert len(svc.api(f"/api/robots/{R}?history=1")["status_history"]) == 1
                 token.undeclare()
                 junk.undeclare()
+                # A robot's drift-watch windows, asked live and passed on unchanged (robot
+                # "w1" played by this session, so that only its queryable answers).
+                client.put("selfcal/w1/status", json.dumps(
+                    {"schema": 1, "robot": "w1", "state": "recording"}).encode())
+                wait_for("w1 known", lambda: svc.maybe("/api/robots/w1"))
+                windows = [{"id": f"w-{i}", "verdict": "consistent", "z": {"laser_yaw": 0.1 * i},
+                            "created": f"2026-12-17T10:0{i}:00+00:00"} for i in range(3)]
+                answer = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply(
+                    "selfcal/w1/watch", json.dumps({"windows": windows, "schema": 1,
+                                                     "robot": "w1"}).encode()))
+                assert svc.api("/api/robots/w1/watch?limit=3") == {"robot": "w1",
+                                                                    "windows": windows}
+                answer.undeclare()
+                refuse = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply_err(
+                    json.dumps({"reason": "no drift watch on this robot"}).encode()))
+                assert svc.api("/api/robots/w1/watch") == {
+                    "robot": "w1", "windows": [], "reason": "no drift watch on this robot"}
+                refuse.undeclare()
+                assert request("GET", svc.url + "/api/robots/nobody/watch")[0] == 404
             finally:
                 client.close()
 
@@ -90,6 +121,7 @@ def test_a_restarted_service_backfills_and_a_killed_robot_shows_offline(tmp_path
             try:
                 with service(endpoint, db) as svc:
                     wait_for("backfill", lambda: len(svc.entries(R)) == 2)
+                assert svc.proc.returncode == 0  # SIGTERM: queued events written, then exit 0
                 # While the service is down, the robot calibrates.
                 [(ok, reply)] = get(client, f"selfcal/{R}/trigger", json.dumps(
                     {"schema": 1, "action": "calibrate", "seconds": 60}).encode())
@@ -107,8 +139,8 @@ def test_a_restarted_service_backfills_and_a_killed_robot_shows_offline(tmp_path
                     robot.wait(10)
                     wait_for("offline", lambda: not svc.api(f"/api/robots/{R}")["alive"],
                              timeout=60)
-                    kinds = [a["kind"] for a in svc.api("/api/alerts")["alerts"]]
-                    assert "offline" in kinds
+                    wait_for("offline alert", lambda: "offline" in [
+                        a["kind"] for a in svc.api("/api/alerts")["alerts"]])
             finally:
                 client.close()
 
@@ -137,9 +169,10 @@ def test_technician_actions_need_a_matching_token_and_are_logged(tmp_path):
             [logged, *_] = svc.api("/api/actions")["actions"]
             assert logged["who"] == "alice" and logged["robot"] == R
             assert logged["request"] == {"schema": 1, "action": "calibrate", "seconds": 60.0}
-            status, body = request("POST", svc.url + "/api/robots/ghost/actions",
-                                   {"action": "arm"}, token="s3cret-token-of-alice")
-            assert status == 504 and "no answer" in body["error"]
+            for ghost in ("ghost", "*", "r$*"):  # only a robot heard of, never a pattern
+                status, body = request("POST", svc.url + f"/api/robots/{ghost}/actions",
+                                       {"action": "arm"}, token="s3cret-token-of-alice")
+                assert status == 404 and "unknown robot" in body["error"], ghost
 
 
 def test_two_services_share_one_postgresql_database(tmp_path):
@@ -164,3 +197,50 @@ def test_two_services_share_one_postgresql_database(tmp_path):
                 wait_for("all entries", lambda s=svc: [_bare(e) for e in s.entries(R)] == history)
                 assert svc.api("/api/stats")["rows"]["calibrations"] == 3
                 assert svc.api("/api/stats")["rows"]["robots"] == 1
+
+
+def test_the_service_as_a_listening_peer(tmp_path):
+    port = free_port()
+    robot_cfg = write_config(tmp_path / "robot.json5",
+                             client_config(f"tcp/127.0.0.1:{port}", timeout_ms=20000))
+    with service(None, tmp_path / "fleet.sqlite", "--listen", f"tcp/127.0.0.1:{port}") as svc, \
+            stub(robot_cfg, R, timeout=30):
+        robot = wait_for("robot seen", lambda: (r := svc.maybe(f"/api/robots/{R}")) and
+                         r["alive"] and r["status"] and r)
+        assert robot["status"]["robot"] == R and len(svc.entries(R)) == 2
+
+
+def test_a_second_site_joins_through_its_router(tmp_path):
+    """Robots of site B on B's router, B's router connected to A's, the service on A's."""
+    with router() as site_a, router("--connect", site_a) as site_b:
+        robot_cfg = write_config(tmp_path / "robot.json5", client_config(site_b))
+        with service(site_a, tmp_path / "fleet.sqlite") as svc, stub(robot_cfg, "b-01") as robot:
+            seen = wait_for("site B's robot", lambda: (r := svc.maybe("/api/robots/b-01"))
+                            and r["alive"] and r["status"] and len(svc.entries("b-01")) == 2
+                            and r, timeout=60)
+            assert seen["status"]["robot"] == "b-01"
+            robot.terminate()
+            robot.wait(15)
+            wait_for("offline", lambda: not svc.api("/api/robots/b-01")["alive"], timeout=60)
+
+
+def test_a_history_query_that_gets_no_answer_is_asked_again(tmp_path):
+    """A robot alive before its history queryable answers is backfilled by a later try."""
+    entry = {"id": "late-1", "accepted": True, "created": "2026-12-17T08:00:00+00:00",
+             "parameters": {"laser_yaw": 0.001}}
+    with router() as endpoint, service(endpoint, tmp_path / "fleet.sqlite") as svc:
+        client = open_session(client_config(endpoint))
+        try:
+            token = client.liveliness().declare_token("selfcal/late/alive")
+            wait_for("alive", lambda: (r := svc.maybe("/api/robots/late")) and r["alive"])
+            time.sleep(2.0)  # the first tries find nobody answering
+            history = client.declare_queryable(
+                "selfcal/late/calibration/history",
+                lambda q: q.reply("selfcal/late/calibration/history",
+                                  json.dumps({"entries": [entry]}).encode()))
+            assert wait_for("backfilled by a retry", lambda: svc.entries("late")) == [entry]
+            assert svc.api("/api/stats")["ingest"]["backfill"]["retried"] >= 1
+            history.undeclare()
+            token.undeclare()
+        finally:
+            client.close()

@@ -3,7 +3,8 @@
 Pages: ``/`` (the fleet table) and ``/robots/<id>`` (history and plots), drawn in the
 browser from the JSON API: ``/api/robots``, ``/api/robots/<id>``,
 ``/api/robots/<id>/calibrations`` (``?limit=N``), ``/api/robots/<id>/calibrations.csv``,
-``/api/alerts``, ``/api/stats``, ``/api/actions``. ``POST /api/robots/<id>/actions`` sends
+``/api/alerts``, ``/api/stats``, ``/api/actions``, ``/api/robots/<id>/watch`` (the robot's
+recent drift-watch windows, asked live). ``POST /api/robots/<id>/actions`` sends
 a trigger query for a technician whose bearer token is in the token file; without a token
 file the service is read-only (403).
 """
@@ -12,6 +13,8 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -29,19 +32,26 @@ from fleet.store import Store
 
 log = logging.getLogger(__name__)
 HERE = Path(__file__).resolve().parent
+SUMMARY_TTL_S = 1.0  # every open dashboard polls every 2 s: they share one computation
 Trigger = Callable[[str, dict[str, Any]], "dict[str, Any] | None"]
+Watch = Callable[[str, int], "dict[str, Any] | None"]
+
+
+def _encode(body: Any) -> bytes:
+    return json.dumps(body, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
 
 
 def _error(status: int, reason: str) -> JSONResponse:
     return JSONResponse({"error": reason}, status_code=status)
 
 
-def _limit(request: Request) -> int | None:
-    text = request.query_params.get("limit")
+def _count(request: Request, name: str, low: int = 1) -> int | None:
+    text = request.query_params.get(name)
     if text is None:
         return None
-    if not text.isdigit() or int(text) < 1:
-        raise ValueError(f"limit must be a positive integer, got {text!r}")
+    if not text.isdigit() or int(text) < low:
+        what = "a positive integer" if low else "an integer >= 0"
+        raise ValueError(f"{name} must be {what}, got {text!r}")
     return int(text)
 
 
@@ -55,11 +65,24 @@ def units() -> dict[str, list[Any]]:
 def create_app(store: Store, settings: views.Settings, *,
                stats: Callable[[], dict[str, Any]] | None = None,
                tokens: dict[str, str] | None = None,
-               trigger: Trigger | None = None) -> Starlette:
-    """The web application over ``store``; ``trigger(robot, request)`` sends an action."""
+               trigger: Trigger | None = None, watch: Watch | None = None) -> Starlette:
+    """The web application over ``store``; ``trigger(robot, request)`` sends an action,
+    ``watch(robot, limit)`` asks a robot for its recent drift-watch windows."""
     templates = Jinja2Templates(directory=str(HERE / "templates"))
     writable = bool(tokens) and trigger is not None
     unit_json = json.dumps(units())
+    cache: dict[str, Any] = {"at": -1e9, "robots": None}
+    cache_lock = threading.Lock()
+
+    def fleet_view() -> dict[str, Any]:
+        """Every robot's summary, and the encoded bodies, computed at most once a TTL."""
+        with cache_lock:
+            if time.monotonic() - cache["at"] > SUMMARY_TTL_S:
+                robots = views.summaries(store, settings)
+                alerts = [a for r in robots for a in r["alerts"]]
+                cache.update(at=time.monotonic(), robots=_encode({"robots": robots}),
+                             alerts=_encode({"alerts": alerts}))
+            return cache
 
     def page(request: Request, name: str, **context: Any) -> Response:
         return templates.TemplateResponse(
@@ -76,17 +99,22 @@ def create_app(store: Store, settings: views.Settings, *,
         return page(request, "robot.html", robot=robot)
 
     def api_robots(request: Request) -> Response:
-        return JSONResponse({"robots": views.summaries(store, settings)})
+        return Response(fleet_view()["robots"], media_type="application/json")
 
     def api_robot(request: Request) -> Response:
         robot = request.path_params["robot"]
-        found = views.summary(store, robot, settings)
+        try:
+            history = _count(request, "history", low=0)
+        except ValueError as exc:
+            return _error(400, str(exc))
+        found = views.summary(store, robot, settings,
+                              history=500 if history is None else min(history, 20_000))
         return _error(404, f"unknown robot {robot!r}") if found is None else JSONResponse(found)
 
     def api_calibrations(request: Request) -> Response:
         robot = request.path_params["robot"]
         try:
-            limit = _limit(request)
+            limit = _count(request, "limit")
         except ValueError as exc:
             return _error(400, str(exc))
         if store.robot(robot) is None:
@@ -102,9 +130,23 @@ def create_app(store: Store, settings: views.Settings, *,
                         headers={"content-disposition":
                                  f'attachment; filename="{robot}-calibrations.csv"'})
 
+    async def api_watch(request: Request) -> Response:
+        robot = request.path_params["robot"]
+        try:
+            limit = _count(request, "limit") or 50
+        except ValueError as exc:
+            return _error(400, str(exc))
+        if await run_in_threadpool(store.robot, robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
+        if watch is None:
+            return _error(503, "this service asks no robot (no zenoh session)")
+        found = await run_in_threadpool(watch, robot, limit)
+        if found is None:
+            return _error(504, f"no answer from {robot}: not reachable or not authorised")
+        return JSONResponse({"robot": robot, **found})
+
     def api_alerts(request: Request) -> Response:
-        alerts = [a for r in views.summaries(store, settings) for a in r["alerts"]]
-        return JSONResponse({"alerts": alerts})
+        return Response(fleet_view()["alerts"], media_type="application/json")
 
     def api_stats(request: Request) -> Response:
         return JSONResponse({"ingest": stats() if stats else None, "rows": store.counts(),
@@ -120,6 +162,8 @@ def create_app(store: Store, settings: views.Settings, *,
         name = actions.who(tokens, request.headers.get("authorization"))
         if name is None:
             return _error(401, "a technician's bearer token is needed")
+        if await run_in_threadpool(store.robot, robot) is None:
+            return _error(404, f"unknown robot {robot!r}")
         try:
             body = json.loads(await request.body())
             req = actions.trigger_request(body)
@@ -140,6 +184,7 @@ def create_app(store: Store, settings: views.Settings, *,
         Route("/api/robots/{robot}/calibrations", api_calibrations),
         Route("/api/robots/{robot}/calibrations.csv", api_calibrations_csv),
         Route("/api/robots/{robot}/actions", post_action, methods=["POST"]),
+        Route("/api/robots/{robot}/watch", api_watch),
         Route("/api/alerts", api_alerts),
         Route("/api/stats", api_stats),
         Route("/api/actions", api_actions),

@@ -22,9 +22,10 @@ function frame(title, xs, lo, hi, unit) {
     svg("line", { class: "axis", x1: M.l, y1: H - M.b, x2: W - M.r, y2: H - M.b }),
     svg("line", { class: "axis", x1: M.l, y1: M.t, x2: M.l, y2: H - M.b }));
   for (const v of [ylo + pad, (ylo + yhi) / 2, yhi - pad]) {
-    root.append(svg("text", { x: 2, y: Y(v) + 4 }, v.toPrecision(5)));
+    root.append(svg("text", { x: 2, y: Y(v) + 4 }, String(Number(v.toPrecision(5)))));
   }
-  const day = t => new Date(t).toISOString().slice(0, 10);
+  const day = t => span < 2 * 86400e3 ? new Date(t).toISOString().slice(5, 16).replace("T", " ")
+    : new Date(t).toISOString().slice(0, 10);
   root.append(svg("text", { x: X(x0), y: H - 8 }, day(x0)));
   if (xs.length > 1) root.append(svg("text", { x: X(x1), y: H - 8, "text-anchor": "end" }, day(x1)));
   return { root, X, Y };
@@ -49,8 +50,8 @@ function parameterPlot(name, entries) {
   return f.root;
 }
 
-function zSeries(robot) {
-  // z of each judged window the status reported (watch.z), and of each confirmed drift.
+function zSeries(robot, windows) {
+  // z of each judged window (asked from the robot, when it answers) and of each drift event.
   const series = {};
   const add = (when, z) => {
     if (!when || !z || typeof z !== "object") return;
@@ -58,10 +59,7 @@ function zSeries(robot) {
       if (typeof v === "number") (series[k] = series[k] || []).push({ t: Date.parse(when), v });
     }
   };
-  for (const st of robot.status_history || []) {
-    const w = st.watch || {};
-    add(w.time || w.when || st.time, w.z);
-  }
+  for (const w of windows) add(w.created, w.z);
   for (const d of robot.drifts || []) add(d.since, d.z);
   return series;
 }
@@ -89,9 +87,14 @@ function historyTable(entries) {
       .join(" ")))));
 }
 
+let windows = [], polls = 0;
+
 async function refresh() {
   const base = "/api/robots/" + encodeURIComponent(ROBOT);
   const [robot, cals] = await Promise.all([getJSON(base), getJSON(base + "/calibrations")]);
+  if (polls++ % 5 === 0 && robot.alive) {  // the robot's own watch windows, every 10 s
+    windows = await getJSON(base + "/watch?limit=100").then(w => w.windows).catch(() => windows);
+  }
   const st = robot.status || {};
   document.getElementById("summary").textContent = (robot.alive ? "alive" : "offline") +
     " · " + (st.state || "?") + " · calibration in force " + ((robot.in_force || {}).id || "none") +
@@ -102,7 +105,7 @@ async function refresh() {
   const names = [...new Set(entries.flatMap(e => Object.keys(e.parameters || {})))];
   document.getElementById("plots").replaceChildren(
     ...names.map(n => parameterPlot(n, oldestFirst)).filter(Boolean));
-  const z = zSeries(robot);
+  const z = zSeries(robot, windows);
   const zs = Object.entries(z).map(([k, pts]) => zPlot(k, pts));
   document.getElementById("zplot").replaceChildren(
     ...(zs.length ? zs : [el("p", { class: "muted" }, "no watch window reported yet")]));
