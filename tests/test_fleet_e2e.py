@@ -7,11 +7,11 @@ import json
 import signal
 import time
 
+from agent.rig import free_port
 from tests.fleet_harness import request, router, service, wait_for
 from tests.pg_harness import postgres
 from tests.zenoh_harness import (
     client_config,
-    free_port,
     get,
     open_session,
     stub,
