@@ -14,7 +14,6 @@ import sys
 import time
 from typing import Any
 
-from agent.commands.watch import format_parameters
 from agent.states import ExitCode, Phase, Verdict
 from agent.zenoh_args import add_client_arguments
 
@@ -66,6 +65,8 @@ class Printer:
 
 
 def _result_text(entry: dict[str, Any]) -> str:
+    from agent.commands.watch import format_parameters  # on the run path only
+
     verdict = Verdict.of(entry)
     reasons = "; ".join(map(str, entry.get("reasons") or []))
     text = f"result: {entry.get('id')} {verdict}" + (f" ({reasons})" if reasons else "")

@@ -16,7 +16,6 @@ from typing import Any
 
 from agent.states import ExitCode, Verdict
 from agent.zenoh_args import add_client_arguments
-from contract.params import human_unit
 
 COLUMNS = ("ROBOT", "ALIVE", "STATE", "PROGRESS", "LAST RESULT", "PARAMETERS", "WHEN")
 
@@ -42,6 +41,8 @@ def chunk_pattern(pattern: str) -> str:
 
 def format_parameters(params: dict[str, Any], sigma: dict[str, Any] | None = None) -> str:
     """``name=value unit`` (mm, deg, ms) for each parameter, with ``±sigma`` when known."""
+    from contract.params import human_unit  # on the run path only: --help stays light
+
     parts = []
     for name, value in params.items():
         if not isinstance(value, int | float):
