@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any, Literal
 
+from agent.argtypes import within
 from agent.times import parse_iso
 
 SCHEMA = 1
@@ -113,7 +114,7 @@ def _seconds(value: Any, max_seconds: float) -> float:
         seconds = float(value)
     except OverflowError:
         seconds = math.inf
-    if not math.isfinite(seconds) or not 0.0 < seconds <= max_seconds:
+    if not within(seconds, 0.0, max_seconds, strict_low=True):
         raise TriggerRefused(f"seconds must be in (0, {max_seconds:g}], got {value!r}")
     return seconds
 
