@@ -28,6 +28,7 @@ from sqlalchemy import (
 )
 
 from fleet import schema as t
+from fleet.times import parse_iso
 
 
 @dataclass(frozen=True)
@@ -72,16 +73,6 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.close()
 
 
-def _parse(iso: str | None) -> datetime | None:
-    if not iso:
-        return None
-    try:
-        when = datetime.fromisoformat(iso)
-    except ValueError:
-        return None
-    return when if when.tzinfo else when.replace(tzinfo=UTC)
-
-
 _SET_STATUS = update(t.robots).where(t.robots.c.robot == bindparam("key")).values(
     status=bindparam("status"), status_time=bindparam("status_time"),
     last_seen=bindparam("last_seen"), in_force=bindparam("in_force"))
@@ -110,7 +101,7 @@ class Store:
                                        func.max(t.status_history.c.time))
                                 .group_by(t.status_history.c.robot))
             for robot, when in rows:
-                parsed = _parse(when)
+                parsed = parse_iso(when)
                 if parsed is not None:
                     self._kept[robot] = (parsed, None)
 
@@ -202,7 +193,7 @@ class Store:
 
     def _keep(self, robot: str, when_iso: str, state: Any) -> bool:
         """Whether this status goes into the downsampled history."""
-        when = _parse(when_iso)
+        when = parse_iso(when_iso)
         if when is None:
             return False
         with self._lock:

@@ -15,6 +15,7 @@ from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from fleet.store import Store
+from fleet.times import parse_iso
 
 ALERT_KINDS = ("offline", "rejected", "drift", "stale")
 
@@ -22,16 +23,6 @@ ALERT_KINDS = ("offline", "rejected", "drift", "stale")
 @dataclass(frozen=True)
 class Settings:
     stale_days: float = 180.0
-
-
-def _when(iso: Any) -> datetime | None:
-    if not isinstance(iso, str):
-        return None
-    try:
-        when = datetime.fromisoformat(iso)
-    except ValueError:
-        return None
-    return when if when.tzinfo else when.replace(tzinfo=UTC)
 
 
 def _newest_drift(robot: dict[str, Any]) -> dict[str, Any] | None:
@@ -42,8 +33,8 @@ def _newest_drift(robot: dict[str, Any]) -> dict[str, Any] | None:
     current = watch.get("drift") if isinstance(watch, dict) else None
     if not isinstance(current, dict) or not isinstance(current.get("drifted"), list):
         return event
-    if event is None or (_when(current.get("since")) or datetime.min.replace(tzinfo=UTC)) > (
-            _when(event.get("since")) or datetime.min.replace(tzinfo=UTC)):
+    if event is None or (parse_iso(current.get("since")) or datetime.min.replace(tzinfo=UTC)) > (
+            parse_iso(event.get("since")) or datetime.min.replace(tzinfo=UTC)):
         return current
     return event
 
@@ -64,14 +55,14 @@ def alerts_of(robot: dict[str, Any], settings: Settings, now: datetime) -> list[
         alert("rejected", f"{last.get('id')} rejected: {reasons}", last.get("created"))
     drift = _newest_drift(robot)
     if drift is not None and not drift.get("applied"):
-        since = _when(drift.get("since"))
+        since = parse_iso(drift.get("since"))
         later = last is not None and last.get("accepted") and since is not None and (
-            (_when(last.get("created")) or since) > since)
+            (parse_iso(last.get("created")) or since) > since)
         if not later:
             names = ", ".join(map(str, drift.get("drifted") or [])) or "?"
             alert("drift", f"drift confirmed: {names}", drift.get("since"))
     in_force = robot.get("in_force") or {}
-    created = _when(in_force.get("created"))
+    created = parse_iso(in_force.get("created"))
     if created is None:
         alert("stale", "no calibration in force is known", None)
     elif now - created > timedelta(days=settings.stale_days):

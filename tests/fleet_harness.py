@@ -14,17 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from agent.rig import free_port
+from tests.processes import stop
 from tests.zenoh_harness import ROOT, env
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 @contextlib.contextmanager
@@ -42,7 +33,7 @@ def router(*args: str, port: int | None = None) -> Iterator[str]:
             raise RuntimeError(f"router did not start: {line} {proc.stderr.read()[-2000:]}")
         yield endpoint
     finally:
-        _stop(proc)
+        stop(proc, grace=15.0)
 
 
 def get(url: str, token: str | None = None, timeout: float = 10.0) -> tuple[int, Any]:
@@ -123,7 +114,7 @@ def service(endpoint: str | None, db: str | Path, *args: str, http_port: int | N
             time.sleep(0.2)
         yield svc
     finally:
-        _stop(proc)
+        stop(proc, grace=15.0)
         err.close()
 
 

@@ -12,6 +12,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
+    """SIGTERM a process still running, then SIGKILL it if it has not exited in ``grace`` s."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
 @contextlib.contextmanager
 def fake_can(*args: str) -> Iterator[tuple[subprocess.Popen[str], int]]:
     """``python -m agent.commands.fake_can ARGS --port 0`` in its own process: the process

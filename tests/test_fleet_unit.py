@@ -3,11 +3,8 @@ and the web stack under MemoryDenyWriteExecute's seccomp filter."""
 
 from __future__ import annotations
 
-import ctypes.util
-import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +15,8 @@ from tests.test_systemd_unit import (
     ROOT,
     need_tool,
     parse_unit,
+    run_under_mdwe,
+    runnable_copy,
     values,
 )
 
@@ -60,17 +59,9 @@ def test_the_zenoh_example_is_the_fleet_account_as_a_client() -> None:
     assert "--zenoh-config /etc/selfcal/zenoh/fleet-service.json5" in UNIT.read_text()
 
 
-def _runnable(tmp_path: Path) -> Path:
-    selfcal = Path(sys.executable).parent / "selfcal"
-    text = UNIT.read_text().replace("/opt/selfcal/venv/bin/selfcal", str(selfcal))
-    path = tmp_path / UNIT.name
-    path.write_text(text)
-    return path
-
-
 def test_systemd_analyze_verify_and_exposure(tmp_path: Path) -> None:
     tool = need_tool("systemd-analyze")
-    unit = _runnable(tmp_path)
+    unit = runnable_copy(tmp_path, UNIT)
     proc = subprocess.run([tool, "verify", str(unit)], capture_output=True, text=True,
                           timeout=120)
     out = proc.stdout + proc.stderr
@@ -105,12 +96,5 @@ print("ok")
 
 
 def test_the_web_stack_works_under_memory_deny_write_execute(tmp_path: Path) -> None:
-    libseccomp = ctypes.util.find_library("seccomp")
-    if libseccomp is None:
-        if os.environ.get("SELFCAL_NO_SYSTEMD") == "1":
-            pytest.skip("libseccomp not installed and SELFCAL_NO_SYSTEMD=1")
-        pytest.fail("libseccomp not found (Debian: libseccomp2); or set SELFCAL_NO_SYSTEMD=1")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-c", FLEET_CHILD, libseccomp, str(tmp_path / "fleet.sqlite")]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    proc = run_under_mdwe(FLEET_CHILD, str(tmp_path / "fleet.sqlite"))
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stdout + proc.stderr

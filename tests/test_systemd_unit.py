@@ -125,7 +125,7 @@ def test_sysusers_file_is_valid(tmp_path: Path) -> None:
     assert "Creating user 'selfcal'" in out, out
 
 
-def runnable_copy(tmp_path: Path) -> Path:
+def runnable_copy(tmp_path: Path, unit: Path = UNIT) -> Path:
     """The unit with ExecStart on this venv's real `selfcal` (verify needs the binary).
 
     User=selfcal stays: verify does not resolve users, and User=nobody draws a warning.
@@ -133,9 +133,9 @@ def runnable_copy(tmp_path: Path) -> Path:
     selfcal = Path(sys.executable).parent / "selfcal"
     if not selfcal.exists():
         selfcal = Path(shutil.which("selfcal") or sys.executable)
-    text = UNIT.read_text().replace("/opt/selfcal/venv/bin/selfcal", str(selfcal))
+    text = unit.read_text().replace("/opt/selfcal/venv/bin/selfcal", str(selfcal))
     assert str(selfcal) in text
-    path = tmp_path / UNIT.name
+    path = tmp_path / unit.name
     path.write_text(text)
     return path
 
@@ -221,14 +221,20 @@ print("ok")
 """
 
 
-def test_dependencies_work_under_memory_deny_write_execute(tmp_path: Path) -> None:
-    """A dependency with a JIT would break the agent under MemoryDenyWriteExecute=yes."""
+def run_under_mdwe(child: str, *args: str, **env: str) -> subprocess.CompletedProcess[str]:
+    """``python -c CHILD LIBSECCOMP ARGS...``: the child installs the seccomp filter of
+    MemoryDenyWriteExecute=yes (its first lines, ``MDWE_CHILD``'s), then does its work."""
     libseccomp = ctypes.util.find_library("seccomp")
     if libseccomp is None:
         if os.environ.get("SELFCAL_NO_SYSTEMD") == "1":
             pytest.skip("libseccomp not installed and SELFCAL_NO_SYSTEMD=1")
         pytest.fail("libseccomp not found (Debian: libseccomp2); or set SELFCAL_NO_SYSTEMD=1")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-c", MDWE_CHILD, libseccomp, str(tmp_path / "plot.png")]
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    cmd = [sys.executable, "-c", child, libseccomp, *args]
+    full_env = {**os.environ, "PYTHONPATH": str(ROOT), **env}
+    return subprocess.run(cmd, env=full_env, capture_output=True, text=True, timeout=300)
+
+
+def test_dependencies_work_under_memory_deny_write_execute(tmp_path: Path) -> None:
+    """A dependency with a JIT would break the agent under MemoryDenyWriteExecute=yes."""
+    proc = run_under_mdwe(MDWE_CHILD, str(tmp_path / "plot.png"), MPLBACKEND="Agg")
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stdout + proc.stderr

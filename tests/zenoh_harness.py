@@ -14,6 +14,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from tests.processes import stop
+
 ROOT = Path(__file__).resolve().parents[1]
 STUB = Path(__file__).with_name("zenoh_agent_stub.py")
 LOCAL_ONLY = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
@@ -69,13 +71,7 @@ def stub(config_file: Path, robot: str = "r1", *args: str,
                 raise RuntimeError(f"stub not ready: {proc.stderr.read()[-2000:]}") from None
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
+        stop(proc)
 
 
 def selfcal(*args: str, timeout: float = 30.0, config: Path | None = None):
