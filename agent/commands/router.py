@@ -14,7 +14,7 @@ import sys
 import threading
 from pathlib import Path
 
-from agent.zenoh_config import DEFAULT_ENDPOINT
+from agent.zenoh_args import DEFAULT_ENDPOINT
 
 
 def register(sub: argparse._SubParsersAction) -> None:
