@@ -27,6 +27,7 @@ from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
 from agent.settings import AgentSettings
 from agent.states import AgentState, Phase, Trigger, WorkerExit, job_phase
+from agent.status import job_progress
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from agent.watch.runner import WatchRunner
@@ -452,35 +453,8 @@ class Agent:
     # ------------------------------------------------------------------ status
 
     def status(self) -> dict[str, Any]:
-        progress: dict[str, Any] | None = None
-        if self.worker is not None:
-            work = self.worker.progress() or {}
-            done, total = work.get("done"), work.get("total")
-            progress = {
-                "job": self.worker.job.id,
-                "action": "calibrate",
-                "phase": Phase.CALIBRATING,
-                "fraction": done / total if done is not None and total else None,
-                "message": f"{work.get('stage', 'starting')} {done or 0}/{total or '?'}",
-            }
-        elif self.pending is not None:
-            progress = {
-                "job": self.pending.job_id,
-                "action": "calibrate",
-                "phase": Phase.WAITING,
-                "message": "waiting for the window's data to be on disk",
-            }
-        elif self.state == AgentState.MANOEUVRE or self.armed:
-            manoeuvre = self.detector.progress
-            progress = {
-                "job": self.armed[0] if self.armed else None,
-                "action": "manoeuvre",
-                **manoeuvre,
-                "message": f"turn {manoeuvre.get('turn_rad', 0.0):.1f} rad, "
-                f"travel {manoeuvre.get('travel_m', 0.0):.1f} m",
-            }
-        elif self.last_outcome is not None and time.monotonic() < self.outcome_until:
-            progress = dict(self.last_outcome)
+        """The status the fleet sees (``selfcal/R/status``): state, progress, drivers, log."""
+        progress = job_progress(self)
         stats = {s.name: s.stats() for s in self.sources}
         rec = self.recorder.stats()
         current = self.store.current
