@@ -8,8 +8,11 @@ starting parameters: the initial guess, then the first pass's solution.
 from __future__ import annotations
 
 import multiprocessing
+import threading
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from multiprocessing.pool import Pool
 
 import numpy as np
 
@@ -125,8 +128,9 @@ def scan_motions(
 
 
 Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start, warm
-# Fewer pairs than this are matched in this process: starting the fork server and its
-# workers (about half a second) costs more than it saves (a 2.5-minute log has ~75 pairs).
+# Fewer pairs than this are matched in this process unless workers were started ahead
+# (``match_workers``): starting the fork server and its workers (about half a second)
+# costs more than it saves (a 2.5-minute log has ~75 pairs).
 MIN_PARALLEL_TASKS = 150
 _matcher: PairMatcher | None = None
 
@@ -144,24 +148,96 @@ def _init_worker(settings: MatchSettings) -> None:
     _matcher = PairMatcher(settings)
 
 
+def _pool(settings: MatchSettings, workers: int) -> Pool:
+    """``workers`` matching processes from a fork server (see ``match_all``)."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload([__name__])
+    return context.Pool(workers, initializer=_init_worker, initargs=(settings,))
+
+
+class MatchWorkers:
+    """Matching processes started ahead, in a thread, so that their start-up (the fork
+    server's imports, about half a second of CPU) overlaps whatever the caller does next
+    (reading the log); ``match_all`` uses them from the first pair on."""
+
+    def __init__(self, settings: MatchSettings) -> None:
+        self.settings = settings
+        self._pool: Pool | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._start, name="match-workers", daemon=True)
+        self._thread.start()
+
+    def _start(self) -> None:
+        try:
+            self._pool = _pool(self.settings, self.settings.workers)
+        except BaseException as exc:  # re-raised where the workers are used
+            self._error = exc
+
+    def pool(self) -> Pool:
+        """The started pool (waits for the start-up if it is still under way)."""
+        self._thread.join()
+        if self._pool is None:
+            raise RuntimeError(f"the matching processes did not start: {self._error}")
+        return self._pool
+
+    def close(self) -> None:
+        self._thread.join()
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
+
+
+_ahead: MatchWorkers | None = None
+
+
+@contextmanager
+def match_workers(settings: MatchSettings) -> Iterator[MatchWorkers | None]:
+    """Within the block, ``match_all`` with these settings matches in ``settings.workers``
+    processes started now, in the background, from the first pair on; ``workers`` <= 1:
+    nothing is started. One block at a time, per process (the command line's)."""
+    global _ahead
+    if settings.workers <= 1:
+        yield None
+        return
+    if _ahead is not None:
+        raise RuntimeError("match_workers blocks do not nest")
+    _ahead = MatchWorkers(settings)
+    try:
+        yield _ahead
+    finally:
+        ahead, _ahead = _ahead, None
+        ahead.close()
+
+
 def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
-    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1.
+    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1
+    (from the first pair on with workers started ahead, else from MIN_PARALLEL_TASKS).
 
     The processes come from a fork server (a clean, single-threaded process that has
     imported this module once), never forked from the caller: a caller with threads
     (progress bars, a Zenoh session, drivers) would hand a child a lock some thread held.
     Each task carries its two scans' points (tens of kB), so nothing is read again."""
     workers = min(settings.workers, len(tasks))
-    if workers <= 1 or len(tasks) < MIN_PARALLEL_TASKS:
+    ahead = _ahead if _ahead is not None and _ahead.settings == settings else None
+    if workers <= 1 or (ahead is None and len(tasks) < MIN_PARALLEL_TASKS):
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
-
     chunk = max(1, min(8, len(tasks) // (4 * workers)))
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([__name__])
-    with context.Pool(workers, initializer=_init_worker, initargs=(settings,)) as pool:
+    if ahead is not None:
+        yield from ahead.pool().imap(_match_one, tasks, chunksize=chunk)
+        return
+    with _pool(settings, workers) as pool:
         yield from pool.imap(_match_one, tasks, chunksize=chunk)
 
 
-__all__ = ["LaserMotions", "laser_of_robot", "match_all", "pose_stream_motions", "scan_motions"]
+__all__ = [
+    "LaserMotions",
+    "MatchWorkers",
+    "laser_of_robot",
+    "match_all",
+    "match_workers",
+    "pose_stream_motions",
+    "scan_motions",
+]

@@ -129,3 +129,30 @@ def test_parallel_matching_equals_matching_in_process(sample_data, monkeypatch):
         release.set()
         holder.join()
     assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
+
+
+def test_workers_started_ahead_match_from_the_first_pair(sample_data, monkeypatch):
+    """Workers started ahead (as `selfcal calibrate` does while it reads the log) match
+    every pass from the first pair on, below MIN_PARALLEL_TASKS, with the same result."""
+    from dataclasses import replace
+
+    from agent.robotfile import load_robot
+    from calib import motions
+    from calib.calibrate import Settings, calibrate
+    from contract.log import load_log
+
+    spec = load_robot(sample_data / "sample_tricycle.robot.toml")
+    log = load_log(sample_data / "sample_tricycle.mcap", spec)
+    one = calibrate(log, spec, Settings())
+    assert one.pairs < motions.MIN_PARALLEL_TASKS  # without workers ahead: in-process
+    settings = replace(Settings(), match=replace(Settings().match, workers=2))
+    monkeypatch.setattr(motions, "_matcher", None)
+    with motions.match_workers(settings.match) as ahead:
+        assert ahead is not None
+        two = calibrate(log, spec, settings)
+        assert len(ahead.pool()._pool) == 2  # type: ignore[attr-defined]
+    assert motions._matcher is None  # nothing was matched in this process
+    assert motions._ahead is None  # closed at the block's end
+    assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
+    with motions.match_workers(Settings().match) as none:  # 1 worker: nothing started
+        assert none is None

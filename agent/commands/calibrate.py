@@ -31,6 +31,8 @@ from agent.states import ExitCode
 from contract.choices import PAIRINGS
 
 if TYPE_CHECKING:
+    from contextlib import ExitStack
+
     from calib.calibrate import Result, Settings
     from contract.robotfile import RobotSpec
 
@@ -188,11 +190,19 @@ def _settings_dict(settings: Settings) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from contextlib import ExitStack
+
+    with ExitStack() as workers:
+        return _run(args, workers)
+
+
+def _run(args: argparse.Namespace, workers: ExitStack) -> int:
     from agent.progress import TerminalProgress
     from agent.provenance import data_span, provenance
     from agent.robotfile import RobotFileError, load_robot
     from agent.windows import WindowError, choose_window, window_data
     from calib.calibrate import InsufficientData, calibrate
+    from calib.motions import match_workers
     from calib.summary import summary
     from contract.log import load_log
     from contract.mcap_source import LogError
@@ -208,6 +218,9 @@ def run(args: argparse.Namespace) -> int:
         spec = load_robot(args.robot)
         warn(spec)
         settings = settings_for(args, spec)
+        # The matching processes start now, while the log is read (their start-up
+        # hidden), and are closed as soon as the calibration is done.
+        workers.enter_context(match_workers(settings.match))
         log = load_log(args.log, spec)
         log_start = data_span(log)[0]
         window = choose_window(
@@ -236,6 +249,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if progress:
             progress.close()
+        workers.close()
     # The time a user waits: log reading included.
     result = result.with_reading(read_s, time.perf_counter() - started)
     if not args.quiet:
