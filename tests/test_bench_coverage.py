@@ -1,0 +1,43 @@
+"""bench.coverage's arithmetic (shares within k sigma, z-scores, binomial error) and its
+argument checks; the benchmark itself runs in bench/, not here."""
+
+import math
+
+import pytest
+
+from bench.coverage import IDEAL, binomial_se, cases, coverage, main
+
+
+def _record(error: float, sigma: float, failure: str = "") -> dict:
+    return {"failure": failure, "error": {"p": error}, "sigma": {"p": sigma}, "case": {"seed": 1}}
+
+
+def test_coverage_counts_the_truth_within_1_2_3_sigma_and_the_z_score():
+    records = [_record(e, 2.0) for e in (0.5, -1.5, 3.0, -5.0, 7.0)]  # z 0.25 -0.75 1.5 -2.5 3.5
+    records.append(_record(100.0, 1.0, failure="too few pairs"))  # failed: not scored
+    row = coverage(records)["p"]
+    assert row["runs"] == 5
+    assert row["within_1sigma"] == pytest.approx(0.4)
+    assert row["within_2sigma"] == pytest.approx(0.6)
+    assert row["within_3sigma"] == pytest.approx(0.8)
+    assert row["z_mean"] == pytest.approx((0.25 - 0.75 + 1.5 - 2.5 + 3.5) / 5)
+
+
+def test_binomial_error_and_the_ideal_shares():
+    assert [round(p, 3) for p in IDEAL] == [0.683, 0.954, 0.997]
+    assert binomial_se(0.95, 200) == pytest.approx(math.sqrt(0.95 * 0.05 / 200))
+
+
+def test_cases_are_distinct_seeds_with_the_conditions_in_turn():
+    cs = cases("differential", "urg04lx", 4, 10)
+    assert [c.config.seed for c in cs] == [10, 11, 12, 13]
+    assert all(c.config.estimate_time_offset for c in cs)  # the 240-degree lag: always on
+    assert [c.config.people > 0 for c in cs] == [False, True, False, True]
+
+
+@pytest.mark.parametrize("argv", [["--runs", "1"], ["--runs", "x"], ["--scanner", "lms"]])
+def test_bad_arguments_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert "error" in capsys.readouterr().err
