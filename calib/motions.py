@@ -170,15 +170,18 @@ class MatchWorkers:
     def _start(self) -> None:
         try:
             self._pool = _pool(self.settings, self.settings.workers)
-        except BaseException as exc:  # re-raised where the workers are used
+        except Exception as exc:  # matching falls back to this process
             self._error = exc
 
-    def pool(self) -> Pool:
-        """The started pool (waits for the start-up if it is still under way)."""
+    def pool(self) -> Pool | None:
+        """The started pool (waits for the start-up if it is still under way); None if it
+        could not start (``error`` says why): the pairs are then matched in this process."""
         self._thread.join()
-        if self._pool is None:
-            raise RuntimeError(f"the matching processes did not start: {self._error}")
         return self._pool
+
+    @property
+    def error(self) -> BaseException | None:
+        return self._error
 
     def close(self) -> None:
         self._thread.join()
@@ -219,14 +222,14 @@ def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
     (progress bars, a Zenoh session, drivers) would hand a child a lock some thread held.
     Each task carries its two scans' points (tens of kB), so nothing is read again."""
     workers = min(settings.workers, len(tasks))
-    ahead = _ahead if _ahead is not None and _ahead.settings == settings else None
+    ahead = _ahead.pool() if _ahead is not None and _ahead.settings == settings else None
     if workers <= 1 or (ahead is None and len(tasks) < MIN_PARALLEL_TASKS):
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
     chunk = max(1, min(8, len(tasks) // (4 * workers)))
     if ahead is not None:
-        yield from ahead.pool().imap(_match_one, tasks, chunksize=chunk)
+        yield from ahead.imap(_match_one, tasks, chunksize=chunk)
         return
     with _pool(settings, workers) as pool:
         yield from pool.imap(_match_one, tasks, chunksize=chunk)

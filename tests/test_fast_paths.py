@@ -150,9 +150,40 @@ def test_workers_started_ahead_match_from_the_first_pair(sample_data, monkeypatc
     with motions.match_workers(settings.match) as ahead:
         assert ahead is not None
         two = calibrate(log, spec, settings)
-        assert len(ahead.pool()._pool) == 2  # type: ignore[attr-defined]
+        pool = ahead.pool()
+        assert pool is not None and ahead.error is None
+        assert len(pool._pool) == 2  # type: ignore[attr-defined]
     assert motions._matcher is None  # nothing was matched in this process
     assert motions._ahead is None  # closed at the block's end
     assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
     with motions.match_workers(Settings().match) as none:  # 1 worker: nothing started
         assert none is None
+
+
+def test_workers_that_cannot_start_leave_the_matching_to_this_process(monkeypatch):
+    """A pool that fails to start (no /dev/shm, a process limit) is not an error: the
+    pairs are matched in this process, with the same matches."""
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings
+
+    t = np.linspace(0.0, 1.0, 200, endpoint=False)
+    room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
+                     + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
+    tasks = [(room, room - [dx, 0.0], np.zeros(3), False) for dx in (0.05, 0.1, 0.15)]
+    settings = replace(MatchSettings(), workers=2)
+    alone = list(motions.match_all(tasks, replace(settings, workers=1)))
+
+    def refuse(*_):
+        raise OSError("no semaphores here")
+
+    monkeypatch.setattr(motions, "_pool", refuse)
+    with motions.match_workers(settings) as ahead:
+        assert ahead is not None
+        fallen = list(motions.match_all(tasks, settings))
+        assert isinstance(ahead.error, OSError)
+    assert [m.ok for m in alone] == [True] * 3
+    for a, b in zip(alone, fallen, strict=True):
+        np.testing.assert_array_equal(a.pose, b.pose)
+    np.testing.assert_allclose([m.pose[0] for m in alone], [0.05, 0.1, 0.15], atol=1e-3)
