@@ -40,7 +40,7 @@ def sha256_of(path: str | Path) -> str:
 def data_span(log: LogData) -> tuple[int, int]:
     """First and last stamp (ns) of the joints, scans and laser poses in ``log``."""
     stamps = [log.joints.stamps_ns]
-    for stream in (log.scans, log.poses):
+    for stream in (log.scans, log.poses, *log.lasers.values()):
         if stream is not None and len(stream.stamps_ns):
             stamps.append(stream.stamps_ns)
     return min(int(s[0]) for s in stamps), max(int(s[-1]) for s in stamps)

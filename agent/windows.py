@@ -136,7 +136,9 @@ def window_data(log: LogData, window: Window) -> LogData:
             f"the window {iso_ns(window.start_ns)} .. {iso_ns(window.end_ns)} holds "
             f"{len(part.joints.stamps_ns)} joint sample(s)"
         )
-    for name, stream in (("scans", part.scans), ("laser poses", part.poses)):
+    streams = [("scans", part.scans), ("laser poses", part.poses)]
+    streams += [(f"scans of laser {n}", s) for n, s in part.lasers.items()]
+    for name, stream in streams:
         if stream is not None and len(stream.stamps_ns) < 2:
             raise WindowError(
                 f"the window {iso_ns(window.start_ns)} .. {iso_ns(window.end_ns)} holds "

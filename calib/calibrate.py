@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from calib.advice import disagree, guess_hints, warnings
 from calib.cost import PairCost
+from calib.details import Details
 from calib.errors import InsufficientData
 from calib.keys import KeySet, key_set, seconds
+from calib.lasers import calibrate_lasers
 from calib.models import get_model
 from calib.motions import LaserMotions
 from calib.odometry import Odometry
@@ -44,29 +46,6 @@ __all__ = [
     "settings_from_spec",
     "settings_from_table",
 ]
-
-
-@dataclass
-class Details:
-    """What a report plots and the result JSON summarises (arrays; not serialised whole)."""
-
-    key_times: np.ndarray  # laser clock, s
-    pairs: np.ndarray  # (P, 2) key indices
-    laser_motion: np.ndarray  # (P, 3) matched laser motions
-    odometry: Odometry
-    errors_before: np.ndarray  # (P, 3) at the initial values
-    errors_after: np.ndarray  # (P, 3) at the solution
-    inliers: np.ndarray  # (P,) bool
-    history: np.ndarray  # best cost so far per evaluation
-    singular_values: np.ndarray  # relative, largest first
-    estimated: tuple[str, ...]
-    sigma_position: float  # m, the pair noise the cost was whitened by
-    sigma_heading: float  # rad
-    match_reasons: list[str]
-    evaluated: np.ndarray | None = None  # every evaluated point (scaled), both passes
-    stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
-    inlier_cost: PairCost | None = None  # the summary's cost: final inlier pairs
-    box: Box | None = None
 
 
 class _Passes:
@@ -156,6 +135,8 @@ def calibrate(
     settings = settings or Settings()
     started = time.perf_counter()
     odometry, t0, box = _odometry(log, spec, settings)
+    if spec.lasers:  # several lasers: their own pipeline over one set of kinematics
+        return calibrate_lasers(log, spec, settings, progress, odometry, t0, started)
     passes = _Passes(log, spec, settings, progress, odometry, t0, box)
     margin = float(spec.bounds.get("time_offset", 0.0))
     ks = key_set(

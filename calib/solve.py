@@ -5,12 +5,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import nlopt
 import numpy as np
 from scipy.optimize import least_squares
 
 from calib.cost import PairCost
+
+if TYPE_CHECKING:
+    from calib.multicost import LasersCost
 
 
 @dataclass(frozen=True)
@@ -109,7 +113,8 @@ def _robust_sigma(values: np.ndarray, floor: float) -> float:
 class Optimiser:
     """Minimise a PairCost over a Box: DIRECT inside the box, then a local polish."""
 
-    def __init__(self, cost: PairCost, box: Box, settings: SolveSettings | None = None) -> None:
+    def __init__(self, cost: PairCost | LasersCost, box: Box,
+                 settings: SolveSettings | None = None) -> None:
         # Its own copy: the noise it estimates whitens this copy's residuals and goes out in
         # the Solution, never into the caller's cost.
         self.cost = replace(cost)
@@ -181,12 +186,13 @@ class Optimiser:
         """Inside the box and few pairs beyond the trimming quantile of the robust noise."""
         if np.any(np.abs(x) > 0.98):
             return False
-        saved = self.cost.sigma_position, self.cost.sigma_heading
+        saved = self.cost
+        self.cost = replace(saved)  # its noise estimated here and forgotten
         try:
             self._estimate_noise(x, np.ones(len(self.cost.pairs), dtype=bool))
             outliers = 1.0 - float(np.mean(self._inliers(x)))
         finally:
-            self.cost.sigma_position, self.cost.sigma_heading = saved
+            self.cost = saved
         return outliers <= self.settings.max_start_outliers
 
     def polish(self, x0: np.ndarray, mask: np.ndarray | None, loss: str) -> np.ndarray:
@@ -212,7 +218,11 @@ class Optimiser:
         return res.x, bool(res.status > 0)
 
     def _estimate_noise(self, x: np.ndarray, mask: np.ndarray) -> None:
-        """Set the cost's noise sigmas from the robust spread of the inlier errors."""
+        """Set the cost's noise sigmas from the robust spread of the inlier errors (a cost
+        of several lasers sets each laser's own)."""
+        if hasattr(self.cost, "estimate_noise"):
+            self.cost.estimate_noise(self.box.params(x), mask)
+            return
         err = self.cost.pair_errors(self.box.params(x))[mask]
         self.cost.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
         self.cost.sigma_heading = _robust_sigma(err[:, 2], 1e-6)

@@ -3,7 +3,7 @@ in human units (degrees, mm, ms), its 1-sigma, and the warnings."""
 
 from __future__ import annotations
 
-from contract.params import human_unit
+from contract.params import human_unit, laser_of
 from contract.result import Result
 
 DECIMALS = {"deg": 3, "ms": 2, "mm": 2, "": 5}
@@ -27,16 +27,33 @@ def summary(result: Result) -> str:
         f"{result.cost_final:.4g} m^2",
         f"{'parameter':20s} {'initial':>14s} {'calibrated':>14s} {'1-sigma':>12s}",
     ]
-    for name, value in result.parameters.items():
-        sd = result.uncertainty.get(name)
-        if sd is None and value == result.initial[name]:
-            lines.append(f"{name:20s} {display(name, value):>14s} {'(fixed)':>14s}")
-            continue
-        lines.append(
-            f"{name:20s} {display(name, result.initial[name]):>14s} "
-            f"{display(name, value):>14s} {display(name, sd):>12s}"
+    own = [n for n in result.parameters if laser_of(n) is None]
+    lines += [_row(result, name) for name in own]
+    for laser, info in result.lasers.items():  # several lasers: a block each
+        state = "" if info["observable"] else (
+            f"; UNOBSERVABLE: {info['reason']}" if info["reason"] else "; UNOBSERVABLE"
         )
+        lines.append(
+            f"laser {laser} ({info['topic']}, frame {info['frame_id']}): {info['pairs']} pairs "
+            f"used, {info['rejected_pairs']} rejected{state}"
+        )
+        lines += [_row(result, n, info["unobservable"]) for n in result.parameters
+                  if laser_of(n) == laser]
+    if result.lasers:
+        lines.append("cross-laser matching: not used (each laser matched with its own scans)")
     if not result.observable:
         lines.append(f"NOT OBSERVABLE: {', '.join(result.unobservable)}")
     lines += [f"warning: {w}" for w in result.warnings]
     return "\n".join(lines)
+
+
+def _row(result: Result, name: str, unobservable: list[str] | tuple[str, ...] = ()) -> str:
+    """One parameter's line: initial, calibrated and 1-sigma (or why it has none)."""
+    value, sd = result.parameters[name], result.uncertainty.get(name)
+    if sd is None and value == result.initial[name]:
+        why = "(unobservable)" if name in unobservable else "(fixed)"
+        return f"{name:20s} {display(name, value):>14s} {why:>14s}"
+    return (
+        f"{name:20s} {display(name, result.initial[name]):>14s} "
+        f"{display(name, value):>14s} {display(name, sd):>12s}"
+    )

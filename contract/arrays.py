@@ -62,6 +62,11 @@ class LogData:
     scans: Scans | None = None
     poses: PoseStream | None = None
     warnings: list[str] = field(default_factory=list)
+    lasers: dict[str, Scans] = field(default_factory=dict)  # [lasers]: each laser's scans
+
+    def laser(self, name: str) -> LogData:
+        """The log as one laser sees it: the joints and that laser's scans."""
+        return LogData(self.joints, scans=self.lasers[name], warnings=self.warnings)
 
     def between(self, start_ns: int, end_ns: int) -> LogData:
         """The data stamped within [start_ns, end_ns] (a calibration window)."""
@@ -70,4 +75,5 @@ class LogData:
             scans=self.scans.between(start_ns, end_ns) if self.scans is not None else None,
             poses=self.poses.between(start_ns, end_ns) if self.poses is not None else None,
             warnings=list(self.warnings),
+            lasers={n: s.between(start_ns, end_ns) for n, s in self.lasers.items()},
         )

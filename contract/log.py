@@ -13,7 +13,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from contract.arrays import LogData
+from contract.arrays import LogData, Scans
 from contract.mcap_source import LogError, iter_messages, log_files
 from contract.readers import JointReader, PoseReader, ScanReader
 
@@ -30,11 +30,13 @@ def read_log(
     joints_topic: str = "/joint_states",
     scan_topic: str | None = "/scan",
     pose_topic: str | None = None,
+    laser_topics: dict[str, str] | None = None,
 ) -> LogData:
     """Read the joints and the scans or laser poses a calibration needs.
 
     ``path`` is an MCAP file, a ROS 2 bag directory (its split files read as one log), or a
-    list of files read in order (the agent's log segments).
+    list of files read in order (the agent's log segments). ``laser_topics`` (laser name
+    -> topic, the robot file's [lasers]): each laser's scans, in ``LogData.lasers``.
     """
     if isinstance(path, str | Path):
         files, source = log_files(path), str(path)
@@ -52,6 +54,9 @@ def read_log(
         readers[scans.topic] = scans
     if poses is not None:
         readers[poses.topic] = poses
+    lasers = {name: ScanReader(topic) for name, topic in (laser_topics or {}).items()}
+    for reader in lasers.values():
+        readers[reader.topic] = reader
     for topic, msg in iter_messages(files, list(readers), warnings):
         readers[topic].add(msg)
     for topic, reader in readers.items():
@@ -62,7 +67,21 @@ def read_log(
         scans=scans.finish(warnings) if scans else None,
         poses=poses.finish(warnings) if poses else None,
         warnings=warnings,
+        lasers=_laser_scans(lasers, warnings, source),
     )
+
+
+def _laser_scans(
+    readers: dict[str, ScanReader], warnings: list[str], source: str
+) -> dict[str, Scans]:
+    """Each laser's scans; a laser whose topic had messages but no usable scan is an error."""
+    out = {}
+    for name, reader in readers.items():
+        scans = reader.finish(warnings)
+        if scans is None:
+            raise LogError(f"{source}: laser {name}'s topic {reader.topic} has no usable scans")
+        out[name] = scans
+    return out
 
 
 def load_log(path: str | Path | Sequence[str | Path], spec: RobotSpec) -> LogData:
@@ -73,6 +92,7 @@ def load_log(path: str | Path | Sequence[str | Path], spec: RobotSpec) -> LogDat
         joints_topic=spec.topics.joints,
         scan_topic=spec.topics.scan,
         pose_topic=spec.topics.laser_pose,
+        laser_topics={name: laser.topic for name, laser in spec.lasers.items()} or None,
     )
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 
@@ -66,10 +66,20 @@ class ModelParams:
     parameters: tuple[ParameterInfo, ...]
     manoeuvre: Manoeuvre = Manoeuvre()
     lateral: bool = False  # the robot can move sideways (its body velocity has a y part)
+    # The robot file's [lasers] names: each its own pose and clock offset, named
+    # ``<laser>.laser_x`` ...; empty: one laser, its keys ``laser_x`` ... (as ever).
+    lasers: tuple[str, ...] = ()
 
     def all_parameters(self) -> tuple[ParameterInfo, ...]:
-        """The model's own parameters, then the laser pose and clock offset every model has."""
-        return self.parameters + COMMON_PARAMETERS
+        """The model's own parameters, then the laser pose and clock offset every model has
+        (one set per laser when the robot file has [lasers])."""
+        if not self.lasers:
+            return self.parameters + COMMON_PARAMETERS
+        return self.parameters + tuple(p for n in self.lasers for p in laser_parameters(n))
+
+    def with_lasers(self, names: tuple[str, ...]) -> ModelParams:
+        """The same model with one pose and clock offset per laser in ``names``."""
+        return replace(self, lasers=tuple(names))
 
 
 _TURN_BOTH_WAYS = "turn both ways: the laser's lever arm shows only in rotation"
@@ -83,6 +93,24 @@ COMMON_PARAMETERS = (
     ParameterInfo("time_offset", unit="s", default=0.0, bound=0.05,
                   hint="change speed and turn rate (start, stop, reverse the spiral)"),
 )
+
+
+
+def laser_parameters(laser: str) -> tuple[ParameterInfo, ...]:
+    """The pose and clock offset of laser ``laser``: ``<laser>.laser_x`` ..."""
+    return tuple(replace(p, name=f"{laser}.{p.name}") for p in COMMON_PARAMETERS)
+
+
+def base_name(name: str) -> str:
+    """A parameter's name without its laser: ``front.laser_yaw`` -> ``laser_yaw``."""
+    return name.rpartition(".")[2]
+
+
+def laser_of(name: str) -> str | None:
+    """The laser a parameter belongs to (``front.laser_x`` -> ``front``), else None."""
+    head, dot, _ = name.rpartition(".")
+    return head if dot else None
+
 
 TRICYCLE = ModelParams(
     "tricycle",
@@ -215,7 +243,9 @@ def model_params(name: str) -> ModelParams:
 
 
 def parameter(name: str) -> ParameterInfo:
-    """The parameter called ``name`` in any model; KeyError when no model has it."""
+    """The parameter called ``name`` in any model (``front.laser_x``: ``laser_x``'s info);
+    KeyError when no model has it."""
+    name = base_name(name)
     for model in MODELS.values():
         for info in model.all_parameters():
             if info.name == name:
@@ -245,7 +275,7 @@ def hint(name: str, model: str | None = None) -> str:
     if model in MODELS:
         m = MODELS[model]
         for info in m.all_parameters():
-            if info.name == name:
+            if info.name == base_name(name):
                 extra = "" if m.manoeuvre.description == SPIRAL_PAIR else (
                     f" (model {m.name} needs {m.manoeuvre.description})"
                 )
@@ -260,15 +290,26 @@ def hint(name: str, model: str | None = None) -> str:
 LASER_POSE = ("laser_x", "laser_y", "laser_yaw")
 
 
-def laser_pose(p: Mapping[str, float]) -> tuple[float, float, float]:
-    """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict."""
-    missing = [k for k in LASER_POSE if k not in p]
+def laser_pose(p: Mapping[str, float], laser: str | None = None) -> tuple[float, float, float]:
+    """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict; with
+    ``laser``, that laser's (``<laser>.laser_x`` ...)."""
+    names = [n if laser is None else f"{laser}.{n}" for n in LASER_POSE]
+    missing = [k for k in names if k not in p]
     if missing:
         raise KeyError(f"the result has no {', '.join(missing)}")
-    x, y, yaw = (float(p[n]) for n in LASER_POSE)
+    x, y, yaw = (float(p[n]) for n in names)
     return x, y, yaw
 
 
 def joint_clock(laser_times: Any, p: Mapping[str, float]) -> Any:
     """Laser-clock times (s; a float or an array) on the joint clock: minus time_offset."""
     return laser_times - p.get("time_offset", 0.0)
+
+
+def laser_view(p: Mapping[str, float], laser: str) -> dict[str, float]:
+    """One laser's parameters under the single-laser names (``front.laser_x`` ->
+    ``laser_x``), beside the kinematic ones (the other lasers' left out)."""
+    out = {n: v for n, v in p.items() if laser_of(n) is None}
+    prefix = laser + "."
+    out.update({n[len(prefix):]: v for n, v in p.items() if n.startswith(prefix)})
+    return out

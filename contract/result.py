@@ -43,6 +43,8 @@ class Result:
     keys: dict[str, Any] = field(default_factory=dict)  # the key spacing used and how it was chosen
     dropped_pairs: dict[str, int] = field(default_factory=dict)  # pairs not used, by reason
     covariance: list[list[float]] = field(default_factory=list)  # of the estimated, SI
+    # [lasers]: per laser, its pairs used and rejected, noise, observability and why
+    lasers: dict[str, dict[str, Any]] = field(default_factory=dict)
     details: Any = None  # calib.calibrate.Details: arrays for plots, not serialised
 
     def with_reading(self, read_s: float, elapsed_s: float) -> Result:
@@ -51,6 +53,16 @@ class Result:
         return replace(self, timing={"read_s": read_s, **self.timing}, elapsed_s=elapsed_s)
 
     def to_json(self) -> dict[str, Any]:
+        out = self._json()
+        if self.lasers:  # several lasers: each its breakdown; no scan matched across lasers
+            out["lasers"] = self.lasers
+            out["cross_laser_matching"] = {
+                "used": False,
+                "why": "not implemented: each laser's scans are matched with its own",
+            }
+        return out
+
+    def _json(self) -> dict[str, Any]:
         d = self.details
         return {
             "robot": self.robot,

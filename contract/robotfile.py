@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from contract.lasers import LaserSection, flatten, read_lasers
 from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
 from contract.schema import Problems, Section, Text, check, table
@@ -25,7 +26,7 @@ from contract.watchspec import WatchSpec
 
 # A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
 SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]
-CONTRACT_SECTIONS = ("robot", "joints", "initial", "bounds", "topics", "calibration")
+CONTRACT_SECTIONS = ("robot", "joints", "initial", "bounds", "topics", "calibration", "lasers")
 RAW_SECTIONS = ("nav350", "can", "calibration", "agent", "zenoh")  # kept as given, too
 ENDPOINT = re.compile(r"[a-z][a-z0-9+-]*/(\[[0-9A-Fa-f:.]+\]|[^/\s:\[\]]+):(\d{1,5})([?#].*)?\Z")
 
@@ -62,10 +63,16 @@ class RobotSpec:
     warnings: list[str] = field(default_factory=list)
     path: Path | None = None  # the robot file, when loaded from one
     base_dir: Path = field(default_factory=Path.cwd)  # where relative paths resolved
+    lasers: dict[str, LaserSection] = field(default_factory=dict)  # [lasers]; empty: one
 
     @property
     def params(self) -> ModelParams:
-        return model_params(self.model)
+        return model_params(self.model).with_lasers(tuple(self.lasers))
+
+    @property
+    def kinematic_names(self) -> tuple[str, ...]:
+        """The model's own parameters (no laser's), in the model's order."""
+        return tuple(p.name for p in model_params(self.model).parameters)
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -142,7 +149,7 @@ class _TopicNames(Section):
 
 def _agent(
     problems: Problems, given: object, model: ModelParams | None, base_dir: Path,
-    warnings: list[str],
+    warnings: list[str], lasers: dict[str, LaserSection] | None = None,
 ) -> AgentSpec:
     """``[agent]`` with its sub-tables, paths resolved (defaults where it has problems)."""
     agent = dict(table(problems, ("agent",), given) or {})
@@ -158,12 +165,13 @@ def _agent(
         agent["watch"] = {k: v for k, v in watch.items() if k != "min_change"}
     spec = check(AgentSpec, problems, ("agent",), agent, context={"base_dir": base_dir})
     path = ("agent", "gates", "max_sigma")
-    sigma_t = table(problems, path, sigma_given) or {}
+    sigma_t = flatten(problems, path, table(problems, path, sigma_given) or {}, lasers or {}) or {}
     sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
     spec = spec or AgentSpec()
     gates_spec: GatesSpec = spec.gates.model_copy(update={"max_sigma": sigma})
     path = ("agent", "watch", "min_change")
-    change_t = table(problems, path, change_given) or {}
+    change_t = flatten(problems, path, table(problems, path, change_given) or {}, lasers or {})
+    change_t = change_t or {}
     change = angles(problems, warnings, path, change_t, model, positive_only=True) if model else {}
     watch_spec: WatchSpec = spec.watch.model_copy(update={"min_change": change})
     return spec.model_copy(update={"gates": gates_spec, "watch": watch_spec})
@@ -209,9 +217,10 @@ def check_robot(
     robot_t = table(problems, ("robot",), doc.get("robot")) if "robot" in doc else None
     robot = check(RobotSection, problems, ("robot",), robot_t) if robot_t is not None else None
     model = None
+    lasers = read_lasers(problems, doc.get("lasers"))
     if robot is not None:
         try:
-            model = model_params(robot.model)
+            model = model_params(robot.model).with_lasers(tuple(lasers))
         except ValueError as exc:
             problems.add(("robot",), f"model: {exc}")
     joints: dict[str, str] = {}
@@ -219,21 +228,33 @@ def check_robot(
     bounds: dict[str, float] = {}
     if model is not None:
         joints = _joints(problems, doc, model)
-        initial_t = table(problems, ("initial",), doc.get("initial"))
-        bounds_t = table(problems, ("bounds",), doc.get("bounds"))
+        initial_t = flatten(
+            problems, ("initial",), table(problems, ("initial",), doc.get("initial")), lasers
+        )
+        bounds_t = flatten(
+            problems, ("bounds",), table(problems, ("bounds",), doc.get("bounds")), lasers
+        )
         if "initial" not in doc:
             problems.add(("initial",), "section is required")
         initial, bounds = initial_and_bounds(
             problems, warnings, initial_t, bounds_t, model, has_initial="initial" in doc
         )
     topics = _topics(problems, doc.get("topics"))
+    if lasers:
+        given_topics = doc.get("topics")
+        topics_t: dict[str, Any] = given_topics if isinstance(given_topics, dict) else {}
+        for key in ("scan", "laser_pose"):
+            if key in topics_t:
+                problems.add(("topics",), f"{key}: with [lasers], each laser names its topic "
+                             "in [lasers.<name>] topic")
+        topics = Topics(joints=topics.joints, scan=None, laser_pose=None)
     calibration = _calibration(problems, doc.get("calibration"))
     drivers: dict[str, Any] = {}
     for name, reader in readers.items():
         if name in doc:
             drivers[name], more = reader(doc[name], model, base_dir)
             problems.extend(more)
-    agent = _agent(problems, doc.get("agent"), model, base_dir, warnings)
+    agent = _agent(problems, doc.get("agent"), model, base_dir, warnings, lasers)
     zenoh = _zenoh(problems, doc.get("zenoh"), base_dir)
     if problems:
         raise RobotFileError("\n".join(problems), list(problems))
@@ -254,6 +275,7 @@ def check_robot(
         warnings=warnings,
         path=path,
         base_dir=base_dir,
+        lasers=lasers,
     )
 
 

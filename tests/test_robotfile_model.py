@@ -113,7 +113,7 @@ BAD = [
         "[agents]\n",
         [
             "unknown section [agents]; known: ['agent', 'bounds', 'calibration', 'can', 'initial', "
-            "'joints', 'nav350', 'robot', 'topics', 'zenoh']"
+            "'joints', 'lasers', 'nav350', 'robot', 'topics', 'zenoh']"
         ],
     ),
     # wrong types

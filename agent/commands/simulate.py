@@ -31,7 +31,8 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--people", type=number(int, 0, 50), default=1,
                    help="people walking through the room (0-50)")
     p.add_argument("--time-offset", type=number(float, -1.0, 1.0), default=0.0,
-                   help="laser minus joint clock, s (-1 to 1)")
+                   help="laser minus joint clock, s (-1 to 1); with --lasers corners, the "
+                   "rear laser's")
     p.add_argument("--estimate-time-offset", action="store_true",
                    help="put time_offset in the robot file's box")
     p.add_argument("--time-offset-bound", type=number(float, 0.0, 1.0, strict_low=True),
@@ -44,6 +45,13 @@ def _add_sim_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--turns", type=number(float, 0.0, 20.0, strict_low=True), default=1.58,
                    help="turns per spiral (> 0, at most 20)")
     p.add_argument("--straight", action="store_true", help="drive straight only (unobservable)")
+    p.add_argument("--lasers", choices=("one", "corners"), default="one",
+                   help="one scanner on /scan (--scanner), or two 270 deg scanners at the "
+                   "corners, front-left at +45 deg and rear-right at -135 deg, on "
+                   "/scan_front and /scan_rear ([lasers] in the robot file)")
+    p.add_argument("--rear-open-beams", type=number(int, 0, 100000), default=0,
+                   help="with --lasers corners: only this many beams of the rear scanner "
+                   "see the room (a blocked view); 0: all")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,12 +64,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace) -> SimConfig:
+    from drivers.sim.lasers import corner_pair
     from drivers.sim.manoeuvre import Spiral
     from drivers.sim.scanner import ScannerModel
     from drivers.sim.simulate import SimConfig
 
     same = ("model", "seed", "people", "time_offset", "estimate_time_offset", "time_offset_bound")
+    lasers = corner_pair(rear_open_beams=args.rear_open_beams, rear_time_offset=args.time_offset)
+    lasers = lasers if args.lasers == "corners" else ()
     return SimConfig(
+        lasers=lasers,
         **{name: getattr(args, name) for name in same},  # the options named as the fields
         scanner=ScannerModel.urg04lx(range_sigma=args.range_sigma)
         if args.scanner == "urg04lx"
@@ -84,6 +96,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     from drivers.sim.simulate import simulate, write
 
     if not _check_output_dir(args.output_dir):
+        return ExitCode.BAD_INPUT
+    if args.rear_open_beams and args.lasers != "corners":
+        print("selfcal: bad input: --rear-open-beams needs --lasers corners", file=sys.stderr)
         return ExitCode.BAD_INPUT
     paths = write(simulate(_config(args)), args.output_dir, args.name)
     for kind, path in paths.items():

@@ -11,7 +11,6 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TypedDict
 
 import numpy as np
 
@@ -20,140 +19,14 @@ from contract.se2 import compose
 from contract.writer import LogWriter
 from drivers.sim import drive as legs
 from drivers.sim.knock import Knock
+from drivers.sim.lasers import LaserMount, LaserScans, draw_mounts, render
 from drivers.sim.manoeuvre import Spiral, commands
+from drivers.sim.references import REFERENCE, Reference
 from drivers.sim.robot import drive
 from drivers.sim.scanner import ScannerModel, scan
 from drivers.sim.world import circle_segments, make_world
 
-
-class Reference(TypedDict):
-    """A reference robot: joint roles -> names, initial guess and box half-widths (SI, rad)."""
-
-    joints: dict[str, str]
-    initial: dict[str, float]
-    bounds: dict[str, float]
-
-
-# The reference robots' initial guess and box (docs/method.md for the tricycle).
-REFERENCE: dict[str, Reference] = {
-    "tricycle": {
-        "joints": {"wheel": "front_wheel", "steering": "steering"},
-        "initial": {
-            "wheel_diameter": 0.1522,
-            "wheelbase": 0.5891,
-            "steering_offset": math.radians(-56.72),
-            "laser_x": 0.194,
-            "laser_y": 0.0,
-            "laser_yaw": 0.0,
-            "time_offset": 0.0,
-        },
-        "bounds": {
-            "wheel_diameter": 0.01,
-            "wheelbase": 0.025,
-            "steering_offset": math.radians(2.5),
-            "laser_x": 0.02,
-            "laser_y": 0.02,
-            "laser_yaw": math.radians(2.5),
-            "time_offset": 0.05,
-        },
-    },
-    "differential": {
-        "joints": {"left": "left_wheel", "right": "right_wheel"},
-        "initial": {
-            "wheel_radius_left": 0.075,
-            "wheel_radius_right": 0.075,
-            "wheel_separation": 0.4,
-            "laser_x": 0.15,
-            "laser_y": 0.0,
-            "laser_yaw": 0.0,
-            "time_offset": 0.0,
-        },
-        "bounds": {
-            "wheel_radius_left": 0.005,
-            "wheel_radius_right": 0.005,
-            "wheel_separation": 0.03,
-            "laser_x": 0.03,
-            "laser_y": 0.03,
-            "laser_yaw": math.radians(3.0),
-            "time_offset": 0.05,
-        },
-    },
-}
-
-
-def _reference(joints: dict[str, str], initial: dict[str, float], bounds: dict[str, float],
-               laser_x: float) -> Reference:
-    """A reference robot with the common laser pose (mid, straight ahead) and its box."""
-    return {
-        "joints": joints,
-        "initial": {**initial, "laser_x": laser_x, "laser_y": 0.0, "laser_yaw": 0.0,
-                    "time_offset": 0.0},
-        "bounds": {**bounds, "laser_x": 0.02, "laser_y": 0.02,
-                   "laser_yaw": math.radians(2.5), "time_offset": 0.05},
-    }
-
-
-_CAR = {
-    "wheel_diameter": 0.25,
-    "wheelbase": 0.45,
-    "steering_offset": math.radians(1.0),
-    "steering_scale": 1.0,
-}
-_CAR_BOX = {
-    "wheel_diameter": 0.01,
-    "wheelbase": 0.025,
-    "steering_offset": math.radians(2.5),
-    "steering_scale": 0.05,
-}
-REFERENCE.update(
-    {
-        # A small car-like robot: 25 cm rear wheels, 45 cm wheelbase (29 deg of steering
-        # on the spiral's tightest 0.8 m radius). tan(scale * angle) / wheelbase is nearly
-        # scale * angle / wheelbase, so the two are almost confounded: give one of them.
-        # One encoder: the wheelbase measured (fixed), the steering's offset and scale
-        # estimated; two encoders: the wheelbase estimated, the scale fixed at 1.
-        "ackermann": _reference(
-            {"wheel": "rear_wheel", "steering": "steering"},
-            _CAR,
-            {**_CAR_BOX, "wheelbase": 0.0},
-            0.30,
-        ),
-        "ackermann_dual": _reference(
-            {"rear_left": "rear_left_wheel", "rear_right": "rear_right_wheel",
-             "steering": "steering"},
-            _CAR,
-            {**_CAR_BOX, "steering_scale": 0.0},
-            0.30,
-        ),
-        # Skid-steer: 10 cm wheels, a 0.5 m geometric track; the guess for the effective
-        # track is 1.3 times the geometric one, +- 0.1 m.
-        "skid_steer": _reference(
-            {"front_left": "front_left_wheel", "rear_left": "rear_left_wheel",
-             "front_right": "front_right_wheel", "rear_right": "rear_right_wheel"},
-            {"wheel_radius_left": 0.1, "wheel_radius_right": 0.1, "effective_track": 0.65},
-            {"wheel_radius_left": 0.005, "wheel_radius_right": 0.005, "effective_track": 0.1},
-            0.25,
-        ),
-        # Mecanum: 76 mm wheels, half-length 0.25 + half-width 0.2 m, lateral scale 1 +- 5%.
-        "mecanum": _reference(
-            {"front_left": "front_left_wheel", "front_right": "front_right_wheel",
-             "rear_left": "rear_left_wheel", "rear_right": "rear_right_wheel"},
-            {"wheel_radius": 0.076, "half_length_plus_width": 0.45, "lateral_scale": 1.0},
-            {"wheel_radius": 0.004, "half_length_plus_width": 0.03, "lateral_scale": 0.05},
-            0.25,
-        ),
-        # An AGV tricycle with backlash: 20 cm wheel, 75 cm wheelbase, both offsets near 0.
-        "tricycle_asymmetric": _reference(
-            {"wheel": "drive_wheel", "steering": "steering"},
-            {"wheel_diameter": 0.2, "wheelbase": 0.75, "steering_offset_forward": 0.0,
-             "steering_offset_reverse": 0.0},
-            {"wheel_diameter": 0.01, "wheelbase": 0.025,
-             "steering_offset_forward": math.radians(2.5),
-             "steering_offset_reverse": math.radians(2.5)},
-            0.35,
-        ),
-    }
-)
+__all__ = ["REFERENCE", "Reference", "SimConfig", "SimLog", "simulate", "write"]
 START_NS = 1_765_000_000_000_000_000
 
 
@@ -176,6 +49,7 @@ class SimConfig:
     truth_fraction: tuple[float, float] = (0.3, 0.8)  # |true - initial| / half-width
     truth: dict[str, float] | None = None  # a given true robot instead of a random draw
     knock: Knock | None = None  # the laser knocked part-way (truth changes at knock.at_s)
+    lasers: tuple[LaserMount, ...] = ()  # several scanners (drivers.sim.lasers) for /scan
 
 
 @dataclass
@@ -194,6 +68,7 @@ class SimLog:
     segments: np.ndarray
     true_after: dict[str, float] | None = None  # the truth after the knock, if any
     knock_ns: int | None = None  # the knock's instant on the log clock
+    lasers: dict[str, LaserScans] = field(default_factory=dict)  # several scanners, by name
 
 
 def draw_truth(config: SimConfig, rng: np.random.Generator) -> dict[str, float]:
@@ -329,6 +204,10 @@ def simulate(config: SimConfig) -> SimLog:
     # Joints at the joint rate, as the sensors report them.
     jt, measured = _measured_joints(config, true, rng, times, joints)
 
+    start = START_NS + config.seed * 1_000_000_000
+    if config.lasers:
+        return _with_lasers(config, true, jt, measured, robot_at, segments, people, times, start,
+                            rng)
     # Scans: the first beam at t, every 1/rate; the stamp carries the time offset.
     sc = config.scanner
     st = np.arange(0.05, times[-1] - 1.0 / sc.rate_hz, 1.0 / sc.rate_hz)
@@ -344,7 +223,6 @@ def simulate(config: SimConfig) -> SimLog:
     bounds = dict(ref["bounds"])
     bounds["time_offset"] = config.time_offset_bound if config.estimate_time_offset else 0.0
     stamps = st + config.time_offset
-    start = START_NS + config.seed * 1_000_000_000
     return SimLog(
         config=config,
         true=true,
@@ -363,15 +241,58 @@ def simulate(config: SimConfig) -> SimLog:
     )
 
 
+def _with_lasers(config: SimConfig, true: dict[str, float], jt: np.ndarray,
+                 measured: np.ndarray, robot_at, segments: np.ndarray, people, times: np.ndarray,
+                 start: int, rng: np.random.Generator) -> SimLog:
+    """The SimLog of a robot with several scanners (its /scan fields: the first's)."""
+    ref = REFERENCE[config.model]
+    kinematic = {n: v for n, v in true.items() if not n.startswith(("laser_", "time_offset"))}
+    l_true, l_initial, l_bounds = draw_mounts(
+        config.lasers, rng, config.truth_fraction, config.estimate_time_offset,
+        config.time_offset_bound,
+    )
+    if config.truth is not None:  # a given true robot names its lasers' keys itself
+        l_true.update({k: v for k, v in config.truth.items() if k in l_true})
+    world_at = (lambda t: segments) if not config.people else (
+        lambda t: np.vstack((segments, people(t)))
+    )
+    scans = {m.name: render(m, l_true, robot_at, world_at, times[-1], start, rng)
+             for m in config.lasers}
+    first = scans[config.lasers[0].name]
+    first_s = (first.stamps - start) * 1e-9 - l_true[f"{first.mount.name}.time_offset"]
+    keep = [n for n in ref["initial"] if n in kinematic]
+    return SimLog(
+        config=config,
+        true={**kinematic, **l_true},
+        initial={**{n: ref["initial"][n] for n in keep}, **l_initial},
+        bounds={**{n: ref["bounds"][n] for n in keep}, **l_bounds},
+        joint_names=[ref["joints"][r] for r in ref["joints"]],
+        joint_stamps=start + np.round(jt * 1e9).astype(np.int64),
+        joint_positions=measured,
+        scan_stamps=first.stamps,
+        scan_ranges=first.ranges,
+        scan_poses=robot_at(first_s),
+        joint_poses=robot_at(jt),
+        segments=segments,
+        lasers=scans,
+    )
+
+
 def write_log(sim: SimLog, path: str | Path, laser_poses: np.ndarray | None = None) -> None:
     """The log in the contract, ordered by time: /joint_states and /scan, or, given
     ``laser_poses`` (one per scan), /laser_pose instead of /scan."""
     sc = sim.config.scanner
     with LogWriter(path) as log:
         events = [(int(s), 0, k) for k, s in enumerate(sim.joint_stamps)]
-        events += [(int(s), 1, k) for k, s in enumerate(sim.scan_stamps)]
+        if sim.lasers:  # several scanners: each on its topic (kind 2 + its number)
+            events += [(int(s), 2 + n, k) for n, la in enumerate(sim.lasers.values())
+                       for k, s in enumerate(la.stamps)]
+        else:
+            events += [(int(s), 1, k) for k, s in enumerate(sim.scan_stamps)]
         for stamp, kind, k in sorted(events):
-            if kind == 0:
+            if kind >= 2:
+                _laser_scan(log, list(sim.lasers.values())[kind - 2], stamp, k)
+            elif kind == 0:
                 log.joint_state(
                     "/joint_states", stamp, sim.joint_names, list(sim.joint_positions[k])
                 )
@@ -391,8 +312,32 @@ def write_log(sim: SimLog, path: str | Path, laser_poses: np.ndarray | None = No
                 )
 
 
+def _laser_scan(log: LogWriter, scans: LaserScans, stamp: int, k: int) -> None:
+    sc = scans.mount.scanner
+    log.laser_scan(
+        scans.mount.topic, stamp, scans.ranges[k], angle_min=sc.angle_min,
+        angle_increment=sc.angle_increment, time_increment=sc.time_increment,
+        scan_time=1.0 / sc.rate_hz, range_min=sc.range_min, range_max=sc.range_max,
+        frame_id=scans.mount.frame_id,
+    )
+
+
+def _lasers_toml(sim: SimLog) -> str:
+    """The [lasers] tables of a simulated robot with several scanners."""
+    return "\n".join(
+        f'[lasers.{m.name}]\ntopic = "{m.topic}"\nframe_id = "{m.frame_id}"'
+        for m in sim.config.lasers
+    ) + "\n"
+
+
 def robot_toml(sim: SimLog, robot_id: str, laser_topic: str = 'scan = "/scan"') -> str:
     """A robot file with the reference initial guess and box for the simulated robot."""
+    if sim.lasers:
+        text = reference_robot_toml(
+            sim.config.model, robot_id, "", initial=sim.initial, bounds=sim.bounds,
+            time_offset=sim.config.estimate_time_offset,
+        )
+        return text + _lasers_toml(sim)
     return reference_robot_toml(
         sim.config.model,
         robot_id,
@@ -421,7 +366,7 @@ def reference_robot_toml(
     def entries(values: dict[str, float]) -> list[str]:
         out = []
         for name, value in values.items():
-            if name == "time_offset" and not time_offset:
+            if name.rpartition(".")[2] == "time_offset" and not time_offset:
                 continue
             if is_angle(name):
                 out.append(f"{name}_deg = {math.degrees(value)!r}")
@@ -440,7 +385,7 @@ def reference_robot_toml(
         "[bounds]",
         *entries(bounds),
         "[topics]",
-        laser_topic,
+        *([laser_topic] if laser_topic else []),
         'joints = "/joint_states"',
     ]
     return "\n".join(lines) + "\n"

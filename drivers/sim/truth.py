@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from contract.params import human_unit
+from contract.params import base_name, human_unit
 
 # The accuracy selfcal promises on the simulated manoeuvre (issue 2), SI and rad.
 TOLERANCE = {
@@ -43,7 +43,12 @@ def errors(estimate: dict[str, float], truth: dict[str, float], estimated: list[
 
 
 def within_tolerance(errs: dict[str, float]) -> dict[str, bool]:
-    return {n: abs(e) <= TOLERANCE.get(n, math.inf) for n, e in errs.items()}
+    return {n: abs(e) <= tolerance(n) for n, e in errs.items()}
+
+
+def tolerance(name: str) -> float:
+    """The tolerance of a parameter (a laser's ``front.laser_x``: that of ``laser_x``)."""
+    return TOLERANCE.get(base_name(name), math.inf)
 
 
 def table(errs: dict[str, float]) -> str:
@@ -51,7 +56,7 @@ def table(errs: dict[str, float]) -> str:
     rows = [f"{'parameter':20s} {'error':>12s} {'tolerance':>12s}"]
     for name, e in errs.items():
         f, unit = human_unit(name)
-        tol = TOLERANCE.get(name, math.inf) * f
+        tol = tolerance(name) * f
         mark = "ok" if abs(e) * f <= tol else "OUT"
         rows.append(f"{name:20s} {e * f:+9.4f} {unit:3s} {tol:8.3f} {unit:3s} {mark}")
     return "\n".join(rows)

@@ -1,0 +1,283 @@
+"""Several lasers, one drive: one set of kinematic parameters and each laser's own pose and
+(when bounded) clock offset, solved together.
+
+Each laser has its own key instants, pairs and deskew (its scans, under its own parameters:
+``calib.passes``); the solve stacks their costs (``calib.multicost``), each laser whitened
+by its own noise. A laser is judged on its own: one with too few usable or agreeing pairs is
+left out (its parameters held at the initial guess) and reported unobservable with the
+reason, while the kinematics and the other lasers are still estimated. No scan is matched
+against another laser's (``cross_laser_matching`` in the result says so).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from calib.cost import PairCost
+from calib.details import Details
+from calib.errors import InsufficientData
+from calib.keys import KeySet, key_set
+from calib.motions import LaserMotions
+from calib.multicost import LasersCost
+from calib.odometry import Odometry
+from calib.passes import dropped, laser_motions
+from calib.settings import Progress, Settings
+from calib.solve import Box, Optimiser, Solution
+from calib.uncertainty import Uncertainty, assess
+from contract.arrays import LogData
+from contract.params import hint, laser_of, laser_view
+from contract.result import Result
+from contract.robotfile import RobotSpec
+
+
+@dataclass
+class _Laser:
+    """One laser's key instants and matches in the current pass, and why it was left out."""
+
+    name: str
+    keys: KeySet | None = None
+    motions: LaserMotions | None = None
+    left_out: str = ""  # why it is not in the solve ("" = it is)
+
+
+def _matched(
+    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+    odometry: Odometry, t0: int, laser: _Laser, p: dict[str, float], same_keys: bool,
+) -> None:
+    """The laser's key instants (unless kept) and matches under parameters ``p``."""
+    view, local = log.laser(laser.name), laser_view(p, laser.name)
+    margin = float(spec.bounds.get(f"{laser.name}.time_offset", 0.0))
+    previous = laser.motions if same_keys else None
+    if laser.keys is None or not same_keys:
+        laser.keys = key_set(
+            view, odometry, t0, local, settings.segment_length, settings.segment_angle,
+            settings.gap_factor, margin,
+        )
+    ks = laser.keys
+    laser.motions = laser_motions(
+        view, odometry, t0, ks.keys, ks.times, local, settings, progress, ks.groups, previous
+    )
+    usable = int(laser.motions.ok.sum())
+    if usable < settings.min_pairs:
+        laser.left_out = (
+            f"only {usable} of {len(laser.motions.ok)} scan matches usable "
+            f"(need {settings.min_pairs}): too few points, a narrow or blocked view?"
+        )
+
+
+def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
+    """The search box with every left-out laser's parameters held at the initial guess."""
+    out = {laser.name for laser in lasers if laser.left_out}
+    bounds = {n: (0.0 if laser_of(n) in out else v) for n, v in spec.bounds.items()}
+    return Box.from_spec(spec.initial, bounds)
+
+
+def _solve(
+    lasers: list[_Laser], odometry: Odometry, spec: RobotSpec, settings: Settings,
+    progress: Progress | None, start: dict[str, float] | None,
+) -> tuple[LasersCost, Solution, Box]:
+    """Solve over the lasers in use; a laser whose pairs mostly disagree with the rest is
+    left out and the solve run again without it."""
+    while True:
+        used = [laser for laser in lasers if not laser.left_out]
+        if not used:
+            raise InsufficientData(
+                "no laser has enough usable scan matches: "
+                + "; ".join(f"{laser.name}: {laser.left_out}" for laser in lasers)
+            )
+        box = _box(spec, lasers)
+        parts = []
+        for laser in used:
+            m = laser.motions
+            assert m is not None
+            parts.append(PairCost(odometry, m.key_times, m.pairs[m.ok], m.motion[m.ok],
+                                  use_heading=settings.use_heading))
+        cost = LasersCost(tuple(laser.name for laser in used), parts,
+                          use_heading=settings.use_heading)
+        x0 = None if start is None else np.array(
+            [(start[n] - c) / h for n, c, h in zip(box.names, box.center, box.half, strict=True)]
+        )
+        solve_progress = (lambda d, t: progress("optimise", d, t)) if progress else None
+        optimiser = Optimiser(cost, box, settings.solve)
+        solution = optimiser.run(solve_progress, x0)
+        cost = optimiser.cost  # type: ignore[assignment]  # its copy: each laser's noise
+        kept = cost.split(solution.inliers)
+        worst = None
+        for laser in used:
+            k, total = int(kept[laser.name].sum()), len(kept[laser.name])
+            if k < settings.min_pairs and k < 0.5 * total:
+                worst = laser
+                laser.left_out = (
+                    f"only {k} of {total} scan matches agree with odometry and the other "
+                    "lasers"
+                )
+        if worst is None:
+            return cost, solution, box
+
+
+def calibrate_lasers(
+    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+    odometry: Odometry, t0: int, started: float,
+) -> Result:
+    """The calibration of a robot file with [lasers] (see the module's docstring)."""
+    missing = [n for n in spec.lasers if n not in log.lasers]
+    if missing:
+        raise InsufficientData(f"the log has no scans of laser(s) {missing}")
+    timing = {"match_s": 0.0, "optimise_s": 0.0}
+    lasers = [_Laser(name) for name in spec.lasers]
+    p = dict(spec.initial)
+    start: dict[str, float] | None = None
+    evaluations = 0
+    passes = 2 if settings.refine_matches and settings.deskew else 1
+    for n_pass in range(passes):
+        t = time.perf_counter()
+        for laser in lasers:
+            if n_pass == 0 or not laser.left_out:  # one left out stays out
+                _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0)
+        timing["match_s"] += time.perf_counter() - t
+        t = time.perf_counter()
+        cost, solution, box = _solve(lasers, odometry, spec, settings, progress, start)
+        timing["optimise_s"] += time.perf_counter() - t
+        evaluations += solution.evaluations
+        p = box.params(solution.x)
+        start = p
+    unc = assess(solution, box)
+    kinematic = [n for n in unc.unobservable if laser_of(n) is None]
+    result = _result(log, spec, lasers, cost, solution, box, unc, timing, evaluations, started)
+    if kinematic:
+        hints = "; ".join(f"{n}: {hint(n, spec.model)}" for n in kinematic)
+        raise InsufficientData(
+            f"not exciting enough: unobservable {kinematic} ({hints})", result
+        )
+    return result
+
+
+def _breakdown(
+    spec: RobotSpec, lasers: list[_Laser], cost: LasersCost, solution: Solution,
+    unc: Uncertainty,
+) -> dict[str, dict[str, Any]]:
+    """Per laser: topic, frame, pairs used and rejected, noise, observability and why."""
+    kept = cost.split(solution.inliers)
+    parts = dict(zip(cost.names, cost.parts, strict=True))
+    out: dict[str, dict[str, Any]] = {}
+    for laser in lasers:
+        section = spec.lasers[laser.name]
+        m = laser.motions
+        assert m is not None and laser.keys is not None
+        inliers = kept.get(laser.name, np.zeros(int(m.ok.sum()), dtype=bool))
+        mine = [n for n in spec.estimated if laser_of(n) == laser.name]
+        unobservable = mine if laser.left_out else [
+            n for n in unc.unobservable if laser_of(n) == laser.name
+        ]
+        reason = laser.left_out or (
+            "; ".join(f"{n}: {hint(n, spec.model)}" for n in unobservable)
+        )
+        part = parts.get(laser.name)
+        out[laser.name] = {
+            "topic": section.topic,
+            "frame_id": section.frame_id,
+            "pairs": int(inliers.sum()),
+            "rejected_pairs": int(len(m.ok) - inliers.sum()),
+            "dropped_pairs": dropped(m, inliers, laser.keys.across_gaps),
+            "key_instants": len(laser.keys.keys),
+            "used": not laser.left_out,
+            "observable": not unobservable,
+            "unobservable": unobservable,
+            "reason": reason,
+            "noise": {
+                "position": part.sigma_position if part else None,
+                "heading": part.sigma_heading if part else None,
+            },
+        }
+    return out
+
+
+def _result(
+    log: LogData, spec: RobotSpec, lasers: list[_Laser], cost: LasersCost,
+    solution: Solution, box: Box, unc: Uncertainty, timing: dict[str, float],
+    evaluations: int, started: float,
+) -> Result:
+    final = box.params(solution.x)
+    inlier = replace(cost)
+    masks = cost.split(solution.inliers)
+    inlier.parts = [
+        replace(c, pairs=c.pairs[masks[n]], laser_motion=c.laser_motion[masks[n]])
+        for n, c in zip(cost.names, cost.parts, strict=True)
+    ]
+    breakdown = _breakdown(spec, lasers, cost, solution, unc)
+    left_out = [n for laser in lasers if laser.left_out
+                for n in spec.estimated if laser_of(n) == laser.name]
+    unobservable = tuple(dict.fromkeys([*unc.unobservable, *left_out]))
+    warnings = [*log.warnings] + [
+        f"laser {name} unobservable ({', '.join(b['unobservable'])}): {b['reason']}"
+        for name, b in breakdown.items() if not b["observable"]
+    ]
+    warnings += [f"{n} ended at the edge of its search box: widen [bounds]" for n in unc.at_edge]
+    if solution.sigma2 > 4.0:
+        warnings.append(f"residuals are {np.sqrt(solution.sigma2):.1f}x their noise estimate")
+    details = _details(cost, solution, unc, box, spec.initial, final, inlier)
+    first = next(laser for laser in lasers if laser.keys is not None)
+    assert first.keys is not None
+    return Result(
+        robot=spec.robot_id,
+        model=spec.model,
+        parameters=final,
+        uncertainty={n: (None if n in left_out else unc.std.get(n)) for n in final},
+        initial=dict(spec.initial),
+        cost_initial=inlier.position_cost(spec.initial),
+        cost_final=inlier.position_cost(final),
+        pairs=sum(b["pairs"] for b in breakdown.values()),
+        rejected_pairs=sum(b["rejected_pairs"] for b in breakdown.values()),
+        evaluations=evaluations,
+        elapsed_s=time.perf_counter() - started,
+        timing=timing,
+        observable=not unobservable,
+        warnings=warnings,
+        unobservable=unobservable,
+        at_edge=unc.at_edge,
+        keys={
+            "segment_length": first.keys.segment_length,
+            "segment_angle": first.keys.segment_angle,
+            "chosen_by": "fixed (several lasers)",
+            "key_instants": sum(len(la.keys.keys) for la in lasers if la.keys is not None),
+        },
+        dropped_pairs={
+            k: sum(b["dropped_pairs"][k] for b in breakdown.values())
+            for k in next(iter(breakdown.values()))["dropped_pairs"]
+        },
+        covariance=np.asarray(unc.covariance, dtype=float).tolist(),
+        lasers=breakdown,
+        details=details,
+    )
+
+
+def _details(
+    cost: LasersCost, solution: Solution, unc: Uncertainty, box: Box,
+    initial: dict[str, float], final: dict[str, float], inlier: LasersCost,
+) -> Details:
+    """The report's arrays, the lasers' pairs one after the other (each laser's key
+    instants on its own clock, its pairs indexing them)."""
+    offsets = np.cumsum([0, *(len(c.key_times) for c in cost.parts)])
+    return Details(
+        key_times=np.concatenate([c.key_times for c in cost.parts]),
+        pairs=np.vstack([c.pairs + o for c, o in zip(cost.parts, offsets, strict=False)]),
+        laser_motion=cost.laser_motion,
+        odometry=cost.parts[0].odometry,
+        errors_before=cost.pair_errors(initial),
+        errors_after=cost.pair_errors(final),
+        inliers=solution.inliers,
+        history=np.asarray(solution.history),
+        singular_values=unc.singular_values,
+        estimated=tuple(unc.std),
+        sigma_position=solution.sigma_position,
+        sigma_heading=solution.sigma_heading,
+        match_reasons=[],
+        evaluated=np.array(solution.points),
+        stages=list(solution.stages),
+        inlier_cost=inlier,
+        box=box,
+    )

@@ -1,0 +1,77 @@
+"""The cost of several lasers over one set of kinematic parameters: each laser's PairCost
+under its own parameters (``front.laser_x`` seen as ``laser_x``), residuals stacked, each
+laser whitened by its own noise (a poor laser's pairs are judged against its own spread)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from calib.cost import PairCost
+from contract.params import laser_view
+
+
+def _robust_sigma(values: np.ndarray, floor: float) -> float:
+    mad = np.median(np.abs(values - np.median(values))) if values.size else 0.0
+    return max(1.4826 * float(mad), floor)
+
+
+@dataclass
+class LasersCost:
+    """Stacks the PairCosts of ``names`` (one per laser, in order); duck-types PairCost
+    for the optimiser (``residuals``, ``pair_errors``, ``pairs``, noise)."""
+
+    names: tuple[str, ...]
+    parts: list[PairCost]
+    sigma_position: float = 0.002  # the median of the lasers' (for reports)
+    sigma_heading: float = 0.001
+    use_heading: bool = True
+    counts: list[int] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.parts = [replace(c) for c in self.parts]  # a copy's noise is its own
+        self.counts = [len(c.pairs) for c in self.parts]
+
+    @property
+    def pairs(self) -> np.ndarray:
+        return np.vstack([c.pairs for c in self.parts])
+
+    @property
+    def laser_motion(self) -> np.ndarray:
+        return np.vstack([c.laser_motion for c in self.parts])
+
+    def split(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-pair rows (stacked in laser order) by laser."""
+        edges = np.cumsum([0, *self.counts])
+        return {n: rows[edges[k]:edges[k + 1]] for k, n in enumerate(self.names)}
+
+    def displacements(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        both = [c.displacements(laser_view(p, n)) for n, c in zip(self.names, self.parts,
+                                                                   strict=True)]
+        return np.vstack([o for o, _ in both]), np.vstack([la for _, la in both])
+
+    def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:
+        return np.vstack([
+            c.pair_errors(laser_view(p, n)) for n, c in zip(self.names, self.parts, strict=True)
+        ])
+
+    def residuals(self, p: Mapping[str, float]) -> np.ndarray:
+        return np.vstack([
+            c.residuals(laser_view(p, n)) for n, c in zip(self.names, self.parts, strict=True)
+        ])
+
+    def position_cost(self, p: Mapping[str, float]) -> float:
+        err = self.pair_errors(p)
+        return float(np.sum(err[:, :2] ** 2))
+
+    def estimate_noise(self, p: Mapping[str, float], mask: np.ndarray) -> None:
+        """Each laser's noise from the robust spread of its own inlier errors."""
+        masks = self.split(mask)
+        for n, c in zip(self.names, self.parts, strict=True):
+            err = c.pair_errors(laser_view(p, n))[masks[n]]
+            c.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
+            c.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+        self.sigma_position = float(np.median([c.sigma_position for c in self.parts]))
+        self.sigma_heading = float(np.median([c.sigma_heading for c in self.parts]))
