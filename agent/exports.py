@@ -4,7 +4,9 @@
 robot file's ``[initial]`` table with the calibrated values, in the file's own keys and
 units; ``urdf_snippet`` and ``tf_static``: the laser's pose on the robot as a fixed URDF
 joint or a ``tf2_msgs/msg/TFMessage`` for ``/tf_static``. Values in SI and radians except
-where a robot file key says ``_deg``.
+where a robot file key says ``_deg``. A robot with several lasers ([lasers]) gets one frame
+per laser (``laser_frames``): a URDF joint each, one transform each in the TFMessage, its
+keys ``front.laser_x`` ... in the YAML and TOML (TOML dotted keys: a table per laser).
 """
 
 from __future__ import annotations
@@ -37,7 +39,17 @@ def degree_keys(robot_doc: Mapping[str, Any] | None) -> set[str] | None:
     if robot_doc is None:
         return None
     initial = robot_doc.get("initial", {})
-    return {k.removesuffix("_deg") for k in initial if k.endswith("_deg")}
+    keys = [f"{k}.{sub}" for k, v in initial.items() if isinstance(v, dict) for sub in v]
+    keys += [k for k in initial if not isinstance(initial[k], dict)]
+    return {k.removesuffix("_deg") for k in keys if k.endswith("_deg")}
+
+
+def laser_frames(spec: RobotSpec, single: str = "laser") -> dict[str | None, str]:
+    """The frame of each laser to export: ``{None: single}`` for a robot with one laser,
+    else each [lasers] name and its frame_id."""
+    if not spec.lasers:
+        return {None: single}
+    return {name: laser.frame_id or name for name, laser in spec.lasers.items()}
 
 
 def calibration_toml(
@@ -65,10 +77,12 @@ def calibration_toml(
 
 
 def urdf_snippet(
-    parameters: Mapping[str, float], parent: str = "base_link", child: str = "laser"
+    parameters: Mapping[str, float], parent: str = "base_link", child: str = "laser",
+    laser: str | None = None,
 ) -> str:
-    """A fixed URDF joint that places ``child`` (the laser frame) on ``parent``."""
-    x, y, yaw = laser_pose(parameters)
+    """A fixed URDF joint that places ``child`` (the laser frame; with ``laser``, that
+    laser's pose) on ``parent``."""
+    x, y, yaw = laser_pose(parameters, laser)
     return (
         f'<joint name="{child}_joint" type="fixed">\n'
         f'  <parent link="{parent}"/>\n'
@@ -83,27 +97,37 @@ def tf_static(
     parent: str = "base_link",
     child: str = "laser",
     stamp_ns: int = 0,
+    frames: Mapping[str | None, str] | None = None,
 ) -> dict[str, Any]:
-    """A ``tf2_msgs/msg/TFMessage`` (as a dict in the ROS 2 layout) for ``/tf_static``."""
-    x, y, yaw = laser_pose(parameters)
-    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    """A ``tf2_msgs/msg/TFMessage`` (as a dict in the ROS 2 layout) for ``/tf_static``;
+    with ``frames`` (see :func:`laser_frames`), one transform per laser."""
+    frames = {None: child} if frames is None else frames
     return {
         "transforms": [
-            {
-                "header": {
-                    "stamp": {"sec": sec, "nanosec": nanosec},
-                    "frame_id": parent,
-                },
-                "child_frame_id": child,
-                "transform": {
-                    "translation": {"x": x, "y": y, "z": 0.0},
-                    "rotation": {
-                        "x": 0.0,
-                        "y": 0.0,
-                        "z": math.sin(0.5 * yaw),
-                        "w": math.cos(0.5 * yaw),
-                    },
-                },
-            }
+            _transform(parameters, parent, frame, laser, stamp_ns)
+            for laser, frame in frames.items()
         ]
+    }
+
+
+def _transform(
+    parameters: Mapping[str, float], parent: str, child: str, laser: str | None, stamp_ns: int
+) -> dict[str, Any]:
+    x, y, yaw = laser_pose(parameters, laser)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return {
+        "header": {
+            "stamp": {"sec": sec, "nanosec": nanosec},
+            "frame_id": parent,
+        },
+        "child_frame_id": child,
+        "transform": {
+            "translation": {"x": x, "y": y, "z": 0.0},
+            "rotation": {
+                "x": 0.0,
+                "y": 0.0,
+                "z": math.sin(0.5 * yaw),
+                "w": math.cos(0.5 * yaw),
+            },
+        },
     }

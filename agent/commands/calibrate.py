@@ -153,6 +153,7 @@ def _exports(args: argparse.Namespace, result: Result, spec: RobotSpec) -> dict[
     from agent.exports import (
         calibration_toml,
         degree_keys,
+        laser_frames,
         ros_params_yaml,
         tf_static,
         urdf_snippet,
@@ -169,11 +170,14 @@ def _exports(args: argparse.Namespace, result: Result, spec: RobotSpec) -> dict[
         except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
             doc = None
         out[args.calibration_toml] = calibration_toml(params, spec, degree_keys(doc))
+    frames = laser_frames(spec, laser)  # several lasers: one frame each
     if args.urdf_snippet is not None:
-        out[args.urdf_snippet] = urdf_snippet(params, args.base_frame, laser)
+        out[args.urdf_snippet] = "".join(
+            urdf_snippet(params, args.base_frame, frame, name) for name, frame in frames.items()
+        )
     if args.tf_static is not None:
         stamp = result_stamp_ns()
-        msg = tf_static(params, args.base_frame, laser, stamp)
+        msg = tf_static(params, args.base_frame, laser, stamp, frames)
         out[args.tf_static] = json.dumps(msg, indent=2) + "\n"
     return out
 
