@@ -135,7 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--output", type=Path)
     args = ap.parse_args(argv)
-    rows = [row for model in MODELS for seed in range(args.seeds) for row in run_case(model, seed)]
+    rows = []
+    for model in MODELS:
+        for seed in range(args.seeds):
+            print(f"{model} seed {seed} ...", file=sys.stderr, flush=True)
+            rows += run_case(model, seed)
     if args.output:
         args.output.write_text(json.dumps(rows, indent=1), encoding="utf-8")
     print("\n".join(_summary(rows) + _sigma_table(rows)))

@@ -158,15 +158,18 @@ def _save(fig: Figure, path: Path) -> None:
 
 
 def write_plots(result: Result, directory: str | Path) -> list[Path]:
-    """trajectories.png, residuals.png, cost.png in ``directory``; returns their paths."""
+    """trajectories.png, residuals.png, cost.png in ``directory``; returns their paths.
+    Several lasers: residuals.png and cost.png (their pairs one laser after the other; no
+    trajectories yet)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name, make in (
+    figures = [
         ("trajectories.png", trajectory_figure),
         ("residuals.png", residuals_figure),
         ("cost.png", cost_figure),
-    ):
+    ]
+    for name, make in figures[1:] if result.lasers else figures:
         paths.append(directory / name)
         _save(make(result), paths[-1])
     return paths

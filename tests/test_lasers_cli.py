@@ -41,7 +41,8 @@ def test_calibrate_two_lasers_exports_a_frame_each(corners, tmp_path, capsys):
     code = main(["calibrate", str(corners / "twin.mcap"), "--robot",
                  str(corners / "twin.robot.toml"), "--output", str(out), "--quiet",
                  "--urdf-snippet", str(files["urdf"]), "--tf-static", str(files["tf"]),
-                 "--calibration-toml", str(files["toml"]), "--ros-params", str(files["yaml"])])
+                 "--calibration-toml", str(files["toml"]), "--ros-params", str(files["yaml"]),
+                 "--report", str(tmp_path / "report")])
     assert code == 0, capsys.readouterr().err
     result = json.loads(out.read_text())
     truth = json.loads((corners / "twin.truth.json").read_text())["true"]
@@ -58,5 +59,7 @@ def test_calibrate_two_lasers_exports_a_frame_each(corners, tmp_path, capsys):
     assert tf[0]["transform"]["rotation"]["z"] == pytest.approx(math.sin(0.5 * front))
     toml = tomllib.loads(files["toml"].read_text())["initial"]
     assert toml["front"]["laser_yaw_deg"] == pytest.approx(math.degrees(front))
+    assert sorted(p.name for p in (tmp_path / "report").iterdir()) == [
+        "cost.png", "residuals.png"]
     params = yaml.safe_load(files["yaml"].read_text())["/**"]["ros__parameters"]
     assert params["front.laser_x"] == pytest.approx(result["parameters"]["front.laser_x"])
