@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from agent.detector import Detection, ManoeuvreDetector
+from agent.exports import static_frames
 from agent.gates import evaluate
 from agent.health import DriverHealth, source_alive
 from agent.jobs import Job, WorkerProcess
@@ -30,7 +31,6 @@ from agent.states import AgentState, Phase, Trigger, WorkerExit, job_phase
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from agent.watch.runner import WatchRunner
-from contract.params import laser_pose
 from contract.robotfile import RobotSpec
 from drivers.source import Source
 
@@ -121,8 +121,7 @@ class Agent:
         return ManoeuvreDetector(self.spec.model, self.store.initial(), self.settings.detector)
 
     def _publish_transform(self) -> None:
-        p = self.store.initial()
-        self.recorder.set_static_transform(*laser_pose(p))
+        self.recorder.set_static_transforms(static_frames(self.spec, self.store.initial()))
 
     def _error(self, message: str) -> None:
         self.last_error = message

@@ -76,6 +76,17 @@ def calibration_toml(
     return "\n".join(lines) + "\n"
 
 
+def static_frames(
+    spec: RobotSpec, parameters: Mapping[str, float], parent: str = "base_link"
+) -> list[tuple[float, float, float, str, str]]:
+    """(x, y, yaw, parent, child) of each laser frame (one laser: child ``laser``), for the
+    recorder's ``/tf_static``."""
+    return [
+        (*laser_pose(parameters, laser), parent, frame)
+        for laser, frame in laser_frames(spec).items()
+    ]
+
+
 def urdf_snippet(
     parameters: Mapping[str, float], parent: str = "base_link", child: str = "laser",
     laser: str | None = None,

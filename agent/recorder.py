@@ -137,7 +137,7 @@ class SegmentRecorder:
         self._open: _Open | None = None
         self._failed_path: Path | None = None
         self._retry_at = 0
-        self._transform: tuple[float, float, float, str, str] | None = None
+        self._transform: list[tuple[float, float, float, str, str]] | None = None
         self._backlog: deque[dict[str, Any]] = deque(maxlen=_BACKLOG)
         self._counts: dict[str, int] = {}
         self._dropped: dict[str, int] = {}
@@ -187,8 +187,13 @@ class SegmentRecorder:
         self, x: float, y: float, yaw: float, parent: str = "base_link", child: str = "laser"
     ) -> None:
         """The calibration in force (m, rad): on ``/tf_static`` now and at each segment start."""
+        self.set_static_transforms([(x, y, yaw, parent, child)])
+
+    def set_static_transforms(self, frames: list[tuple[float, float, float, str, str]]) -> None:
+        """Several lasers' calibrations in force: (x, y, yaw, parent, child) each, in one
+        ``/tf_static`` message now and at each segment start."""
         with self._lock:
-            self._transform = (float(x), float(y), float(yaw), parent, child)
+            self._transform = [(float(x), float(y), float(w), a, b) for x, y, w, a, b in frames]
             if self._open is not None:
                 self._write_transform(self.clock())
 
@@ -217,8 +222,10 @@ class SegmentRecorder:
 
     def _write_transform(self, now: int) -> None:
         assert self._transform is not None
-        x, y, yaw, parent, child = self._transform
-        message = tf_message([transform_message(now, parent, child, x, y, yaw)])
+        message = tf_message([
+            transform_message(now, parent, child, x, y, yaw)
+            for x, y, yaw, parent, child in self._transform
+        ])
         self._write(TF_STATIC_TOPIC, "tf2_msgs/msg/TFMessage", message, now, now)
 
     # ------------------------------------------------------------------ periodic work

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import tomllib
 
 import pytest
 
+from agent.exports import degree_keys, laser_frames, static_frames
 from agent.robotfile import RobotFileError, load_robot
 from contract.params import hint, human_unit, is_angle, laser_pose, laser_view
 from tests.robots import TRICYCLE as ONE
@@ -131,3 +133,14 @@ def test_gates_max_sigma_takes_laser_keys(tmp_path):
     assert spec.agent.gates.max_sigma == {"rear.laser_yaw": pytest.approx(math.radians(0.5))}
     lines = problems(tmp_path, TWO + "[agent.gates.max_sigma]\nmid.laser_x = 0.5\n")
     assert any("unknown laser 'mid'" in line for line in lines), lines
+
+
+def test_exports_name_a_frame_per_laser(tmp_path):
+    spec = load(tmp_path, TWO)
+    assert laser_frames(spec) == {"front": "laser_front", "rear": "rear"}
+    frames = static_frames(spec, spec.initial)
+    assert [f[3:] for f in frames] == [("base_link", "laser_front"), ("base_link", "rear")]
+    assert frames[1][:3] == pytest.approx((-0.45, -0.3, math.radians(178.0)))
+    one = load(tmp_path, ONE)
+    assert [f[3:] for f in static_frames(one, one.initial)] == [("base_link", "laser")]
+    assert "rear.laser_yaw" in (degree_keys(tomllib.loads(TWO)) or set())
