@@ -13,17 +13,18 @@ from contract.messages import event_message
 from contract.robotfile import RobotSpec
 from contract.writer import LogWriter
 from drivers.can.source import source_from_robot as can_source
-from drivers.nav350.source import source_from_robot as nav350_source
+from drivers.nav350.source import sources_from_robot as nav350_sources
 from drivers.source import Source
 
 FLUSH_EVERY_S = 1.0
 
 
 def sources_for(spec: RobotSpec) -> list[Source]:
-    """One driver per configured section: [nav350] -> laser, [can] -> joints."""
+    """One driver per configured section: [nav350] -> laser (each [nav350.<laser>] its
+    own), [can] -> joints."""
     sources: list[Source] = []
     if spec.nav350 is not None:
-        sources.append(nav350_source(spec))
+        sources.extend(nav350_sources(spec))
     if spec.can is not None:
         sources.append(can_source(spec))
     return sources

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {sum(counts.values())} messages to {args.output}: {counts}")
     silent = [source for source in counting if source.delivered == 0]
     for source in silent:
-        hint = CHECK.get(source.name, "is the sensor connected and configured?")
+        hint = CHECK.get(source.name.split(".")[0], "is the sensor connected and configured?")
         counted = ", ".join(f"{k} {v}" for k, v in source.stats().items() if v)
         seen = f" ({counted})" if counted else ""
         print(f"selfcal: {source.name} delivered no messages{seen}: {hint}", file=sys.stderr)

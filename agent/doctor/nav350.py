@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,10 +29,24 @@ class Nav350Facts:
     checks: list[Check] = field(default_factory=list)
 
 
+def _each(spec: RobotSpec, seconds: float) -> Nav350Facts:
+    """The checks of every laser's NAV350, each check named with its laser; the slowest
+    answer latency."""
+    facts = Nav350Facts()
+    for name, cfg in spec.nav350.items():
+        one = check_nav350(replace(spec, nav350=cfg), seconds)
+        facts.checks += [replace(c, name=f"{c.name} ({name})") for c in one.checks]
+        seen = [x for x in (facts.latency_s, one.latency_s) if x is not None]
+        facts.latency_s = max(seen) if seen else None
+    return facts
+
+
 def check_nav350(spec: RobotSpec, seconds: float) -> Nav350Facts:
     """Every NAV350 check of ``spec``'s ``[nav350]``, stopping at the first failure."""
     from drivers.nav350.probe import Nav350Error, Nav350Probe
 
+    if isinstance(spec.nav350, dict):  # [nav350.<laser>]: each checked, named by its laser
+        return _each(spec, seconds)
     cfg = spec.nav350
     assert cfg is not None
     facts = Nav350Facts()

@@ -73,28 +73,49 @@ class Nav350Config(Section):
 
 def check_nav350(
     given: Any, model: ModelParams | None = None, base_dir: Path | None = None
-) -> tuple[Nav350Config | None, Problems]:
-    """``[nav350]`` into a Nav350Config (None when it has problems, which are returned)."""
+) -> tuple[Nav350Config | dict[str, Nav350Config] | None, Problems]:
+    """``[nav350]`` into a Nav350Config (None when it has problems, which are returned); a
+    robot with [lasers] may give one ``[nav350.<laser>]`` table per laser instead (a dict
+    of them by laser name)."""
     problems = Problems()
     nav = table(problems, ("nav350",), given)
     if nav is None:
         return None, problems
+    if model is not None and model.lasers and any(isinstance(v, dict) for v in nav.values()):
+        configs: dict[str, Nav350Config] = {}
+        for name, sub in nav.items():
+            if name not in model.lasers:
+                problems.add(("nav350",), f"unknown laser {name!r} (in [nav350.{name}]); "
+                             f"known lasers: {list(model.lasers)}")
+            elif not isinstance(sub, dict):
+                problems.add(("nav350",), f"{name}: with [nav350.<laser>] tables every key "
+                             f"is a laser's table, got {sub!r}")
+            else:
+                config = _one(problems, ("nav350", name), sub)
+                if config is not None:
+                    configs[name] = config
+        return (None if problems else configs), problems
+    config = _one(problems, ("nav350",), nav)
+    return (None if problems else config), problems
+
+
+def _one(problems: Problems, path: tuple[str, ...], nav: dict[str, Any]) -> Nav350Config | None:
+    """One NAV350's table (its password as 8 hex digits)."""
     password = nav.get("password", f"{DEFAULT_PASSWORD:08X}")
     if not (isinstance(password, str) and _HEX8.match(password)):
         problems.add(
-            ("nav350",),
+            path,
             f"password must be 8 hex digits in a string, e.g. '{DEFAULT_PASSWORD:08X}', "
             f"got {password!r}",
         )
         password = f"{DEFAULT_PASSWORD:08X}"
     values = {**nav, "password": int(password, 16)}
-    config = check(Nav350Config, problems, ("nav350",), values)
-    return (None if problems else config), problems
+    return check(Nav350Config, problems, path, values)
 
 
 def config_from_table(table: dict[str, Any]) -> Nav350Config:
     """Validate a raw ``[nav350]`` table (as parsed from TOML) into a Nav350Config."""
     config, problems = check_nav350(table)
-    if config is None:
+    if not isinstance(config, Nav350Config):
         raise Nav350ConfigError("\n".join(problems), list(problems))
     return config

@@ -47,6 +47,23 @@ class Nav350Source(ThreadedSource):
         return self.client.stats()
 
 
+def sources_from_robot(spec: RobotSpec) -> list[Nav350Source]:
+    """One source per NAV350: ``[nav350]`` on ``[topics]``, or each ``[nav350.<laser>]`` on
+    its laser's topic (its pose on ``<topic>_pose``, frame_id the laser's unless given)."""
+    if not isinstance(spec.nav350, dict):
+        return [source_from_robot(spec)]
+    out = []
+    for name, config in spec.nav350.items():
+        laser = spec.lasers[name]
+        raw = spec.sections.get("nav350", {}).get(name, {})
+        if "frame_id" not in raw:
+            config = config.model_copy(update={"frame_id": laser.frame_id or name})
+        source = Nav350Source(config, scan_topic=laser.topic, pose_topic=f"{laser.topic}_pose")
+        source.name = f"nav350.{name}"
+        out.append(source)
+    return out
+
+
 def source_from_robot(spec: RobotSpec) -> Nav350Source:
     """The NAV350 source of a robot file's validated ``[nav350]`` section and ``[topics]``."""
     if spec.nav350 is None:
