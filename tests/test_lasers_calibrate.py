@@ -11,7 +11,7 @@ from agent.robotfile import load_robot
 from calib.calibrate import calibrate
 from calib.summary import summary
 from contract.log import load_log
-from drivers.sim.lasers import corner_pair
+from drivers.sim.lasers import LaserMount, corner_pair, fov_scanner
 from drivers.sim.truth import errors, tolerance, within_tolerance
 
 
@@ -89,3 +89,22 @@ def test_a_blocked_laser_is_unobservable_and_spoils_nothing(blocked):
     assert all(within_tolerance(errs).values()), errs
     assert result.lasers["front"]["observable"]
     assert "UNOBSERVABLE" in summary(result) and "(unobservable)" in summary(result)
+
+
+@pytest.fixture(scope="module")
+def seam(sim_logs):
+    """A sideways laser (+90 deg, 180 deg of view) and a backward one whose box crosses the
+    +-180 deg seam (nominal 179 deg +- 2.5 deg)."""
+    mounts = (
+        LaserMount("side", 0.0, 0.3, math.radians(90.0), scanner=fov_scanner(180.0, 721)),
+        LaserMount("back", -0.4, 0.0, math.radians(179.0), phase=0.05),
+    )
+    return _run(sim_logs(model="differential", seed=6, lasers=mounts))
+
+
+def test_sideways_and_backwards_lasers_across_the_seam(seam):
+    spec, _, result, truth = seam
+    assert spec.initial["back.laser_yaw"] + spec.bounds["back.laser_yaw"] > math.pi
+    assert result.observable, result.warnings
+    errs = errors(result.parameters, truth, list(spec.estimated))
+    assert all(within_tolerance(errs).values()), errs
