@@ -37,7 +37,9 @@ MIN_CHANGE_OTHER = 0.005  # any other parameter (lengths in m, scales)
 
 
 def default_min_change(name: str, is_angle: bool = False) -> float:
-    """The built-in minimum change of parameter ``name`` (SI, rad)."""
+    """The built-in minimum change of parameter ``name`` (SI, rad); a laser's
+    ``front.laser_yaw`` has ``laser_yaw``'s."""
+    name = name.rpartition(".")[2]
     if name in MIN_CHANGE:
         return MIN_CHANGE[name]
     return MIN_CHANGE_ANGLE if is_angle else MIN_CHANGE_OTHER

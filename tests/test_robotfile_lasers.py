@@ -10,6 +10,7 @@ import pytest
 from agent.exports import degree_keys, laser_frames, static_frames
 from agent.robotfile import RobotFileError, load_robot
 from contract.params import hint, human_unit, is_angle, laser_pose, laser_view
+from contract.watchspec import default_min_change
 from tests.robots import TRICYCLE as ONE
 
 TWO = """
@@ -144,3 +145,8 @@ def test_exports_name_a_frame_per_laser(tmp_path):
     one = load(tmp_path, ONE)
     assert [f[3:] for f in static_frames(one, one.initial)] == [("base_link", "laser")]
     assert "rear.laser_yaw" in (degree_keys(tomllib.loads(TWO)) or set())
+
+
+def test_watch_defaults_apply_to_each_lasers_keys():
+    assert default_min_change("rear.laser_yaw", True) == default_min_change("laser_yaw", True)
+    assert default_min_change("front.laser_x") == default_min_change("laser_x") == 0.004
