@@ -51,7 +51,7 @@ def _matched(
     """The laser's key instants (unless kept) and matches under parameters ``p``."""
     view, local = log.laser(laser.name), laser_view(p, laser.name)
     margin = float(spec.bounds.get(f"{laser.name}.time_offset", 0.0))
-    previous = laser.motions if same_keys else None
+    previous = laser.motions if same_keys and settings.match.warm_refine else None
     if laser.keys is None or not same_keys:
         laser.keys = key_set(
             view, odometry, t0, local, settings.segment_length, settings.segment_angle,
