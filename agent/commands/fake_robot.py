@@ -6,7 +6,9 @@ with equal log stamps go out at the same moment. The log's first message plays a
 ``--start-at`` (epoch s; default: 3 s from now). Before and after the log the robot is
 parked (``--hold``, the default): joints hold their value, the laser its scan's ranges
 with fresh stamps; ``--no-hold`` stops both sensors together at the log's end and exits.
-Prints the listening ports, and writes them to ``--ready-file`` as JSON when asked. Also
+A robot file with ``[lasers]`` gets a NAV350 per laser, each playing its laser's scans
+(the first on ``--nav350-port``, the others on free ports: ``nav350_ports`` in the ready
+file). Prints the listening ports, and writes them to ``--ready-file`` as JSON when asked. Also
 runnable as ``python -m agent.commands.fake_robot``.
 """
 
@@ -90,8 +92,11 @@ def run(args: argparse.Namespace) -> int:
         info = {**robot.info(), "pid": os.getpid(), "log": str(args.log)}
         if args.ready_file is not None:
             _write_ready(args.ready_file, info)
+        navs = info.get("nav350_ports", {})  # [lasers]: a NAV350 per laser
+        where = ", ".join(f"{n} 127.0.0.1:{p}" for n, p in navs.items())
         print(
-            f"fake-robot: NAV350 on 127.0.0.1:{info['nav350_port']} ({args.framing}), "
+            f"fake-robot: NAV350 on {where or '127.0.0.1:' + str(info['nav350_port'])} "
+            f"({args.framing}), "
             f"CAN socketcand on 127.0.0.1:{info['can_port']} channel {args.channel}; "
             f"{info['scans']} scans and {info['joint_samples']} joint samples play from "
             f"{info['start_at']:.3f} to {info['end_at']:.3f} (epoch s)",

@@ -168,13 +168,23 @@ class VirtualRobot:
             )
         self.names = (spec.joints["wheel"], spec.joints["steering"])
         scan_topic = spec.topics.scan or "/scan"
+        lasers = {name: laser.topic for name, laser in spec.lasers.items()}
         data = read_log(
-            log_path, joint_names=self.names, joints_topic=spec.topics.joints, scan_topic=scan_topic
+            log_path, joint_names=self.names, joints_topic=spec.topics.joints,
+            scan_topic=None if lasers else scan_topic, laser_topics=lasers or None,
         )
-        if data.scans is None or len(data.scans.stamps_ns) < 2:
+        # [lasers]: a NAV350 per laser, each its own scans; the first one's drive the timing
+        self.laser_scans: dict[str, Scans] = dict(data.lasers)
+        if not lasers and data.scans is not None:
+            self.laser_scans = {"": data.scans}
+        for name, scans in self.laser_scans.items():
+            if len(scans.stamps_ns) < 2:
+                raise ValueError(f"{log_path}: fewer than two scans on "
+                                 f"{lasers.get(name, scan_topic)}")
+        if not self.laser_scans:
             raise ValueError(f"{log_path}: fewer than two scans on {scan_topic}")
         self.joints: JointSamples = data.joints
-        self.scans: Scans = data.scans
+        self.scans: Scans = next(iter(self.laser_scans.values()))
         self.config: CanConfig = parse_can_section(spec.sections.get("can", {}), base_dir)
         self.encoder = JointFrameEncoder(self.config, load_dbc(self.config))
         self.hold = hold
@@ -190,6 +200,7 @@ class VirtualRobot:
         self.start_at = time.time() + lead_s if start_at is None else float(start_at)
         self.clock = PlaybackClock.starting_at(self.log_t0_ns, self.start_at)
         self.nav350: FakeNav350 | None = None
+        self.nav350s: dict[str, FakeNav350] = {}  # by laser name ("" for the one laser)
         self.bus: SocketcandServer | None = None
         self._stop = threading.Event()
         self._player: threading.Thread | None = None
@@ -197,29 +208,28 @@ class VirtualRobot:
 
     # ------------------------------------------------------------------ control
 
-    def start(self) -> VirtualRobot:
+    def _fake(self, scans: Scans, port: int) -> FakeNav350:
+        """A fake NAV350 playing ``scans`` at their stamps on the robot's clock."""
+        period = float(np.median(np.diff(scans.stamps_ns))) * 1e-9
         schedule = LogSchedule(
-            self.clock,
-            self.scans.stamps_ns,
-            self.scan_period,
-            self.clock_start_ms,
-            self.drift_ppm,
-            self.hold,
+            self.clock, scans.stamps_ns, period, self.clock_start_ms, self.drift_ppm, self.hold
         )
+        return FakeNav350(HeldScans(scans), port=port, framing=self.framing,
+                          rate_hz=1.0 / period, schedule=schedule)
+
+    def start(self) -> VirtualRobot:
         self.bus = SocketcandServer("127.0.0.1", self.can_port, self.channel, keep_stamps=True)
-        self.nav350 = FakeNav350(
-            HeldScans(self.scans),
-            port=self.nav350_port,
-            framing=self.framing,
-            rate_hz=1.0 / self.scan_period,
-            schedule=schedule,
-        )
+        for k, (name, scans) in enumerate(self.laser_scans.items()):  # later ones: any port
+            self.nav350s[name] = self._fake(scans, self.nav350_port if k == 0 else 0)
+        self.nav350 = next(iter(self.nav350s.values()))
         try:
-            self.nav350.start()
+            for fake in self.nav350s.values():
+                fake.start()
             self.bus.start()
         except OSError:
             self.bus.stop()
-            self.nav350.stop()
+            for fake in self.nav350s.values():
+                fake.stop()
             raise
         self._player = threading.Thread(target=self._play, name="virtual-robot-can", daemon=True)
         self._player.start()
@@ -230,8 +240,8 @@ class VirtualRobot:
         self._stop.set()
         if self._player is not None:
             self._player.join(timeout=5.0)
-        if self.nav350 is not None:
-            self.nav350.stop()
+        for fake in self.nav350s.values():
+            fake.stop()
         if self.bus is not None:
             with contextlib.suppress(OSError):
                 self.bus.stop()
@@ -276,6 +286,8 @@ class VirtualRobot:
             "hold": self.hold,
             "scans": len(self.scans.stamps_ns),
             "joint_samples": len(self.joints.stamps_ns),
+            **({"nav350_ports": {n: f.port for n, f in self.nav350s.items()}}
+               if "" not in self.nav350s else {}),
         }
 
     # ------------------------------------------------------------------ CAN playback
