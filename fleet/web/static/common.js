@@ -3,7 +3,8 @@
 const UNITS = JSON.parse(document.getElementById("units").textContent);
 const POLL_MS = 2000;
 
-function unitOf(name) { return UNITS[name] || [1e3, "mm"]; }
+// A laser's parameter (front.laser_yaw, robots with [lasers]) has its base name's unit.
+function unitOf(name) { return UNITS[name] || UNITS[name.split(".").pop()] || [1e3, "mm"]; }
 
 function human(name, value, digits = 2) {
   if (typeof value !== "number") return "";
