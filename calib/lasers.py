@@ -65,7 +65,8 @@ def _matched(
     if usable < settings.min_pairs:
         laser.left_out = (
             f"only {usable} of {len(laser.motions.ok)} scan matches usable "
-            f"(need {settings.min_pairs}): too few points, a narrow or blocked view?"
+            f"(need {settings.min_pairs}): too few points, a blocked or narrow view? clear its "
+            "view and drive the manoeuvre again, or hold its pose ([bounds] 0)"
         )
 
 
