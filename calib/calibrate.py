@@ -17,7 +17,7 @@ import numpy as np
 
 from calib.advice import disagree, guess_hints, warnings
 from calib.cost import PairCost
-from calib.details import Details
+from calib.details import Details, solution_fields
 from calib.errors import InsufficientData
 from calib.keys import KeySet, key_set, seconds
 from calib.lasers import calibrate_lasers
@@ -255,13 +255,6 @@ def _details(
         pairs=cost.pairs,
         laser_motion=cost.laser_motion,
         odometry=cost.odometry,
-        errors_before=cost.pair_errors(initial),
-        errors_after=cost.pair_errors(final),
-        inliers=solution.inliers,
-        history=np.asarray(solution.history),
-        singular_values=unc.singular_values,
-        estimated=tuple(unc.std),
-        sigma_position=solution.sigma_position,
-        sigma_heading=solution.sigma_heading,
+        **solution_fields(cost, solution, unc, initial, final),
         match_reasons=list(motions.reasons),
     )

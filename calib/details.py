@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -10,6 +11,10 @@ from calib.cost import PairCost
 from calib.multicost import LasersCost
 from calib.odometry import Odometry
 from calib.solve import Box
+
+if TYPE_CHECKING:
+    from calib.solve import Solution
+    from calib.uncertainty import Uncertainty
 
 
 @dataclass
@@ -33,3 +38,21 @@ class Details:
     stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
     inlier_cost: PairCost | LasersCost | None = None  # the summary's cost: final inliers
     box: Box | None = None
+
+
+def solution_fields(
+    cost: PairCost | LasersCost, solution: Solution, unc: Uncertainty,
+    initial: dict[str, float], final: dict[str, float],
+) -> dict[str, Any]:
+    """The Details fields every pipeline fills alike: the pair errors before and after, the
+    inliers, the cost history, the observability and the pair noise."""
+    return {
+        "errors_before": cost.pair_errors(initial),
+        "errors_after": cost.pair_errors(final),
+        "inliers": solution.inliers,
+        "history": np.asarray(solution.history),
+        "singular_values": unc.singular_values,
+        "estimated": tuple(unc.std),
+        "sigma_position": solution.sigma_position,
+        "sigma_heading": solution.sigma_heading,
+    }

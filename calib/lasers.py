@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from calib.cost import PairCost
-from calib.details import Details
+from calib.details import Details, solution_fields
 from calib.errors import InsufficientData
 from calib.keys import KeySet, key_set
 from calib.motions import LaserMotions
@@ -268,14 +268,7 @@ def _details(
         pairs=np.vstack([c.pairs + o for c, o in zip(cost.parts, offsets, strict=False)]),
         laser_motion=cost.laser_motion,
         odometry=cost.parts[0].odometry,
-        errors_before=cost.pair_errors(initial),
-        errors_after=cost.pair_errors(final),
-        inliers=solution.inliers,
-        history=np.asarray(solution.history),
-        singular_values=unc.singular_values,
-        estimated=tuple(unc.std),
-        sigma_position=solution.sigma_position,
-        sigma_heading=solution.sigma_heading,
+        **solution_fields(cost, solution, unc, initial, final),
         match_reasons=[],
         evaluated=np.array(solution.points),
         stages=list(solution.stages),
