@@ -5,19 +5,27 @@ Each laser has its own key instants, pairs and deskew (its scans, under its own 
 ``calib.passes``); the solve stacks their costs (``calib.multicost``), each laser whitened
 by its own noise. A laser is judged on its own: one with too few usable or agreeing pairs is
 left out (its parameters held at the initial guess) and reported unobservable with the
-reason, while the kinematics and the other lasers are still estimated. No scan is matched
-against another laser's (``cross_laser_matching`` in the result says so).
+reason, while the kinematics and the other lasers are still estimated.
+
+Where two lasers see the same walls, B's scans are matched against A's at the same instants
+(``calib.crossmatch``) and the relative-pose term (``calib.crosscost``) joins the solve
+when enough matches pass and, after the solve, enough agree (``Settings.cross``); the
+result's ``cross_laser_matching`` says whether it was used, and why not.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from itertools import combinations
 from typing import Any
 
 import numpy as np
 
 from calib.cost import PairCost
+from calib.crosscost import CrossCost
+from calib.crossmatch import CrossPair, cross_matches, judge
+from calib.crossreport import cross_json
 from calib.details import Details, solution_fields
 from calib.errors import InsufficientData
 from calib.keys import KeySet, key_set
@@ -70,6 +78,44 @@ def _matched(
         )
 
 
+def _cross_matched(
+    log: LogData, settings: Settings, odometry: Odometry, t0: int, lasers: list[_Laser],
+    cross: CrossPair, p: dict[str, float], same_keys: bool,
+) -> None:
+    """The cross matches of a pair of lasers under ``p`` (a pass after the first, its
+    matches kept in the solve: polished again), or why the pair has none."""
+    if not settings.cross_laser_matching:
+        cross.left_out = "off (the engine's cross_laser_matching setting)"
+        return
+    state = {laser.name: laser for laser in lasers}
+    out = [n for n in (cross.a, cross.b) if state[n].left_out]
+    if out:
+        cross.left_out = f"laser {out[0]} is left out of the solve"
+        return
+    keys = state[cross.a].keys
+    assert keys is not None
+    warm = same_keys and settings.match.warm_refine and not cross.left_out
+    cross.matches = cross_matches(
+        log, odometry, t0, cross.a, cross.b, keys.keys, p, settings.match, settings.cross,
+        settings.deskew, cross.matches if warm else None,
+    )
+    cross.left_out = judge(cross.matches, settings.cross)
+
+
+def _cross_costs(
+    crosses: list[CrossPair], odometry: Odometry, settings: Settings,
+) -> list[CrossCost]:
+    """The cost terms of the pairs of lasers in the solve."""
+    out = []
+    for cross in crosses:
+        if cross.left_out or cross.matches is None:
+            continue
+        m = cross.matches
+        out.append(CrossCost(odometry, m.a, m.b, m.times_a[m.ok], m.times_b[m.ok],
+                             m.motion[m.ok], use_heading=settings.use_heading))
+    return out
+
+
 def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
     """The search box with every left-out laser's parameters held at the initial guess."""
     out = {laser.name for laser in lasers if laser.left_out}
@@ -78,11 +124,12 @@ def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
 
 
 def _solve(
-    lasers: list[_Laser], odometry: Odometry, spec: RobotSpec, settings: Settings,
-    progress: Progress | None, start: dict[str, float] | None,
+    lasers: list[_Laser], crosses: list[CrossPair], odometry: Odometry, spec: RobotSpec,
+    settings: Settings, progress: Progress | None, start: dict[str, float] | None,
 ) -> tuple[LasersCost, Solution, Box]:
-    """Solve over the lasers in use; a laser whose pairs mostly disagree with the rest is
-    left out and the solve run again without it."""
+    """Solve over the lasers in use and the cross terms in use; a laser whose pairs mostly
+    disagree with the rest is left out, and a cross term with too few agreeing matches,
+    and the solve run again without it."""
     while True:
         used = [laser for laser in lasers if not laser.left_out]
         if not used:
@@ -97,8 +144,14 @@ def _solve(
             assert m is not None
             parts.append(PairCost(odometry, m.key_times, m.pairs[m.ok], m.motion[m.ok],
                                   use_heading=settings.use_heading))
+        for cross in crosses:  # a left-out laser's cross terms leave with it
+            gone = [n for n in (cross.a, cross.b) if n not in {la.name for la in used}]
+            if gone and not cross.left_out:
+                cross.left_out = f"laser {gone[0]} is left out of the solve"
+        in_use = [cross for cross in crosses if not cross.left_out]
         cost = LasersCost(tuple(laser.name for laser in used), parts,
-                          use_heading=settings.use_heading)
+                          use_heading=settings.use_heading,
+                          cross=_cross_costs(in_use, odometry, settings))
         x0 = None if start is None else np.array(
             [(start[n] - c) / h for n, c, h in zip(box.names, box.center, box.half, strict=True)]
         )
@@ -107,16 +160,24 @@ def _solve(
         solution = optimiser.run(solve_progress, x0)
         cost = optimiser.cost  # type: ignore[assignment]  # its copy: each laser's noise
         kept = cost.split(solution.inliers)
-        worst = None
+        again = False
         for laser in used:
             k, total = int(kept[laser.name].sum()), len(kept[laser.name])
             if k < settings.min_pairs and k < 0.5 * total:
-                worst = laser
+                again = True
                 laser.left_out = (
                     f"only {k} of {total} scan matches agree with odometry and the other "
                     "lasers"
                 )
-        if worst is None:
+        for cross, rows in zip(in_use, cost.cross_rows(solution.inliers), strict=True):
+            cross.agreeing = int(rows.sum())
+            if not again and cross.agreeing < settings.cross.min_matches:
+                again = True
+                cross.left_out = (
+                    f"only {cross.agreeing} of {len(rows)} cross matches agree with odometry "
+                    "and the lasers' pairs"
+                )
+        if not again:
             return cost, solution, box
 
 
@@ -130,6 +191,7 @@ def calibrate_lasers(
         raise InsufficientData(f"the log has no scans of laser(s) {missing}")
     timing = {"match_s": 0.0, "optimise_s": 0.0}
     lasers = [_Laser(name) for name in spec.lasers]
+    crosses = [CrossPair(a, b) for a, b in combinations(spec.lasers, 2)]
     p = dict(spec.initial)
     start: dict[str, float] | None = None
     evaluations = 0
@@ -139,9 +201,12 @@ def calibrate_lasers(
         for laser in lasers:
             if n_pass == 0 or not laser.left_out:  # one left out stays out
                 _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0)
+        for cross in crosses:
+            _cross_matched(log, settings, odometry, t0, lasers, cross, p, n_pass > 0)
         timing["match_s"] += time.perf_counter() - t
         t = time.perf_counter()
-        cost, solution, box = _solve(lasers, odometry, spec, settings, progress, start)
+        cost, solution, box = _solve(lasers, crosses, odometry, spec, settings, progress,
+                                     start)
         timing["optimise_s"] += time.perf_counter() - t
         evaluations += solution.evaluations
         p = box.params(solution.x)
@@ -149,6 +214,10 @@ def calibrate_lasers(
     unc = assess(solution, box)
     kinematic = [n for n in unc.unobservable if laser_of(n) is None]
     result = _result(log, spec, lasers, cost, solution, box, unc, timing, evaluations, started)
+    noise = {f"{c.a}-{c.b}": (c.sigma_position, c.sigma_heading) for c in cost.cross}
+    used = {laser.name for laser in lasers if not laser.left_out}
+    result.cross_laser = cross_json(crosses, result.parameters, box, unc.covariance, used,
+                                    noise)
     if kinematic:
         hints = "; ".join(f"{n}: {hint(n, spec.model)}" for n in kinematic)
         raise InsufficientData(
@@ -209,6 +278,10 @@ def _result(
         replace(c, pairs=c.pairs[masks[n]], laser_motion=c.laser_motion[masks[n]])
         for n, c in zip(cost.names, cost.parts, strict=True)
     ]
+    inlier.cross = [
+        replace(c, times_a=c.times_a[k], times_b=c.times_b[k], motion=c.motion[k])
+        for c, k in zip(cost.cross, cost.cross_rows(solution.inliers), strict=True)
+    ]
     breakdown = _breakdown(spec, lasers, cost, solution, unc)
     left_out = [n for laser in lasers if laser.left_out
                 for n in spec.estimated if laser_of(n) == laser.name]
@@ -268,7 +341,8 @@ def _details(
         pairs=np.vstack([c.pairs + o for c, o in zip(cost.parts, offsets, strict=False)]),
         laser_motion=cost.laser_motion,
         odometry=cost.parts[0].odometry,
-        **solution_fields(cost, solution, unc, initial, final),
+        **{**solution_fields(cost, solution, unc, initial, final),
+           "inliers": solution.inliers[:cost.n_pairs]},  # the cross terms' rows follow
         match_reasons=[],
         evaluated=np.array(solution.points),
         stages=list(solution.stages),

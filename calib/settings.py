@@ -7,6 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from calib.crossmatch import CrossSettings
 from calib.matching import MatchSettings
 from calib.solve import SolveSettings
 from contract.robotfile import RobotSpec, calibration_overrides
@@ -35,6 +36,10 @@ class Settings:
     gap_factor: float = 5.0  # a stream interval > this x its median period is a gap
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)
+    # [lasers]: two lasers' scans of the same instant matched against each other where
+    # their views overlap (calib.crossmatch); False: never
+    cross_laser_matching: bool = True
+    cross: CrossSettings = field(default_factory=CrossSettings)
 
 
 def settings_from_table(table: dict[str, Any], base: Settings | None = None) -> Settings:

@@ -3,6 +3,7 @@ in human units (degrees, mm, ms), its 1-sigma, and the warnings."""
 
 from __future__ import annotations
 
+from calib.crossreport import cross_line
 from contract.params import human_unit, laser_of
 from contract.result import Result
 
@@ -40,7 +41,9 @@ def summary(result: Result) -> str:
         lines += [_row(result, n, info["unobservable"]) for n in result.parameters
                   if laser_of(n) == laser]
     if result.lasers:
-        lines.append("cross-laser matching: not used (each laser matched with its own scans)")
+        lines.append(cross_line(result.cross_laser or {
+            "used": False, "reason": "each laser matched with its own scans"
+        }))
     if not result.observable:
         lines.append(f"NOT OBSERVABLE: {', '.join(result.unobservable)}")
     lines += [f"warning: {w}" for w in result.warnings]

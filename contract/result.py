@@ -45,6 +45,9 @@ class Result:
     covariance: list[list[float]] = field(default_factory=list)  # of the estimated, SI
     # [lasers]: per laser, its pairs used and rejected, noise, observability and why
     lasers: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # [lasers]: whether scans of two lasers were matched against each other (the JSON's
+    # ``cross_laser_matching``); None: the first version's "not used"
+    cross_laser: dict[str, Any] | None = None
     details: Any = None  # calib.calibrate.Details: arrays for plots, not serialised
 
     def with_reading(self, read_s: float, elapsed_s: float) -> Result:
@@ -54,11 +57,13 @@ class Result:
 
     def to_json(self) -> dict[str, Any]:
         out = self._json()
-        if self.lasers:  # several lasers: each its breakdown; no scan matched across lasers
+        if self.lasers:  # several lasers: each its breakdown, and the cross matching
             out["lasers"] = self.lasers
-            out["cross_laser_matching"] = {
+            out["cross_laser_matching"] = self.cross_laser or {
                 "used": False,
-                "why": "not implemented: each laser's scans are matched with its own",
+                "pairs": 0,
+                "reason": "each laser's scans were matched with its own",
+                "why": "each laser's scans were matched with its own",
             }
         return out
 
