@@ -171,7 +171,7 @@ def judge(m: CrossMatches, settings: CrossSettings) -> str:
         share = float(np.median(m.overlap)) if len(m.overlap) else 0.0
         return (f"the views of {m.a} and {m.b} do not overlap: {m.overlapping} of {m.close} "
                 f"scan pairs at the same instant share {settings.min_overlap:.0%} of {m.b}'s "
-                f"points with {m.a}'s (median {share:.0%}; need {settings.min_matches})")
+                f"points with {m.a}'s (median {share:.0%}; {settings.min_matches} needed)")
     return (f"only {m.usable} of {m.overlapping} overlapping scan pairs matched "
             f"(need {settings.min_matches})")
 

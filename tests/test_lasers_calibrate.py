@@ -66,7 +66,8 @@ def test_result_json_names_each_lasers_parameters(corners):
     assert lasers["front"]["pairs"] + lasers["rear"]["pairs"] == out["pairs"]
     assert out["rejected_pairs"] == sum(v["rejected_pairs"] for v in lasers.values())
     assert lasers["rear"]["topic"] == "/scan_rear" and lasers["rear"]["observable"]
-    assert out["cross_laser_matching"]["used"] is False
+    assert out["cross_laser_matching"]["used"] is True  # their views share two quadrants
+    assert out["cross_laser_matching"]["pairs"] > 0
     text = summary(result)
     assert "laser front (/scan_front, frame laser_front):" in text
     assert "laser rear (/scan_rear, frame laser_rear):" in text
@@ -89,6 +90,8 @@ def test_a_blocked_laser_is_unobservable_and_spoils_nothing(blocked):
     assert all(within_tolerance(errs).values()), errs
     assert result.lasers["front"]["observable"]
     assert "UNOBSERVABLE" in summary(result) and "(unobservable)" in summary(result)
+    cross = result.to_json()["cross_laser_matching"]  # nothing matched against a left-out one
+    assert cross["used"] is False and "laser rear is left out" in cross["reason"]
 
 
 @pytest.fixture(scope="module")
