@@ -14,6 +14,7 @@ checks), the guess from the current laser poses and odometry.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -89,10 +90,12 @@ def cross_matches(
     log: LogData, odometry: Odometry, t0: int, a: str, b: str, keys_a: np.ndarray,
     p: dict[str, float], match: MatchSettings, settings: CrossSettings, deskew: bool,
     previous: CrossMatches | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> CrossMatches:
     """Laser ``b``'s scans matched against laser ``a``'s at A's key scans ``keys_a``,
     under parameters ``p`` (every laser's dotted names). With ``previous`` (the same
-    scan pairs matched under other parameters), each usable one is only polished again."""
+    scan pairs matched under other parameters), each usable one is only polished again;
+    ``progress("cross-match", done, total)`` after each match."""
     pa, pb = laser_view(p, a), laser_view(p, b)
     sa, sb = log.lasers[a], log.lasers[b]
     mid_a, mid_b = candidates(log.laser(a), t0), candidates(log.laser(b), t0)
@@ -125,8 +128,10 @@ def cross_matches(
     reasons = [f"scans {ka}-{kb}: overlap {s:.2f} < {settings.min_overlap}"
                for (ka, kb), s in zip(pairs[~overlapping], shares[~overlapping], strict=True)]
     rows = np.flatnonzero(overlapping)
-    for row, m in zip(rows, match_all(tasks, match), strict=True):
+    for done, (row, m) in enumerate(zip(rows, match_all(tasks, match), strict=True), 1):
         motion[row], ok[row] = m.pose, m.ok
+        if progress:
+            progress("cross-match", done, len(rows))
         if not m.ok:
             reasons.append(f"scans {pairs[row, 0]}-{pairs[row, 1]}: {m.reason}")
     return CrossMatches(

@@ -79,8 +79,8 @@ def _matched(
 
 
 def _cross_matched(
-    log: LogData, settings: Settings, odometry: Odometry, t0: int, lasers: list[_Laser],
-    cross: CrossPair, p: dict[str, float], same_keys: bool,
+    log: LogData, settings: Settings, progress: Progress | None, odometry: Odometry, t0: int,
+    lasers: list[_Laser], cross: CrossPair, p: dict[str, float], same_keys: bool,
 ) -> None:
     """The cross matches of a pair of lasers under ``p`` (a pass after the first, its
     matches kept in the solve: polished again), or why the pair has none."""
@@ -97,7 +97,7 @@ def _cross_matched(
     warm = same_keys and settings.match.warm_refine and not cross.left_out
     cross.matches = cross_matches(
         log, odometry, t0, cross.a, cross.b, keys.keys, p, settings.match, settings.cross,
-        settings.deskew, cross.matches if warm else None,
+        settings.deskew, cross.matches if warm else None, progress,
     )
     cross.left_out = judge(cross.matches, settings.cross)
 
@@ -202,7 +202,8 @@ def calibrate_lasers(
             if n_pass == 0 or not laser.left_out:  # one left out stays out
                 _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0)
         for cross in crosses:
-            _cross_matched(log, settings, odometry, t0, lasers, cross, p, n_pass > 0)
+            _cross_matched(log, settings, progress, odometry, t0, lasers, cross, p,
+                           n_pass > 0)
         timing["match_s"] += time.perf_counter() - t
         t = time.perf_counter()
         cost, solution, box = _solve(lasers, crosses, odometry, spec, settings, progress,
