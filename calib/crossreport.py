@@ -11,7 +11,7 @@ import numpy as np
 from calib.crossmatch import CrossPair
 from calib.solve import Box
 from contract.params import LASER_POSE, laser_pose
-from contract.se2 import relative
+from contract.se2 import relative, wrap
 
 
 def relative_pose(
@@ -25,6 +25,7 @@ def relative_pose(
         return relative(np.array(laser_pose(q, a)), np.array(laser_pose(q, b)))
 
     centre = rel(p)
+    centre[2] = wrap(centre[2])
     index = {n: k for k, n in enumerate(box.names)}
     jac = np.zeros((3, len(box.names)))
     for n in names:
