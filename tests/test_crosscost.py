@@ -19,7 +19,7 @@ from calib.odometry import Odometry
 from calib.solve import Box, Optimiser
 from calib.uncertainty import assess
 from contract.params import laser_pose
-from contract.se2 import compose, inverse, relative
+from contract.se2 import compose, inverse, relative, wrap
 
 TRUE = {"wheel_radius_left": 0.075, "wheel_radius_right": 0.076, "wheel_separation": 0.4,
         "front.laser_x": 0.45, "front.laser_y": 0.3, "front.laser_yaw": math.radians(45),
@@ -113,4 +113,6 @@ def test_the_cross_term_shrinks_the_relative_pose_sigma(parts):
     assert np.all(sigma["with"] < 0.5 * sigma["without"]), sigma
     truth = relative(np.array(laser_pose(TRUE, "front")), np.array(laser_pose(TRUE, "rear")))
     for name in sigma:  # each within 4 sigma of the truth
-        assert np.all(np.abs(found[name] - truth) < 4 * sigma[name]), name
+        err = found[name] - truth
+        err[2] = wrap(err[2])
+        assert np.all(np.abs(err) < 4 * sigma[name]), name
