@@ -111,3 +111,8 @@ def test_sideways_and_backwards_lasers_across_the_seam(seam):
     assert result.observable, result.warnings
     errs = errors(result.parameters, truth, list(spec.estimated))
     assert all(within_tolerance(errs).values()), errs
+    # the sideways view (0-180 deg) and the backward one (44-314 deg) share 44-180 deg
+    cross = result.to_json()["cross_laser_matching"]
+    assert cross["used"] and cross["lasers"][0]["a"] == "side"
+    yaw = cross["lasers"][0]["relative_pose"]["yaw"]  # back's in side's frame: 179 - 90
+    assert yaw == pytest.approx(math.radians(89.0), abs=math.radians(5.0))
