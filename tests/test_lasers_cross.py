@@ -171,3 +171,15 @@ def _matches(**counts: int) -> CrossMatches:
 def test_judge_needs_enough_close_overlapping_and_matched_scans(counts, reason):
     got = judge(_matches(**counts), CrossSettings())
     assert got.startswith(reason) if reason else got == ""
+
+
+def test_the_report_plots_the_pairs_alone_beside_the_cross_rows(corners, tmp_path):
+    from calib.report import write_plots
+
+    _, _, result, _ = corners
+    d = result.details
+    assert len(d.inliers) == len(d.pairs) == len(d.errors_after)  # no cross row among them
+    assert int(d.inliers.sum()) == result.pairs
+    paths = write_plots(result, tmp_path)
+    assert sorted(p.name for p in paths) == ["cost.png", "residuals.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
