@@ -4,14 +4,16 @@ other were used, how many, why not, and each pair of lasers' relative pose with 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from calib.crossmatch import CrossPair
-from calib.solve import Box
 from contract.params import LASER_POSE, laser_pose
 from contract.se2 import relative, wrap
+
+if TYPE_CHECKING:
+    from calib.crossmatch import CrossPair
+    from calib.solve import Box
 
 
 def relative_pose(
@@ -86,10 +88,3 @@ def cross_json(
         "why": reason,
         "lasers": rows,
     }
-
-
-def cross_line(cross: dict[str, Any]) -> str:
-    """The summary's one line."""
-    if cross.get("used"):
-        return f"cross-laser matching: used, {cross['pairs']} matches ({cross['reason']})"
-    return f"cross-laser matching: not used ({cross.get('reason') or cross.get('why', '')})"

@@ -3,7 +3,8 @@ in human units (degrees, mm, ms), its 1-sigma, and the warnings."""
 
 from __future__ import annotations
 
-from calib.crossreport import cross_line
+from typing import Any
+
 from contract.params import human_unit, laser_of
 from contract.result import Result
 
@@ -60,3 +61,10 @@ def _row(result: Result, name: str, unobservable: list[str] | tuple[str, ...] = 
         f"{name:20s} {display(name, result.initial[name]):>14s} "
         f"{display(name, value):>14s} {display(name, sd):>12s}"
     )
+
+
+def cross_line(cross: dict[str, Any]) -> str:
+    """The summary's one line."""
+    if cross.get("used"):
+        return f"cross-laser matching: used, {cross['pairs']} matches ({cross['reason']})"
+    return f"cross-laser matching: not used ({cross.get('reason') or cross.get('why', '')})"
