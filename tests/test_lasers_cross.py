@@ -183,3 +183,37 @@ def test_the_report_plots_the_pairs_alone_beside_the_cross_rows(corners, tmp_pat
     paths = write_plots(result, tmp_path)
     assert sorted(p.name for p in paths) == ["cost.png", "residuals.png"]
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+@pytest.fixture(scope="module")
+def three(sim_logs):
+    """A corner laser (+45 deg, 270 deg of view: -90..180 deg), a nose one (0 deg, 120 deg)
+    and a tail one (180 deg, 120 deg): the corner one shares walls with both, nose and tail
+    none with each other."""
+    mounts = (
+        LaserMount("front", 0.45, 0.3, math.radians(45.0)),
+        LaserMount("nose", 0.5, 0.0, 0.0, scanner=fov_scanner(120.0, 481), phase=0.03),
+        LaserMount("tail", -0.5, 0.0, math.pi, scanner=fov_scanner(120.0, 481), phase=0.06),
+    )
+    spec, log, truth = _load(sim_logs(model="tricycle", seed=8, lasers=mounts))
+    return spec, truth, calibrate(log, spec)
+
+
+def test_three_lasers_each_pair_judged_on_its_own(three):
+    spec, truth, result = three
+    cross = result.to_json()["cross_laser_matching"]
+    rows = {(r["a"], r["b"]): r for r in cross["lasers"]}
+    assert list(rows) == [("front", "nose"), ("front", "tail"), ("nose", "tail")]
+    assert rows["front", "nose"]["used"] and rows["front", "tail"]["used"]
+    assert not rows["nose", "tail"]["used"] and "do not overlap" in rows["nose", "tail"]["reason"]
+    assert cross["used"] and cross["pairs"] == rows["front", "nose"]["pairs"] + \
+        rows["front", "tail"]["pairs"]
+    assert "front-nose" in cross["reason"] and "nose-tail" not in cross["reason"]
+    for (a, b), row in rows.items():  # every pair's relative pose within 4 sigma
+        err = np.array([row["relative_pose"][k] for k in ("x", "y", "yaw")]) \
+            - _true_relative(truth, a, b)
+        err[2] = (err[2] + math.pi) % (2 * math.pi) - math.pi
+        sigma = np.array([row["relative_sigma"][k] for k in ("x", "y", "yaw")])
+        assert np.all(np.abs(err) <= 4 * sigma + np.array([1e-4, 1e-4, 3.5e-5])), (a, b, err)
+    errs = errors(result.parameters, truth, list(spec.estimated))
+    assert all(within_tolerance(errs).values()), errs
