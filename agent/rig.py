@@ -17,7 +17,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -133,22 +133,34 @@ def start_fake_robot(
     raise RuntimeError("fake-robot did not get ready in 30 s")
 
 
+def driver_tables(nav350_port: int | Mapping[str, int], can_port: int) -> str:
+    """Robot-file tables for the virtual robot's drivers on loopback: one ``[nav350]`` (a port)
+    or a ``[nav350.<laser>]`` per laser (a port by laser name), and ``[can]`` over socketcand."""
+    ports = {"": nav350_port} if isinstance(nav350_port, int) else nav350_port
+    text = "".join(
+        f'[nav350{"." + name if name else ""}]\nhost = "127.0.0.1"\nport = {port}\n'
+        for name, port in ports.items()
+    )
+    return text + (
+        f'[can]\ninterface = "socketcand"\nhost = "127.0.0.1"\nport = {can_port}\n'
+        'channel = "can0"\n'
+    )
+
+
 def agent_robot_file(
     sim_robot: Path,
     out: Path,
     *,
-    nav350_port: int,
+    nav350_port: int | Mapping[str, int],
     can_port: int,
     state_dir: Path,
     listen: str,
     extra: str = "",
 ) -> Path:
-    """The simulated robot's file plus its drivers on loopback, the agent and Zenoh."""
+    """The simulated robot's file plus its drivers on loopback (``driver_tables``), the agent
+    and Zenoh."""
     text = sim_robot.read_text(encoding="utf-8").rstrip() + "\n"
-    text += (
-        f'[nav350]\nhost = "127.0.0.1"\nport = {nav350_port}\n'
-        f'[can]\ninterface = "socketcand"\nhost = "127.0.0.1"\nport = {can_port}\n'
-        'channel = "can0"\n'
+    text += driver_tables(nav350_port, can_port) + (
         f"[agent]\nstate_dir = {json.dumps(str(state_dir))}\nsegment_s = 30.0\n"
         f"[zenoh]\nlisten = [{json.dumps(listen)}]\n"
     )
@@ -196,6 +208,23 @@ class Watcher:
 
     def _alive(self, sample: Any) -> None:
         self.events.put(("alive", sample.kind == zenoh.SampleKind.PUT))
+
+    def wait(
+        self, kind: str, timeout: float, check: Callable[[Any], bool] = lambda body: True
+    ) -> tuple[Any, list[tuple[str, Any]]]:
+        """The body of the first event of ``kind`` passing ``check``, and every event seen
+        until then, in order; TimeoutError naming what came when none does in ``timeout`` s."""
+        seen: list[tuple[str, Any]] = []
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                item = self.events.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            seen.append(item)
+            if item[0] == kind and check(item[1]):
+                return item[1], seen
+        raise TimeoutError(f"no {kind} event within {timeout} s; saw {[k for k, _ in seen]}")
 
     def query(self, key: str, payload: bytes | None = None, timeout: float = 5.0) -> Any:
         """The first answer's JSON body (ok or error), None when nothing answers."""

@@ -8,6 +8,9 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
+
+from agent import rig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,7 +37,39 @@ def fake_can(*args: str) -> Iterator[tuple[subprocess.Popen[str], int]]:
     try:
         yield proc, int(proc.stdout.readline().rsplit(":", 1)[1].split()[0])
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            proc.wait(timeout=5)
+        stop(proc)
         proc.stdout.close()
+
+
+@contextlib.contextmanager
+def robot_world(
+    sim: dict[str, Path], work: Path, start_in_s: float = 6.0
+) -> Iterator[dict[str, Any]]:
+    """The simulated drive ``sim`` played by ``selfcal fake-robot`` on loopback, and the
+    agent's robot file for it (each laser's NAV350, the CAN bus, a state dir, a Zenoh
+    endpoint to listen on): a dict of sim, info (the fake's ready file), endpoint, state,
+    robot, dir and children, the processes killed on the way out (append the agent)."""
+    fake, info = rig.start_fake_robot(sim["log"], sim["robot"], work, start_in_s=start_in_s)
+    children = [fake]
+    try:
+        endpoint = f"tcp/127.0.0.1:{rig.free_port()}"
+        state = work / "state"
+        robot = rig.agent_robot_file(
+            sim["robot"], work / "agent.toml",
+            nav350_port=info.get("nav350_ports", info["nav350_port"]),
+            can_port=info["can_port"], state_dir=state, listen=endpoint,
+        )
+        yield {"sim": sim, "info": info, "endpoint": endpoint, "state": state, "robot": robot,
+               "dir": work, "children": children}
+    finally:
+        for child in reversed(children):
+            child.kill()
+
+
+def record(robot: Path, out: Path, seconds: float) -> subprocess.CompletedProcess[str]:
+    """``selfcal record --robot ROBOT --output OUT --seconds S`` in its own process."""
+    return subprocess.run(
+        [sys.executable, "-m", "agent.cli", "record", "--robot", str(robot), "--output",
+         str(out), "--seconds", f"{seconds:g}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )

@@ -12,7 +12,6 @@ log it was writing with at most about a second missing.
 from __future__ import annotations
 
 import json
-import queue
 import subprocess
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ from agent import rig
 from agent.robotfile import load_robot
 from contract.log import read_log, topic_messages
 from drivers.sim.truth import TOLERANCE, errors, load_truth
+from tests import processes
 
 ROBOT = "e2e"
 
@@ -35,38 +35,11 @@ def _trigger(endpoint: str, *args: str, timeout: float = 30.0) -> subprocess.Com
     )
 
 
-def _wait(events: queue.Queue, kind: str, timeout: float, check=lambda body: True):
-    """The first event of ``kind`` passing ``check``; everything seen, in order."""
-    seen = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            item = events.get(timeout=0.5)
-        except queue.Empty:
-            continue
-        seen.append(item)
-        if item[0] == kind and check(item[1]):
-            return item[1], seen
-    raise AssertionError(f"no {kind} event within {timeout} s; saw {[k for k, _ in seen]}")
-
-
 @pytest.fixture()
 def robot_world(tmp_path: Path):
     sim = rig.simulate_demo(tmp_path / "sim", name=ROBOT, seed=2)
-    children: list[rig.Child] = []
-    fake, info = rig.start_fake_robot(sim["log"], sim["robot"], tmp_path, start_in_s=6.0)
-    children.append(fake)
-    endpoint = f"tcp/127.0.0.1:{rig.free_port()}"
-    state = tmp_path / "state"
-    robot = rig.agent_robot_file(
-        sim["robot"], tmp_path / "agent.toml", nav350_port=info["nav350_port"],
-        can_port=info["can_port"], state_dir=state, listen=endpoint,
-    )
-    world = {"sim": sim, "info": info, "endpoint": endpoint, "state": state, "robot": robot,
-             "dir": tmp_path, "children": children}
-    yield world
-    for child in reversed(children):
-        child.kill()
+    with processes.robot_world(sim, tmp_path) as world:
+        yield world
 
 
 def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
@@ -75,11 +48,10 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
     w["children"].append(agent)
     watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
     try:
-        _wait(watcher.events, "alive", 30.0, lambda alive: alive)
-        _wait(watcher.events, "status", 30.0, lambda s: s.get("state") == "recording")
+        watcher.wait("alive", 30.0, lambda alive: alive)
+        watcher.wait("status", 30.0, lambda s: s.get("state") == "recording")
         # Ordinary driving first: the detector must not fire on it.
-        entry, seen = _wait(watcher.events, "calibration", w["info"]["end_at"] - time.time()
-                            + 90.0)
+        entry, seen = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 90.0)
         states = [b.get("state") for k, b in seen if k == "status"]
         assert "manoeuvre" in states and "calibrating" in states
         assert entry["trigger"] == "manoeuvre", entry
@@ -112,7 +84,7 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
         time.sleep(1.5)  # the parked robot keeps sending: data up to the kill
         killed_at = time.time_ns()
         agent.kill()
-        _wait(watcher.events, "alive", 10.0, lambda alive: not alive)
+        watcher.wait("alive", 10.0, lambda alive: not alive)
     finally:
         watcher.close()
     logs = w["state"] / "logs"

@@ -12,6 +12,7 @@ import pytest
 from agent.recording import sources_for
 from agent.robotfile import RobotFileError, load_robot
 from contract.log import topic_messages
+from tests import processes
 from tests.test_robotfile_lasers import TWO
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,16 +77,11 @@ def test_record_two_nav350s_each_on_its_topic(sample_data, tmp_path):
         fakes.append(rear)
         robot = _robot(tmp_path, front_port, rear_port)
         out = tmp_path / "two.mcap"
-        done = subprocess.run(
-            [sys.executable, "-m", "agent.cli", "record", "--robot", str(robot), "--output",
-             str(out), "--seconds", "4"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )
+        done = processes.record(robot, out, 4)
         assert done.returncode == 0, done.stderr
     finally:
         for proc in fakes:
-            proc.terminate()
-            proc.wait(timeout=10)
+            processes.stop(proc)
     front_scans = list(topic_messages(out, "/scan_front"))
     rear_scans = list(topic_messages(out, "/scan_rear"))
     assert len(front_scans) >= 5 and len(rear_scans) >= 5  # 8 Hz each, after start-up

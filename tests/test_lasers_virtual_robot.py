@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from agent import rig
 from agent.cli import main
 from contract.log import read_log
+from tests import processes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,23 +37,13 @@ def test_fake_robot_serves_each_laser_and_record_gets_them_all(tmp_path):
         info = json.loads(ready.read_text())
         ports = info["nav350_ports"]
         recorder = tmp_path / "recorder.toml"
-        recorder.write_text(
-            robot.read_text()
-            + f'[nav350.front]\nhost = "127.0.0.1"\nport = {ports["front"]}\n'
-            + f'[nav350.rear]\nhost = "127.0.0.1"\nport = {ports["rear"]}\n'
-            + f'[can]\ninterface = "socketcand"\nhost = "127.0.0.1"\nport = {info["can_port"]}\n'
-            + 'channel = "can0"\n'
-        )
+        assert set(ports) == {"front", "rear"}, ports
+        recorder.write_text(robot.read_text() + rig.driver_tables(ports, info["can_port"]))
         out = tmp_path / "recorded.mcap"
-        done = subprocess.run(
-            [sys.executable, "-m", "agent.cli", "record", "--robot", str(recorder), "--output",
-             str(out), "--seconds", "5"],
-            cwd=ROOT, capture_output=True, text=True, timeout=120,
-        )
+        done = processes.record(recorder, out, 5)
         assert done.returncode == 0, done.stderr
     finally:
-        fake.terminate()
-        fake.wait(timeout=10)
+        processes.stop(fake)
     data = read_log(out, joint_names=("front_wheel", "steering"),
                     laser_topics={"front": "/scan_front", "rear": "/scan_rear"}, scan_topic=None)
     front, rear = data.lasers["front"], data.lasers["rear"]
