@@ -47,8 +47,9 @@ def robot_world(
 ) -> Iterator[dict[str, Any]]:
     """The simulated drive ``sim`` played by ``selfcal fake-robot`` on loopback, and the
     agent's robot file for it (each laser's NAV350, the CAN bus, a state dir, a Zenoh
-    endpoint to listen on): a dict of sim, info (the fake's ready file), endpoint, state,
-    robot, dir and children, the processes killed on the way out (append the agent)."""
+    endpoint to listen on), and ``selfcal agent`` on it: a dict of sim, info (the fake's
+    ready file), endpoint, state, robot, dir, agent and children, the processes killed on
+    the way out (append any started later)."""
     fake, info = rig.start_fake_robot(sim["log"], sim["robot"], work, start_in_s=start_in_s)
     children = [fake]
     try:
@@ -59,8 +60,10 @@ def robot_world(
             nav350_port=info.get("nav350_ports", info["nav350_port"]),
             can_port=info["can_port"], state_dir=state, listen=endpoint,
         )
+        agent = rig.start_agent(robot, state, work)
+        children.append(agent)
         yield {"sim": sim, "info": info, "endpoint": endpoint, "state": state, "robot": robot,
-               "dir": work, "children": children}
+               "dir": work, "agent": agent, "children": children}
     finally:
         for child in reversed(children):
             child.kill()

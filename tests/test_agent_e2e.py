@@ -44,8 +44,7 @@ def robot_world(tmp_path: Path):
 
 def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
     w = robot_world
-    agent = rig.start_agent(w["robot"], w["state"], w["dir"])
-    w["children"].append(agent)
+    agent = w["agent"]
     watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
     try:
         watcher.wait("alive", 30.0, lambda alive: alive)

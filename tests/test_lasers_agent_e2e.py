@@ -8,8 +8,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-import pytest
-
 from agent import rig
 from agent.robotfile import load_robot
 from drivers.sim.lasers import corner_pair
@@ -20,26 +18,19 @@ from tests import processes
 ROBOT = "twin"
 
 
-@pytest.fixture()
-def world(tmp_path: Path):
+def test_the_agent_calibrates_two_lasers_from_the_manoeuvre(tmp_path: Path) -> None:
     sim = write(simulate(SimConfig(seed=2, drive=rig.demo_drive(), lasers=corner_pair())),
                 tmp_path / "sim", ROBOT)
-    with processes.robot_world(sim, tmp_path) as world:
-        yield world
-
-
-def test_the_agent_calibrates_two_lasers_from_the_manoeuvre(world) -> None:
-    w = world
-    agent = rig.start_agent(w["robot"], w["state"], w["dir"])
-    w["children"].append(agent)
-    watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
-    try:
-        entry, _ = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 120.0)
-    finally:
-        watcher.close()
+    with processes.robot_world(sim, tmp_path) as w:
+        watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
+        try:
+            entry, _ = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 120.0)
+        finally:
+            watcher.close()
+        agent_output = w["agent"].tail()
     assert entry["trigger"] == "manoeuvre", entry
-    spec = load_robot(w["sim"]["robot"])
-    errs = errors(entry["parameters"], load_truth(w["sim"]["truth"]), list(spec.estimated))
+    spec = load_robot(sim["robot"])
+    errs = errors(entry["parameters"], load_truth(sim["truth"]), list(spec.estimated))
     assert "rear.laser_yaw" in errs and "front.laser_x" in errs
     bad = {n: e for n, e in errs.items() if abs(e) > 2 * tolerance(n)}
-    assert not bad, (bad, agent.tail())
+    assert not bad, (bad, agent_output)
