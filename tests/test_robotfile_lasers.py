@@ -40,14 +40,9 @@ rear.time_offset = 0.0
 wheel_radius_left = 0.005
 wheel_radius_right = 0.005
 wheel_separation = 0.03
-front.laser_x = 0.02
-front.laser_y = 0.02
-front.laser_yaw_deg = 2.5
-rear.laser_x = 0.02
-rear.laser_y = 0.02
-rear.laser_yaw_deg = 5.0
-rear.time_offset = 0.05
-"""
+front = { laser_x = 0.02, laser_y = 0.02, laser_yaw_deg = 2.5 }
+rear = { laser_x = 0.02, laser_y = 0.02, laser_yaw_deg = 5.0, time_offset = 0.05 }
+"""  # [initial] spells a laser's keys dotted, [bounds] as an inline table: TOML's same keys
 
 
 def load(tmp_path, text):
@@ -107,9 +102,9 @@ def test_laser_parameters_keep_their_units_and_hints():
         ("rear.laser_x = -0.45", "side.laser_x = 1.0", "unknown laser 'side'"),
         ("front.laser_x = 0.45", "laser_x = 0.45", "[initial] unknown key 'laser_x'"),
         ("front.laser_y = 0.3", "front.laser_y = 'a'", "front.laser_y must be a number"),
-        ("front.laser_x = 0.02", "front.laser_x = -0.02", "front.laser_x must be >= 0"),
-        ("rear.laser_yaw_deg = 5.0", "rear.laser_yaw_deg = 95.0", "90 deg or more is no box"),
-        ("front.laser_yaw_deg = 2.5", "front.laser_yaw_deg = 2.5\nfront.time_offset = 0.1",
+        ("front = { laser_x = 0.02", "front = { laser_x = -0.02", "front.laser_x must be >= 0"),
+        ("laser_yaw_deg = 5.0", "laser_yaw_deg = 95.0", "90 deg or more is no box"),
+        ("laser_yaw_deg = 2.5 }", "laser_yaw_deg = 2.5, time_offset = 0.1 }",
          "front.time_offset is bounded but has no value"),
         ("[initial]", '[topics]\nscan = "/scan"\n[initial]', "[topics] scan: with [lasers]"),
     ],
