@@ -3,7 +3,7 @@
 The parser may only raise its own TelegramError; the framers never raise. Each example
 runs under a hypothesis deadline, so a hang or a quadratic blow-up fails the test. In all
 about 4800 generated cases (each parsed once or twice) plus every truncation of
-valid answers in both framings (about 4900).
+valid answers in both framings (about 5500).
 """
 
 from __future__ import annotations
@@ -11,23 +11,12 @@ from __future__ import annotations
 import random
 from typing import Protocol
 
-import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drivers.nav350.cola import make_framer
-from drivers.nav350.telegrams import (
-    Channel,
-    Pose,
-    PoseData,
-    PoseOpt,
-    Reflector,
-    ReflectorOpt,
-    TelegramError,
-    parse,
-    read_pose_data,
-    write_pose_data,
-)
+from drivers.nav350.telegrams import TelegramError, parse, read_pose_data, write_pose_data
+from tests.nav350_samples import pose_data
 
 FRAMINGS = st.sampled_from(["cola-a", "cola-b"])
 
@@ -38,19 +27,9 @@ def fuzz(n: int) -> settings:
     )
 
 
-def _valid(framing: str, n: int) -> bytes:
-    vals = np.arange(n, dtype=np.uint32) * 37
-    d = PoseData(
-        pose=Pose(-1, 2, 3, PoseOpt(0, 4, -5, 1, 0, 2)),
-        reflector_filter=1,
-        reflectors=[Reflector((1, -2), (3, 4), ReflectorOpt(*range(11)))],
-        channels=[Channel("DIST1", 0, 250, 9, vals)],
-        remission=Channel("RSSI1", 0, 250, 9, vals % 65536),
-    )
-    return write_pose_data(framing, d)
-
-
-VALID = {(f, n): _valid(f, n) for f in ("cola-a", "cola-b") for n in (0, 3, 40, 200)}
+VALID = {
+    (f, n): write_pose_data(f, pose_data(n)) for f in ("cola-a", "cola-b") for n in (0, 3, 40, 200)
+}
 
 
 def check_parser(payload: bytes, framing: str) -> bool:
@@ -140,7 +119,7 @@ def test_mutated_answers_raise_only_telegram_error(case):
 
 
 def test_every_truncation_raises_only_telegram_error():
-    """Every prefix of eight valid answers (about 4900 frames), exhaustively."""
+    """Every prefix of eight valid answers (about 5500 frames), exhaustively."""
     count = 0
     for (framing, _), full in VALID.items():
         # CoLa-A has no length: a cut inside the last number leaves a valid, smaller one.

@@ -8,12 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.nav350.telegrams import (
-    Channel,
-    Pose,
     PoseData,
-    PoseOpt,
-    Reflector,
-    ReflectorOpt,
     TelegramError,
     build_sfa,
     build_values,
@@ -21,26 +16,7 @@ from drivers.nav350.telegrams import (
     read_pose_data,
     write_pose_data,
 )
-
-
-def sample_data() -> PoseData:
-    rng = np.random.default_rng(1)
-    ranges = rng.integers(0, 80000, 1440).astype(np.uint32)
-    rssi = rng.integers(0, 65535, 1440).astype(np.uint32)
-    return PoseData(
-        version=1,
-        error_code=0,
-        wait=1,
-        mask=2,
-        pose=Pose(-1000, 25000, 359999, PoseOpt(0, 0xFFFFFF00, -3, 1, 7, 4)),
-        reflector_filter=1,
-        reflectors=[
-            Reflector(cart=(-5, 7), polar=(1200, 90000), opt=ReflectorOpt(*range(11))),
-            Reflector(polar=(3000, 0)),
-        ],
-        channels=[Channel("DIST1", 0, 250, 123456, ranges)],
-        remission=Channel("RSSI1", 0, 250, 123456, rssi),
-    )
+from tests.nav350_samples import pose_data
 
 
 def assert_same(a: PoseData, b: PoseData) -> None:
@@ -59,7 +35,7 @@ def assert_same(a: PoseData, b: PoseData) -> None:
 
 @pytest.mark.parametrize("framing", ["cola-a", "cola-b"])
 def test_pose_data_round_trip(framing):
-    data = sample_data()
+    data = pose_data()
     back = read_pose_data(parse(write_pose_data(framing, data), framing))
     assert_same(data, back)
 
@@ -74,7 +50,7 @@ def test_absent_blocks_still_send_their_flags(framing):
 
 
 def test_cola_a_signed_values_are_twos_complement_hex():
-    payload = write_pose_data("cola-a", sample_data())
+    payload = write_pose_data("cola-a", pose_data())
     tokens = payload.split(b" ")
     assert tokens[7] == b"FFFFFC18"  # pose x = -1000 mm
     assert tokens[9] == b"57E3F"  # phi 359999 mdeg, upper-case hex, no prefix
@@ -125,7 +101,7 @@ def test_parse_errors_name_the_field(payload, message):
 
 
 def test_binary_answer_cut_short_names_the_field():
-    payload = write_pose_data("cola-b", sample_data())
+    payload = write_pose_data("cola-b", pose_data())
     with pytest.raises(TelegramError, match="DIST1 values"):
         read_pose_data(parse(payload[:200], "cola-b"))
 
