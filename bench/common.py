@@ -37,6 +37,8 @@ REPO = BENCH.parent
 RESULTS = BENCH / "results"
 DATA = Path(os.environ.get("SELFCAL_DATA", REPO / "tests" / "data"))  # the real logs
 DEFAULT_TURNS = 1.58
+CENSI = "censi_lstraight"  # the real pose-stream log with a published calibration
+CENSI_PATHS = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}
 
 
 # ------------------------------------------------------------------ units and tables
@@ -188,6 +190,22 @@ def ensure_log(case: Case, workdir: Path) -> dict[str, Path]:
             written[key].replace(path)
         written["trajectory"].unlink(missing_ok=True)
     return paths
+
+
+def ensure_logs(cases: Sequence[Case], workdir: Path, jobs: int) -> list[dict[str, Path]]:
+    """Each case's log files (``ensure_log``), simulated in ``jobs`` processes."""
+    return parallel(_ensure_log, [(c, workdir) for c in cases], jobs)
+
+
+def _ensure_log(item: tuple[Case, Path]) -> dict[str, Path]:
+    return ensure_log(*item)
+
+
+def censi_published() -> tuple[dict[str, float], dict[str, float]]:
+    """The censi log's published calibration and its std (from the published covariance)."""
+    published = json.loads((DATA / f"{CENSI}.published.json").read_text("utf-8"))
+    pub = published["published"]
+    return pub, dict(zip(pub, published["published_std_from_covariance"], strict=True))
 
 
 def load(paths: dict[str, Path]) -> tuple[LogData, RobotSpec, dict[str, float]]:

@@ -15,13 +15,13 @@ from pathlib import Path
 
 from bench import accuracy, reference, sensitivity, speed
 from bench.common import (
-    DATA,
+    CENSI_PATHS,
     Case,
     calibrate_case,
+    censi_published,
     describe,
-    ensure_log,
+    ensure_logs,
     load,
-    parallel,
     run_calibration,
     save_json,
     sim_config,
@@ -45,7 +45,7 @@ QUICK_SEED = 1
 def quick(workdir: Path, jobs: int) -> tuple[dict, list[str]]:
     """A few checks with thresholds; returns the results and the failures."""
     cases = [Case(sim_config(m, QUICK_SEED)) for m in ("tricycle", "differential")]
-    logs = parallel(_ensure, [(c, workdir) for c in cases], jobs)
+    logs = ensure_logs(cases, workdir, jobs)
     failures: list[str] = []
     out: dict = {"thresholds": QUICK, "accuracy": {}}
     for k, (case, paths) in enumerate(zip(cases, logs, strict=True)):
@@ -82,16 +82,9 @@ def quick(workdir: Path, jobs: int) -> tuple[dict, list[str]]:
     return out, failures
 
 
-def _ensure(item: tuple[Case, Path]) -> dict[str, Path]:
-    return ensure_log(*item)
-
-
 def _censi(failures: list[str]) -> dict:
-    paths = {"log": DATA / "censi_lstraight.mcap", "robot": DATA / "censi_lstraight.robot.toml"}
-    published = json.loads((DATA / "censi_lstraight.published.json").read_text("utf-8"))
-    pub = published["published"]
-    std = dict(zip(pub, published["published_std_from_covariance"], strict=True))
-    log, spec, _ = load(paths)
+    pub, std = censi_published()
+    log, spec, _ = load(CENSI_PATHS)
     r = run_calibration(log, spec, {})
     if r["failure"]:
         failures.append(f"censi: calibration failed: {r['failure']}")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -20,12 +19,13 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from bench.common import (
-    DATA,
+    CENSI_PATHS,
     DEFAULT_TURNS,
     REPO,
     Case,
     calibrate_case,
-    ensure_log,
+    censi_published,
+    ensure_logs,
     load,
     parallel,
     run_calibration,
@@ -41,8 +41,6 @@ from drivers.sim.truth import TOLERANCE
 TURNS = (0.75, 1.0, 1.58)
 SEGMENTS = (0.25, 0.5, 1.0)
 IMG = REPO / "docs" / "img"
-CENSI = "censi_lstraight"
-CENSI_PATHS = {"log": DATA / f"{CENSI}.mcap", "robot": DATA / f"{CENSI}.robot.toml"}
 
 
 def _scaled(record: dict) -> dict[str, float]:
@@ -76,15 +74,11 @@ def sweep(workdir: Path, seeds: int, jobs: int) -> tuple[dict, dict]:
         if {"segment_length": seg, "pairing": pair} != base
     ]
     unique = list({it[0].name: it[0] for it in items}.values())
-    parallel(_ensure, [(c, workdir) for c in unique], jobs)  # simulate each log once
+    ensure_logs(unique, workdir, jobs)  # simulate each log once
     censi_items = [("censi", seg, pair) for seg, pair in itertools.product(SEGMENTS, PAIRINGS)]
     records = parallel(_run, items + censi_items, jobs)
     scan_res = {"seeds": seed_list, "records": records[: len(items)]}
     return scan_res, censi(records[len(items) :])
-
-
-def _ensure(item: tuple[Case, Path]) -> dict[str, Path]:
-    return ensure_log(*item)
 
 
 def _run(item: tuple) -> dict:
@@ -104,9 +98,7 @@ def _run(item: tuple) -> dict:
 
 def censi(records: list[dict]) -> dict:
     """The censi runs against the published calibration (in units of its published std)."""
-    published = json.loads((DATA / f"{CENSI}.published.json").read_text("utf-8"))
-    pub, pub_std = published["published"], published["published_std_from_covariance"]
-    std = dict(zip(pub, pub_std, strict=True))
+    pub, std = censi_published()
     for r in records:
         if "parameters" in r:
             r["minus_published"] = {n: r["parameters"][n] - pub[n] for n in pub}

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from bench.common import REPO, Case, ensure_log, parallel, save_json, sim_config, table
+from bench.common import REPO, Case, ensure_logs, save_json, sim_config, table
 from bench.stages import timed_calibration
 
 MINUTES = (1.0, 2.5, 5.0, 10.0, 20.0)
@@ -35,10 +35,6 @@ def turns_for(minutes: float) -> float:
 
 def case_for(minutes: float) -> Case:
     return Case(sim_config("tricycle", seed=7, clutter=True, turns=round(turns_for(minutes), 3)))
-
-
-def _log(item: tuple[Case, Path]) -> dict[str, Path]:
-    return ensure_log(*item)
 
 
 def timed_in_subprocess(paths: dict[str, Path]) -> dict:
@@ -68,7 +64,7 @@ def _probe(log_path: str, robot_path: str) -> None:
 
 def run(workdir: Path, minutes: tuple[float, ...], jobs: int) -> dict:
     cases = [case_for(m) for m in minutes]
-    logs = parallel(_log, [(c, workdir) for c in cases], jobs)
+    logs = ensure_logs(cases, workdir, jobs)
     rows = []
     longest = max(range(len(minutes)), key=lambda k: minutes[k])
     for k, (m, c, paths) in enumerate(zip(minutes, cases, logs, strict=True)):
