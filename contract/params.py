@@ -112,41 +112,33 @@ def laser_of(name: str) -> str | None:
     return head if dot else None
 
 
+_SPIRAL = "turn: drive curves of several radii (the calibration spiral)"
+_WHEEL_DIAMETER = ParameterInfo("wheel_diameter", positive=True, bound=0.01,
+                                hint="drive a longer distance")
+_WHEELBASE = ParameterInfo("wheelbase", positive=True, bound=0.025, hint=_SPIRAL)
+_STEERING_OFFSET = ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
+                                 hint="drive straight and curved, turning both ways")
+_STEERING_SCALE = ParameterInfo(
+    "steering_scale", unit="", positive=True, default=1.0, bound=0.05,
+    hint="turn with a wide range of steering angles, both ways",
+)
+# The two sides' wheel radii (differential, skid-steer).
+_WHEEL_RADII = tuple(
+    ParameterInfo(f"wheel_radius_{side}", positive=True, bound=0.005,
+                  hint="drive a longer distance, with turns both ways")
+    for side in ("left", "right")
+)
+
 TRICYCLE = ModelParams(
     "tricycle",
     ("wheel", "steering"),
-    (
-        ParameterInfo("wheel_diameter", positive=True, bound=0.01,
-                      hint="drive a longer distance"),
-        ParameterInfo("wheelbase", positive=True, bound=0.025,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-        ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
-                      hint="drive straight and curved, turning both ways"),
-        ParameterInfo("steering_scale", unit="", positive=True, default=1.0, bound=0.05,
-                      hint="turn with a wide range of steering angles, both ways"),
-    ),
+    (_WHEEL_DIAMETER, _WHEELBASE, _STEERING_OFFSET, _STEERING_SCALE),
 )
 
 DIFFERENTIAL = ModelParams(
     "differential",
     ("left", "right"),
-    (
-        ParameterInfo("wheel_radius_left", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_radius_right", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_separation", positive=True, bound=0.02,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-    ),
-)
-
-_WHEEL_DIAMETER = ParameterInfo("wheel_diameter", positive=True, bound=0.01,
-                                hint="drive a longer distance")
-_WHEELBASE = ParameterInfo("wheelbase", positive=True, bound=0.025,
-                           hint="turn: drive curves of several radii (the calibration spiral)")
-_STEERING_SCALE = ParameterInfo(
-    "steering_scale", unit="", positive=True, default=1.0, bound=0.05,
-    hint="turn with a wide range of steering angles, both ways",
+    (*_WHEEL_RADII, ParameterInfo("wheel_separation", positive=True, bound=0.02, hint=_SPIRAL)),
 )
 
 # Car-like: driven rear axle, steered front axle as one virtual (bicycle) steering angle;
@@ -154,13 +146,7 @@ _STEERING_SCALE = ParameterInfo(
 ACKERMANN = ModelParams(
     "ackermann",
     ("wheel", "steering"),
-    (
-        _WHEEL_DIAMETER,
-        _WHEELBASE,
-        ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
-                      hint="drive straight and curved, turning both ways"),
-        _STEERING_SCALE,
-    ),
+    (_WHEEL_DIAMETER, _WHEELBASE, _STEERING_OFFSET, _STEERING_SCALE),
 )
 
 # The same car with an encoder on each rear wheel: the axle's travel is their mean.
@@ -174,14 +160,7 @@ ACKERMANN_DUAL = ModelParams(
 SKID_STEER = ModelParams(
     "skid_steer",
     ("front_left", "rear_left", "front_right", "rear_right"),
-    (
-        ParameterInfo("wheel_radius_left", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_radius_right", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("effective_track", positive=True, bound=0.1,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-    ),
+    (*_WHEEL_RADII, ParameterInfo("effective_track", positive=True, bound=0.1, hint=_SPIRAL)),
 )
 
 _SWAY = "sway sideways while driving the spiral pair (selfcal manoeuvre plans it)"
@@ -194,8 +173,7 @@ MECANUM = ModelParams(
     (
         ParameterInfo("wheel_radius", positive=True, bound=0.004,
                       hint="drive a longer distance"),
-        ParameterInfo("half_length_plus_width", positive=True, bound=0.03,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
+        ParameterInfo("half_length_plus_width", positive=True, bound=0.03, hint=_SPIRAL),
         ParameterInfo("lateral_scale", unit="", positive=True, default=1.0, bound=0.05,
                       hint=_SWAY),
     ),
