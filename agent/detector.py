@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.models import KinematicModel, get_model
-from contract.sections import DetectorSpec as DetectorThresholds
+from contract.sections import DetectorSection as DetectorThresholds
 
 IDLE, SPIRAL_IN, SPIRAL_OUT = "idle", "spiral_in", "spiral_out"
 _STILL_SPEED = 0.02  # m/s: slower than this is standing still

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from contract.params import human_unit
-from contract.sections import GatesSpec as GateLimits  # [agent.gates], validated at load
+from contract.sections import GatesSection as GateLimits  # [agent.gates], validated at load
 
 __all__ = ["GateLimits", "evaluate"]
 

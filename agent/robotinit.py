@@ -159,7 +159,7 @@ def _section(name: str, values: dict[str, Any], skip: tuple[str, ...] = ()) -> l
 
 def robot_file(model: str, robot_id: str = "my-robot") -> str:
     """The robot file text for ``model`` (ValueError names the known models)."""
-    from contract.sections import AgentSpec, ZenohSpec
+    from contract.sections import AgentSection, ZenohSection
     from drivers.nav350.config import Nav350Config
     from drivers.sim.simulate import REFERENCE
 
@@ -168,11 +168,11 @@ def robot_file(model: str, robot_id: str = "my-robot") -> str:
     initial, bounds = _parameter_lines(params, dict(ref), nav350=True)
     nav = _defaults(Nav350Config(host="192.168.1.10"))
     nav["password"] = f"{nav['password']:08X}"
-    agent = _defaults(AgentSpec())
-    detector = _defaults(AgentSpec().detector)
-    gates = _defaults(AgentSpec().gates)
-    watch = _defaults(AgentSpec().watch)
-    zenoh = _defaults(ZenohSpec())
+    agent = _defaults(AgentSection())
+    detector = _defaults(AgentSection().detector)
+    gates = _defaults(AgentSection().gates)
+    watch = _defaults(AgentSection().watch)
+    zenoh = _defaults(ZenohSection())
     lines = [
         f"# selfcal robot file for a {model} robot, written by `selfcal init`.",
         "# Replace each value marked MEASURE with your robot's, uncomment and set the",

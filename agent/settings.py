@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from contract.robotfile import RobotSpec
-from contract.sections import AgentSpec
+from contract.sections import AgentSection
 
-AgentSettings = AgentSpec
+AgentSettings = AgentSection
 
 
-def agent_settings(spec: RobotSpec, state_dir: Path | None = None) -> AgentSpec:
+def agent_settings(spec: RobotSpec, state_dir: Path | None = None) -> AgentSection:
     """``spec.agent``; a ``--state-dir`` overrides the file's and, unless the file names a
     ``log_dir`` of its own, moves the logs with it."""
     a = spec.agent

@@ -1,5 +1,5 @@
 """The engine's settings: the robot file's [calibration] options (their defaults written
-once, in ``contract.sections.CalibrationOptions``) and the engine's own."""
+once, in ``contract.sections.CalibrationSection``) and the engine's own."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from typing import Any
 from calib.matching import MatchSettings
 from calib.solve import SolveSettings
 from contract.robotfile import RobotSpec, calibration_overrides
-from contract.sections import CalibrationOptions
+from contract.sections import CalibrationSection
 
 Progress = Callable[[str, int, int], None]
-OPTIONS = CalibrationOptions()
+OPTIONS = CalibrationSection()
 
 
 @dataclass(frozen=True)

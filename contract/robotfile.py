@@ -21,8 +21,14 @@ from contract.lasers import LaserSection, flatten, read_lasers
 from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
 from contract.schema import Problems, Section, Text, check, table
-from contract.sections import AgentSpec, CalibrationOptions, GatesSpec, Topics, ZenohSpec
-from contract.watchspec import WatchSpec
+from contract.sections import (
+    AgentSection,
+    CalibrationSection,
+    GatesSection,
+    TopicsSection,
+    ZenohSection,
+)
+from contract.watchspec import WatchSection
 
 # A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
 SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]
@@ -53,13 +59,13 @@ class RobotSpec:
     joints: dict[str, str]
     initial: dict[str, float]
     bounds: dict[str, float]
-    topics: Topics = Topics()
+    topics: TopicsSection = TopicsSection()
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)  # raw tables, as given
     calibration: dict[str, Any] = field(default_factory=dict)  # engine settings overridden
     can: Any = None  # drivers.can.section.CanSpec
     nav350: Any = None  # drivers.nav350.config.Nav350Config
-    agent: AgentSpec = AgentSpec()
-    zenoh: ZenohSpec = ZenohSpec()
+    agent: AgentSection = AgentSection()
+    zenoh: ZenohSection = ZenohSection()
     warnings: list[str] = field(default_factory=list)
     path: Path | None = None  # the robot file, when loaded from one
     base_dir: Path = field(default_factory=Path.cwd)  # where relative paths resolved
@@ -119,11 +125,11 @@ def calibration_overrides(given: object) -> dict[str, Any]:
 
 def _calibration(problems: Problems, given: object) -> dict[str, Any]:
     t = table(problems, ("calibration",), given) or {}
-    options = check(CalibrationOptions, problems, ("calibration",), t)
+    options = check(CalibrationSection, problems, ("calibration",), t)
     return {} if options is None else options.model_dump(include=set(t))
 
 
-def _topics(problems: Problems, given: object) -> Topics:
+def _topics(problems: Problems, given: object) -> TopicsSection:
     t = table(problems, ("topics",), given) or {}
     values = check(_TopicNames, problems, ("topics",), t)
     named = {} if values is None else values.model_dump(include=set(t))
@@ -134,9 +140,9 @@ def _topics(problems: Problems, given: object) -> Topics:
             )
             del named[key]
     pose = named.get("laser_pose")
-    return Topics(
-        joints=named.get("joints", Topics().joints),
-        scan=named.get("scan", None if pose else Topics().scan),
+    return TopicsSection(
+        joints=named.get("joints", TopicsSection().joints),
+        scan=named.get("scan", None if pose else TopicsSection().scan),
         laser_pose=pose,
     )
 
@@ -150,7 +156,7 @@ class _TopicNames(Section):
 def _agent(
     problems: Problems, given: object, model: ModelParams | None, base_dir: Path,
     warnings: list[str], lasers: dict[str, LaserSection] | None = None,
-) -> AgentSpec:
+) -> AgentSection:
     """``[agent]`` with its sub-tables, paths resolved (defaults where it has problems)."""
     agent = dict(table(problems, ("agent",), given) or {})
     gates = agent.get("gates")
@@ -163,26 +169,26 @@ def _agent(
     if isinstance(watch, dict):  # its keys are the model's parameters: checked below
         change_given = watch.get("min_change")
         agent["watch"] = {k: v for k, v in watch.items() if k != "min_change"}
-    spec = check(AgentSpec, problems, ("agent",), agent, context={"base_dir": base_dir})
+    spec = check(AgentSection, problems, ("agent",), agent, context={"base_dir": base_dir})
     path = ("agent", "gates", "max_sigma")
     sigma_t = flatten(problems, path, table(problems, path, sigma_given) or {}, lasers or {}) or {}
     sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
-    spec = spec or AgentSpec()
-    gates_spec: GatesSpec = spec.gates.model_copy(update={"max_sigma": sigma})
+    spec = spec or AgentSection()
+    gates_spec: GatesSection = spec.gates.model_copy(update={"max_sigma": sigma})
     path = ("agent", "watch", "min_change")
     change_t = flatten(problems, path, table(problems, path, change_given) or {}, lasers or {})
     change_t = change_t or {}
     change = angles(problems, warnings, path, change_t, model, positive_only=True) if model else {}
-    watch_spec: WatchSpec = spec.watch.model_copy(update={"min_change": change})
+    watch_spec: WatchSection = spec.watch.model_copy(update={"min_change": change})
     return spec.model_copy(update={"gates": gates_spec, "watch": watch_spec})
 
 
-def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSpec:
+def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSection:
     """``[zenoh]``: mode, endpoints ``proto/host:port``, a JSON5 config file that exists."""
     z = table(problems, ("zenoh",), given) or {}
-    spec = check(ZenohSpec, problems, ("zenoh",), z, context={"base_dir": base_dir})
+    spec = check(ZenohSection, problems, ("zenoh",), z, context={"base_dir": base_dir})
     if spec is None:
-        return ZenohSpec()
+        return ZenohSection()
     for key in ("listen", "connect"):
         for i, endpoint in enumerate(getattr(spec, key)):
             m = ENDPOINT.match(endpoint)
@@ -247,7 +253,7 @@ def check_robot(
             if key in topics_t:
                 problems.add(("topics",), f"{key}: with [lasers], each laser names its topic "
                              "in [lasers.<name>] topic")
-        topics = Topics(joints=topics.joints, scan=None, laser_pose=None)
+        topics = TopicsSection(joints=topics.joints, scan=None, laser_pose=None)
     calibration = _calibration(problems, doc.get("calibration"))
     drivers: dict[str, Any] = {}
     for name, reader in readers.items():

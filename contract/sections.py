@@ -15,7 +15,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from contract.choices import PAIRINGS, PairingName
 from contract.schema import Number, Section, Texts, resolve
-from contract.watchspec import WatchSpec
+from contract.watchspec import WatchSection
 
 
 def _base_dir(info: ValidationInfo) -> Path:
@@ -35,7 +35,7 @@ def as_path(value: object, info: ValidationInfo, *, must_exist: bool = False) ->
     return path
 
 
-class Topics(Section):
+class TopicsSection(Section):
     """``[topics]``: where the log's streams are (no laser_pose: scans on ``scan``)."""
 
     joints: str = "/joint_states"
@@ -43,7 +43,7 @@ class Topics(Section):
     laser_pose: str | None = None
 
 
-class CalibrationOptions(Section):
+class CalibrationSection(Section):
     """``[calibration]``: the engine settings a robot file (or the command line) may set;
     the defaults are the ones measured best (see bench/)."""
 
@@ -55,7 +55,7 @@ class CalibrationOptions(Section):
     refine_matches: bool = True  # deskew + match again with the first solution
 
 
-class DetectorSpec(Section):
+class DetectorSection(Section):
     """``[agent.detector]``: when a drive counts as the calibration manoeuvre."""
 
     max_speed: Number = Field(0.4, gt=0.0)  # m/s, mean speed of any chunk
@@ -72,13 +72,13 @@ class DetectorSpec(Section):
     chunk_angle: Number = Field(0.5, gt=0.0)  # rad of turn per radius estimate at most
 
     @model_validator(mode="after")
-    def _radii(self) -> DetectorSpec:
+    def _radii(self) -> DetectorSection:
         if self.min_radius >= self.max_radius:
             raise ValueError("min_radius must be < max_radius")
         return self
 
 
-class GatesSpec(Section):
+class GatesSection(Section):
     """``[agent.gates]``: when a calibration result is accepted."""
 
     max_rejected_fraction: Number = Field(0.3, ge=0.0, le=1.0)
@@ -88,7 +88,7 @@ class GatesSpec(Section):
     min_cost_gain_for_jump: Number = Field(0.5, ge=0.0)
 
 
-class AgentSpec(Section):
+class AgentSection(Section):
     """``[agent]``: the daemon's directories, recording, triggers, worker and gates."""
 
     state_dir: Path = Path("/var/lib/selfcal")
@@ -101,9 +101,9 @@ class AgentSpec(Section):
     max_request_s: Number = Field(1800.0, gt=0.0)  # the longest window a trigger may ask
     worker_nice: int = Field(10, ge=0, le=19)
     worker_timeout_s: Number = Field(600.0, gt=0.0)
-    detector: DetectorSpec = DetectorSpec()
-    gates: GatesSpec = GatesSpec()
-    watch: WatchSpec = WatchSpec()  # [agent.watch]
+    detector: DetectorSection = DetectorSection()
+    gates: GatesSection = GatesSection()
+    watch: WatchSection = WatchSection()  # [agent.watch]
 
     @model_validator(mode="before")
     @classmethod
@@ -120,7 +120,7 @@ class AgentSpec(Section):
         return as_path(value, info)
 
 
-class ZenohSpec(Section):
+class ZenohSection(Section):
     """``[zenoh]``: the session the agent's API opens."""
 
     mode: Literal["peer", "client", "router"] = "peer"
@@ -137,10 +137,10 @@ class ZenohSpec(Section):
 
 __all__ = [
     "PAIRINGS",
-    "AgentSpec",
-    "CalibrationOptions",
-    "DetectorSpec",
-    "GatesSpec",
-    "Topics",
-    "ZenohSpec",
+    "AgentSection",
+    "CalibrationSection",
+    "DetectorSection",
+    "GatesSection",
+    "TopicsSection",
+    "ZenohSection",
 ]

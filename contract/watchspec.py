@@ -45,7 +45,7 @@ def default_min_change(name: str, is_angle: bool = False) -> float:
     return MIN_CHANGE_ANGLE if is_angle else MIN_CHANGE_OTHER
 
 
-class WatchSpec(Section):
+class WatchSection(Section):
     """``[agent.watch]``: calibrate windows of ordinary driving and judge each against the
     calibration in force; a drift confirmed by ``confirm`` agreeing windows is announced
     (``propose``), also applied when it passes the gates (``auto``), or nothing (``off``)."""

@@ -15,7 +15,7 @@ from agent.watch.confirm import Confirmer, Window
 from agent.watch.judge import CONSISTENT, DRIFT, INSUFFICIENT, judge
 from agent.watch.store import WatchStore
 from agent.watch.windows import Motion, Planner
-from contract.watchspec import WatchSpec
+from contract.watchspec import WatchSection
 from drivers.sim.simulate import reference_robot_toml
 
 IN_FORCE = {"laser_yaw": 0.0, "laser_x": 0.2, "wheel_diameter": 0.15}
@@ -29,13 +29,13 @@ def result(**changes: float) -> dict:
 
 
 def test_an_unchanged_window_is_consistent() -> None:
-    j = judge(result(laser_yaw=math.radians(0.03)), IN_FORCE, {}, WatchSpec())
+    j = judge(result(laser_yaw=math.radians(0.03)), IN_FORCE, {}, WatchSection())
     assert j.verdict == CONSISTENT and not j.drifted
     assert j.z["laser_yaw"] == pytest.approx(1.5)
 
 
 def test_a_knocked_laser_is_a_drift_naming_it() -> None:
-    j = judge(result(laser_yaw=math.radians(1.5)), IN_FORCE, {}, WatchSpec())
+    j = judge(result(laser_yaw=math.radians(1.5)), IN_FORCE, {}, WatchSection())
     assert j.verdict == DRIFT and j.drifted == ("laser_yaw",)
     assert j.z["laser_yaw"] == pytest.approx(75.0)
     assert "laser_yaw moved +1.5 deg" in j.reasons[0]
@@ -43,23 +43,23 @@ def test_a_knocked_laser_is_a_drift_naming_it() -> None:
 
 def test_the_in_force_sigma_widens_the_combined_sigma() -> None:
     j = judge(result(laser_yaw=math.radians(0.3)), IN_FORCE, {"laser_yaw": math.radians(0.02)},
-              WatchSpec())
+              WatchSection())
     assert j.z["laser_yaw"] == pytest.approx(15.0 / math.sqrt(2))
 
 
 def test_many_sigma_but_a_tiny_change_is_no_drift() -> None:
     # 0.2 mm of wheel diameter is 4 sigma... at z_threshold 3 it passes z, not min_change.
-    j = judge(result(wheel_diameter=0.0002), IN_FORCE, {}, WatchSpec(z_threshold=3.0))
+    j = judge(result(wheel_diameter=0.0002), IN_FORCE, {}, WatchSection(z_threshold=3.0))
     assert j.verdict == CONSISTENT
     j = judge(result(wheel_diameter=0.0002), IN_FORCE, {},
-              WatchSpec(z_threshold=3.0, min_change={"wheel_diameter": 0.0001}))
+              WatchSection(z_threshold=3.0, min_change={"wheel_diameter": 0.0001}))
     assert j.verdict == DRIFT and j.drifted == ("wheel_diameter",)
 
 
 def test_a_big_change_within_sigma_is_no_drift() -> None:
     r = result(laser_x=0.01)
     r["uncertainty"]["laser_x"] = 0.005
-    assert judge(r, IN_FORCE, {}, WatchSpec()).verdict == CONSISTENT
+    assert judge(r, IN_FORCE, {}, WatchSection()).verdict == CONSISTENT
 
 
 @pytest.mark.parametrize(
@@ -74,7 +74,7 @@ def test_a_big_change_within_sigma_is_no_drift() -> None:
 )
 def test_refusals_are_insufficient_with_a_reason(change: dict, reason: str) -> None:
     r = {**result(laser_yaw=math.radians(2.0)), **change}
-    j = judge(r, IN_FORCE, {}, WatchSpec())
+    j = judge(r, IN_FORCE, {}, WatchSection())
     assert j.verdict == INSUFFICIENT and not j.drifted
     assert any(reason in text for text in j.reasons), j.reasons
 
@@ -86,7 +86,7 @@ def _window(i: int, yaw_deg: float, drifted=("laser_yaw",)) -> Window:
 
 
 def test_agreeing_windows_confirm_once() -> None:
-    c = Confirmer(WatchSpec(confirm=2))
+    c = Confirmer(WatchSection(confirm=2))
     assert c.feed(DRIFT, _window(1, 1.5)) is None
     assert c.feed(INSUFFICIENT, None) is None  # neither breaks nor extends
     confirmed = c.feed(DRIFT, _window(2, 1.52))
@@ -97,7 +97,7 @@ def test_agreeing_windows_confirm_once() -> None:
 
 
 def test_disagreeing_or_interrupted_windows_do_not_confirm() -> None:
-    c = Confirmer(WatchSpec(confirm=2))
+    c = Confirmer(WatchSection(confirm=2))
     assert c.feed(DRIFT, _window(1, 0.7)) is None  # straddles the knock: half of it
     assert c.feed(DRIFT, _window(2, 1.5)) is None  # disagrees: a new streak
     assert c.feed(CONSISTENT, None) is None  # breaks it
@@ -110,7 +110,7 @@ def test_disagreeing_or_interrupted_windows_do_not_confirm() -> None:
 
 
 def test_the_planner_spaces_windows_after_each_reset() -> None:
-    spec = WatchSpec(window_s=60.0, every_s=20.0)
+    spec = WatchSection(window_s=60.0, every_s=20.0)
     p = Planner(spec, start_ns=0)
     s = 1_000_000_000
     assert p.due(59 * s) is None  # no whole window since the reset yet
@@ -122,7 +122,7 @@ def test_the_planner_spaces_windows_after_each_reset() -> None:
 
 
 def test_too_little_motion_is_refused_before_calibrating() -> None:
-    p = Planner(WatchSpec(min_travel=8.0, min_turn=2 * math.pi), 0)
+    p = Planner(WatchSection(min_travel=8.0, min_turn=2 * math.pi), 0)
     assert p.shortfall(20.0, 10.0) == []
     short = p.shortfall(0.5, 0.1)
     assert "too little motion: 0.5 m" in short[0] and "too little turning" in short[1]
@@ -145,7 +145,7 @@ def _robot(watch: str) -> dict:
 
 def test_the_robot_file_section_defaults_and_keys() -> None:
     spec = parse_robot(tomllib.loads(reference_robot_toml("tricycle", "r")))
-    assert spec.agent.watch == WatchSpec()
+    assert spec.agent.watch == WatchSection()
     spec = parse_robot(_robot('mode = "auto"\nwindow_s = 90\nconfirm = 3\n'
                               "[agent.watch.min_change]\nlaser_yaw_deg = 0.5\nlaser_x = 0.01\n"))
     w = spec.agent.watch
@@ -212,7 +212,7 @@ def test_the_knocked_laser_drifts_and_the_engine_finds_the_new_truth(tmp_path: P
         start = t0 + int(start_s * 1e9)
         out = calibrate(log.between(start, start + 60_000_000_000), spec,
                         settings_from_table({})).to_json()
-        j = judge(out, sim.true, {}, WatchSpec())
+        j = judge(out, sim.true, {}, WatchSection())
         verdicts[name] = (j, out)
     before, _ = verdicts["before"]
     assert before.verdict == CONSISTENT, before
@@ -255,7 +255,7 @@ def test_healthy_robots_raise_no_drift(drive: str, people: int, tmp_path: Path) 
     paths = write(sim, tmp_path, drive)
     spec = load_robot(paths["robot"])
     log = load_log([paths["log"]], spec)
-    spec_w = WatchSpec()
+    spec_w = WatchSection()
     motion = Motion(spec.model, spec.initial, keep_s=1e4)
     for t, q in zip(log.joints.stamps_ns, log.joints.positions, strict=True):
         motion.feed(int(t), q)

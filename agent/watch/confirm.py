@@ -17,7 +17,7 @@ from typing import Any
 
 from agent.watch.judge import CONSISTENT, DRIFT
 from contract.params import is_angle
-from contract.watchspec import WatchSpec
+from contract.watchspec import WatchSection
 
 
 @dataclass
@@ -50,7 +50,7 @@ class Confirmed:
 class Confirmer:
     """Streaks of agreeing drift windows; ``feed`` returns a Confirmed drift once."""
 
-    def __init__(self, spec: WatchSpec) -> None:
+    def __init__(self, spec: WatchSection) -> None:
         self.spec = spec
         self.streak: list[Window] = []
         self.confirmed: Confirmed | None = None

@@ -20,7 +20,7 @@ from typing import Any
 
 from agent.states import WatchVerdict
 from contract.params import human_unit, is_angle
-from contract.watchspec import WatchSpec
+from contract.watchspec import WatchSection
 
 CONSISTENT, DRIFT, INSUFFICIENT = (
     WatchVerdict.CONSISTENT, WatchVerdict.DRIFT, WatchVerdict.INSUFFICIENT
@@ -65,7 +65,7 @@ def judge(
     result: Mapping[str, Any],
     in_force: Mapping[str, float],
     in_force_sigma: Mapping[str, float],
-    spec: WatchSpec,
+    spec: WatchSection,
     max_rejected_fraction: float = 0.3,
 ) -> Judgement:
     """The verdict of one window's result (the result JSON of ``selfcal calibrate``)."""

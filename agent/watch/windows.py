@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from calib.models import KinematicModel, get_model
-from contract.watchspec import WatchSpec
+from contract.watchspec import WatchSection
 
 
 class Motion:
@@ -53,7 +53,7 @@ class Motion:
 class Planner:
     """When the next window is due, and whether it has the motion it needs."""
 
-    def __init__(self, spec: WatchSpec, start_ns: int) -> None:
+    def __init__(self, spec: WatchSection, start_ns: int) -> None:
         self.spec = spec
         self.reset(start_ns)
 
