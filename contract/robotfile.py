@@ -62,7 +62,7 @@ class RobotSpec:
     topics: TopicsSection = TopicsSection()
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)  # raw tables, as given
     calibration: dict[str, Any] = field(default_factory=dict)  # engine settings overridden
-    can: Any = None  # drivers.can.section.CanSpec
+    can: Any = None  # drivers.can.section.CanConfig
     nav350: Any = None  # drivers.nav350.config.Nav350Config
     agent: AgentSection = AgentSection()
     zenoh: ZenohSection = ZenohSection()

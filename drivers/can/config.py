@@ -2,7 +2,7 @@
 the check of the configured messages and signals against a DBC.
 
 The robot file's ``[can]`` section is validated when the file is loaded into a
-``CanConfig`` (``drivers.can.section.CanSpec``): python-can Bus arguments, the DBC path,
+``drivers.can.section.CanConfig``: python-can Bus arguments, the DBC path,
 and one signal per joint role. Defaults describe the reference tricycle.
 """
 
@@ -16,11 +16,10 @@ from cantools.database import Database
 
 from contract.params import model_params
 from contract.robotfile import RobotFileError
-from drivers.can.section import DEFAULT_BUS, AngleSignal, CanSpec, CounterSignal, check_can
+from drivers.can.section import DEFAULT_BUS, AngleSignal, CanConfig, CounterSignal, check_can
 
 REFERENCE_DBC = Path(__file__).with_name("reference.dbc")
 DIFFERENTIAL_DBC = Path(__file__).with_name("differential.dbc")
-CanConfig = CanSpec
 CanConfigError = RobotFileError  # one error type for every robot-file problem
 
 __all__ = [

@@ -88,7 +88,7 @@ REFERENCE_JOINTS: dict[str, JointSignal] = {
 }
 
 
-class CanSpec(Section):
+class CanConfig(Section):
     """``[can]``: python-can Bus arguments, the DBC, and one signal per joint role."""
 
     bus: dict[str, Any] = Field(default_factory=lambda: dict(DEFAULT_BUS))
@@ -130,11 +130,11 @@ class CanSpec(Section):
         """The tricycle's steering angle (role ``steering``)."""
         return self.joints["steering"]  # type: ignore[return-value]
 
-    def with_bus(self, **kwargs: Any) -> CanSpec:
+    def with_bus(self, **kwargs: Any) -> CanConfig:
         return self.model_copy(update={"bus": {**self.bus, **kwargs}})
 
 
-OWN_KEYS = tuple(k for k in CanSpec.model_fields if k not in ("bus", "joints"))
+OWN_KEYS = tuple(k for k in CanConfig.model_fields if k not in ("bus", "joints"))
 JOINT_TABLES = ("wheel", "steering", "joints")
 
 
@@ -232,14 +232,14 @@ class BusArguments(Section):
 
 def check_can(
     given: Any, model: ModelParams | None, base_dir: Path
-) -> tuple[CanSpec | None, Problems]:
-    """``[can]`` into a CanSpec (None when it has problems, which are returned)."""
+) -> tuple[CanConfig | None, Problems]:
+    """``[can]`` into a CanConfig (None when it has problems, which are returned)."""
     problems = Problems()
     can = table(problems, ("can",), given)
     if can is None:
         return None, problems
     own = {k: v for k, v in can.items() if k in OWN_KEYS}
-    spec = check(CanSpec, problems, ("can",), own, context={"base_dir": base_dir})
+    spec = check(CanConfig, problems, ("can",), own, context={"base_dir": base_dir})
     bus = _bus(problems, can)
     joints = _joints(problems, can, model) if model is not None else {}
     policies = ("pair", *(model.joint_roles if model else ()))
