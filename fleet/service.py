@@ -38,7 +38,7 @@ def parse_http(text: str) -> tuple[str, int]:
 
 
 @dataclass
-class Options:
+class ServiceConfig:
     db: str = "fleet.sqlite"
     http: str = "127.0.0.1:8088"
     token_file: Path | None = None
@@ -48,7 +48,7 @@ class Options:
     query_timeout: float = 5.0
 
 
-def serve(zenoh_config: Any, options: Options,
+def serve(zenoh_config: Any, options: ServiceConfig,
           on_ready: Callable[[str], None] | None = None) -> int:
     """Run until stopped; raises ServiceError when it cannot start."""
     import uvicorn

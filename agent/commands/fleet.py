@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         import starlette  # noqa: F401
         import uvicorn  # noqa: F401
 
-        from fleet.service import Options, ServiceError, serve
+        from fleet.service import ServiceConfig, ServiceError, serve
     except ImportError as exc:
         print(f"selfcal fleet needs its web stack ({exc.name} is missing): "
               "pip install 'selfcal[fleet]'", file=sys.stderr)
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return 2
-    options = Options(db=args.db, http=args.http, token_file=args.token_file,
+    options = ServiceConfig(db=args.db, http=args.http, token_file=args.token_file,
                       stale_days=args.stale_days, status_every_s=args.status_every,
                       retention_days=args.retention_days, query_timeout=args.timeout)
     try:
