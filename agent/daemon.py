@@ -32,7 +32,7 @@ from agent.status import job_progress
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from agent.watch.runner import WatchRunner
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from drivers.source import Source
 
 log = logging.getLogger("selfcal.agent")
@@ -67,7 +67,7 @@ class Agent:
 
     def __init__(
         self,
-        spec: RobotSpec,
+        spec: RobotFile,
         robot_file: Path,
         settings: AgentSettings,
         sources: Sequence[Source],

@@ -18,7 +18,7 @@ from typing import Any
 import yaml
 
 from contract.params import is_angle, laser_pose
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 
 
 def _quoted(text: str) -> str:
@@ -44,7 +44,7 @@ def degree_keys(robot_doc: Mapping[str, Any] | None) -> set[str] | None:
     return {k.removesuffix("_deg") for k in keys if k.endswith("_deg")}
 
 
-def laser_frames(spec: RobotSpec, single: str = "laser") -> dict[str | None, str]:
+def laser_frames(spec: RobotFile, single: str = "laser") -> dict[str | None, str]:
     """The frame of each laser to export: ``{None: single}`` for a robot with one laser,
     else each [lasers] name and its frame_id."""
     if not spec.lasers:
@@ -54,7 +54,7 @@ def laser_frames(spec: RobotSpec, single: str = "laser") -> dict[str | None, str
 
 def calibration_toml(
     parameters: Mapping[str, float],
-    spec: RobotSpec,
+    spec: RobotFile,
     in_degrees: Collection[str] | None = None,
 ) -> str:
     """An ``[initial]`` table for ``spec``'s robot file holding ``parameters``.
@@ -77,7 +77,7 @@ def calibration_toml(
 
 
 def static_frames(
-    spec: RobotSpec, parameters: Mapping[str, float], parent: str = "base_link"
+    spec: RobotFile, parameters: Mapping[str, float], parent: str = "base_link"
 ) -> list[tuple[float, float, float, str, str]]:
     """(x, y, yaw, parent, child) of each laser frame (one laser: child ``laser``), for the
     recorder's ``/tf_static``."""

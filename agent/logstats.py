@@ -19,7 +19,7 @@ from agent.times import iso_ns
 
 if TYPE_CHECKING:
     from contract.arrays import LogData
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 GAP_FACTOR = 5.0
 MAX_GAPS_LISTED = 20
@@ -105,7 +105,7 @@ def joint_ranges(log: LogData) -> dict[str, dict[str, float]]:
     return out
 
 
-def motion(log: LogData, spec: RobotSpec) -> dict[str, float]:
+def motion(log: LogData, spec: RobotFile) -> dict[str, float]:
     """Distance driven (m, forwards and backwards), turning (rad) under the initial values."""
     from calib.models import get_model
 
@@ -126,7 +126,7 @@ def motion(log: LogData, spec: RobotSpec) -> dict[str, float]:
     }
 
 
-def manoeuvre_rows(log: LogData, spec: RobotSpec, t0: int) -> list[dict[str, Any]]:
+def manoeuvre_rows(log: LogData, spec: RobotFile, t0: int) -> list[dict[str, Any]]:
     """The detector's manoeuvres: window (s from the log's start, ISO), turns, travel."""
     from agent.windows import find_manoeuvres
 
@@ -151,7 +151,7 @@ def manoeuvre_rows(log: LogData, spec: RobotSpec, t0: int) -> list[dict[str, Any
     return rows
 
 
-def inspect_log(path: Path, spec: RobotSpec | None) -> dict[str, Any]:
+def inspect_log(path: Path, spec: RobotFile | None) -> dict[str, Any]:
     """The whole report as one JSON-able dict (see the module docstring)."""
     from contract.log import load_log
     from contract.mcap_source import log_files

@@ -12,7 +12,7 @@ from agent.times import iso, iso_ns
 
 if TYPE_CHECKING:  # --version reads selfcal_version() and must not import numpy
     from contract.arrays import LogData
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 PACKAGE_VERSION = "0.1.0"  # pyproject's version, for a tree that is not installed
 
@@ -49,7 +49,7 @@ def data_span(log: LogData) -> tuple[int, int]:
 def provenance(
     log_path: str | Path,
     robot_path: str | Path,
-    spec: RobotSpec,
+    spec: RobotFile,
     log: LogData,
     started: datetime,
     finished: datetime | None = None,

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from agent.recorder import EVENTS_TOPIC
 from contract.messages import event_message
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from contract.writer import LogWriter
 from drivers.can.source import source_from_robot as can_source
 from drivers.nav350.source import sources_from_robot as nav350_sources
@@ -19,7 +19,7 @@ from drivers.source import Source
 FLUSH_EVERY_S = 1.0
 
 
-def sources_for(spec: RobotSpec) -> list[Source]:
+def sources_for(spec: RobotFile) -> list[Source]:
     """One driver per configured section: [nav350] -> laser (each [nav350.<laser>] its
     own), [can] -> joints."""
     sources: list[Source] = []

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from contract.sections import AgentSection
 
 AgentSettings = AgentSection
 
 
-def agent_settings(spec: RobotSpec, state_dir: Path | None = None) -> AgentSection:
+def agent_settings(spec: RobotFile, state_dir: Path | None = None) -> AgentSection:
     """``spec.agent``; a ``--state-dir`` overrides the file's and, unless the file names a
     ``log_dir`` of its own, moves the logs with it."""
     a = spec.agent

@@ -26,7 +26,7 @@ from typing import Any
 from agent.exports import calibration_toml, degree_keys, ros_params_yaml
 from agent.outputs import atomic_write
 from agent.times import iso, parse_iso, utc_now
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +49,7 @@ class LoadProblem:
 class StateStore:
     """History, current calibration and exports under one state directory."""
 
-    def __init__(self, state_dir: Path, spec: RobotSpec) -> None:
+    def __init__(self, state_dir: Path, spec: RobotFile) -> None:
         self.dir = Path(state_dir)
         self.history_dir = self.dir / "history"
         self.spec = spec

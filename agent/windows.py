@@ -18,7 +18,7 @@ from agent.times import iso_ns, parse_iso
 if TYPE_CHECKING:
     from agent.detector import Detection
     from contract.arrays import LogData
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 
 class WindowError(ValueError):
@@ -49,7 +49,7 @@ class Window:
         return out
 
 
-def find_manoeuvres(log: LogData, spec: RobotSpec) -> list[Detection]:
+def find_manoeuvres(log: LogData, spec: RobotFile) -> list[Detection]:
     """Every manoeuvre the agent's detector finds in ``log``'s joints, in time order."""
     from agent.detector import ManoeuvreDetector
 
@@ -89,7 +89,7 @@ def parse_instant(text: str, log_start_ns: int, option: str) -> int:
 
 def choose_window(
     log: LogData,
-    spec: RobotSpec,
+    spec: RobotFile,
     *,
     start: str | None = None,
     end: str | None = None,

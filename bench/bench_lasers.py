@@ -24,7 +24,7 @@ from calib.calibrate import InsufficientData, calibrate
 from contract.arrays import JointSamples, LogData, Scans
 from contract.params import laser_of
 from contract.result import Result
-from contract.robotfile import RobotSpec, parse_robot
+from contract.robotfile import RobotFile, parse_robot
 from drivers.sim.lasers import corner_pair
 from drivers.sim.simulate import SimConfig, robot_toml, simulate
 from drivers.sim.truth import tolerance
@@ -33,7 +33,7 @@ MODELS = ("tricycle", "differential")
 CONFIGS = (("front",), ("rear",), ("front", "rear"))
 
 
-def only(spec: RobotSpec, names: tuple[str, ...]) -> RobotSpec:
+def only(spec: RobotFile, names: tuple[str, ...]) -> RobotFile:
     """The robot file with only the lasers ``names`` (the others' keys left out)."""
     keep = {n: v for n, v in spec.initial.items() if laser_of(n) in (None, *names)}
     return replace(

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.robotfile import RobotSpec, load_robot, parse_robot
+from agent.robotfile import RobotFile, load_robot, parse_robot
 from calib.calibrate import InsufficientData, Result, Settings, calibrate
 from contract.arrays import JointSamples, LogData, Scans
 from contract.log import read_log
@@ -208,7 +208,7 @@ def censi_published() -> tuple[dict[str, float], dict[str, float]]:
     return pub, dict(zip(pub, published["published_std_from_covariance"], strict=True))
 
 
-def load(paths: dict[str, Path]) -> tuple[LogData, RobotSpec, dict[str, float]]:
+def load(paths: dict[str, Path]) -> tuple[LogData, RobotFile, dict[str, float]]:
     spec = load_robot(paths["robot"])
     log = read_log(
         paths["log"],
@@ -225,7 +225,7 @@ def load(paths: dict[str, Path]) -> tuple[LogData, RobotSpec, dict[str, float]]:
 
 
 def run_calibration(
-    log: LogData, spec: RobotSpec, truth: dict[str, float], settings: Settings | None = None
+    log: LogData, spec: RobotFile, truth: dict[str, float], settings: Settings | None = None
 ) -> dict:
     """Calibrate and compare with the truth; a record of plain values for JSON."""
     settings = settings or Settings()
@@ -241,7 +241,7 @@ def run_calibration(
     return record
 
 
-def describe(result: Result | None, spec: RobotSpec, truth: dict[str, float]) -> dict:
+def describe(result: Result | None, spec: RobotFile, truth: dict[str, float]) -> dict:
     """Plain values of a Result, with errors and interval checks against the truth."""
     names = list(spec.estimated)
     record: dict[str, Any] = {"estimated": names, "failure": ""}
@@ -269,7 +269,7 @@ def describe(result: Result | None, spec: RobotSpec, truth: dict[str, float]) ->
     return record
 
 
-def in_memory(case: Case) -> tuple[LogData, RobotSpec, dict[str, float]]:
+def in_memory(case: Case) -> tuple[LogData, RobotFile, dict[str, float]]:
     """Simulate a case straight into LogData (as read_log would give it), no file.
 
     Skips writing and reading the MCAP (about 1.5 s a log; timed in bench/speed.py).

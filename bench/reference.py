@@ -45,7 +45,7 @@ from calib.pairs import key_instants, make_pairs
 from calib.solve import Box
 from contract.arrays import LogData
 from contract.params import joint_clock, laser_pose
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from contract.se2 import conjugate, relative
 from drivers.sim.truth import errors
 
@@ -55,7 +55,7 @@ PUBLISHED_EVALUATIONS = 200
 class ReferenceCost:
     """Position-only cost that re-matches every start -> j pair at every evaluation."""
 
-    def __init__(self, log: LogData, spec: RobotSpec, segment_length: float = 0.5) -> None:
+    def __init__(self, log: LogData, spec: RobotFile, segment_length: float = 0.5) -> None:
         joints, scans = log.joints, log.scans
         if scans is None:
             raise ValueError("the reference formulation needs scans")
@@ -97,7 +97,7 @@ class ReferenceCost:
         return float(np.sum(err[:, :2] ** 2))
 
 
-def run_reference(log: LogData, spec: RobotSpec, evaluations: int) -> dict:
+def run_reference(log: LogData, spec: RobotFile, evaluations: int) -> dict:
     """NLopt DIRECT over the box with the reference cost; per-evaluation times."""
     cost = ReferenceCost(log, spec)
     box = Box.from_spec(spec.initial, spec.bounds)

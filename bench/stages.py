@@ -56,7 +56,7 @@ def timed_calibration(
 ) -> dict:
     """Seconds per stage, evaluations and seconds per evaluation of one calibration.
 
-    ``keep``, if given, receives the RobotSpec and the Result.
+    ``keep``, if given, receives the RobotFile and the Result.
     """
     clock = time.perf_counter
     start = clock()

@@ -32,7 +32,7 @@ from calib.uncertainty import Uncertainty, assess
 from contract.arrays import LogData
 from contract.params import hint
 from contract.result import Result
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 
 __all__ = [
     "Details",
@@ -52,7 +52,7 @@ class _Passes:
     """The passes of one calibration: their timing by stage, evaluations and search points."""
 
     def __init__(
-        self, log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+        self, log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
         odometry: Odometry, t0: int, box: Box,
     ) -> None:
         self.log, self.spec, self.settings, self.progress = log, spec, settings, progress
@@ -105,7 +105,7 @@ class _Passes:
         return motions, cost, solution
 
 
-def _odometry(log: LogData, spec: RobotSpec, settings: Settings) -> tuple[Odometry, int, Box]:
+def _odometry(log: LogData, spec: RobotFile, settings: Settings) -> tuple[Odometry, int, Box]:
     """The odometry of the joints, its time origin, and the search box; refuses a log
     that barely moves or a box with nothing to estimate."""
     joints = log.joints
@@ -127,7 +127,7 @@ def _odometry(log: LogData, spec: RobotSpec, settings: Settings) -> tuple[Odomet
 
 def calibrate(
     log: LogData,
-    spec: RobotSpec,
+    spec: RobotFile,
     settings: Settings | None = None,
     progress: Progress | None = None,
 ) -> Result:
@@ -188,7 +188,7 @@ def calibrate(
 
 def _result(
     log: LogData,
-    spec: RobotSpec,
+    spec: RobotFile,
     passes: _Passes,
     ks: KeySet,
     keys_info: dict[str, Any],

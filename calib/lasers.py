@@ -31,7 +31,7 @@ from calib.uncertainty import Uncertainty, assess
 from contract.arrays import LogData
 from contract.params import hint, laser_of, laser_view
 from contract.result import Result
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 
 
 @dataclass
@@ -45,7 +45,7 @@ class _Laser:
 
 
 def _matched(
-    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+    log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
     odometry: Odometry, t0: int, laser: _Laser, p: dict[str, float], same_keys: bool,
 ) -> None:
     """The laser's key instants (unless kept) and matches under parameters ``p``."""
@@ -70,7 +70,7 @@ def _matched(
         )
 
 
-def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
+def _box(spec: RobotFile, lasers: list[_Laser]) -> Box:
     """The search box with every left-out laser's parameters held at the initial guess."""
     out = {laser.name for laser in lasers if laser.left_out}
     bounds = {n: (0.0 if laser_of(n) in out else v) for n, v in spec.bounds.items()}
@@ -78,7 +78,7 @@ def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
 
 
 def _solve(
-    lasers: list[_Laser], odometry: Odometry, spec: RobotSpec, settings: Settings,
+    lasers: list[_Laser], odometry: Odometry, spec: RobotFile, settings: Settings,
     progress: Progress | None, start: dict[str, float] | None,
 ) -> tuple[LasersCost, Solution, Box]:
     """Solve over the lasers in use; a laser whose pairs mostly disagree with the rest is
@@ -121,7 +121,7 @@ def _solve(
 
 
 def calibrate_lasers(
-    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+    log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
     odometry: Odometry, t0: int, started: float,
 ) -> Result:
     """The calibration of a robot file with [lasers] (see the module's docstring)."""
@@ -158,7 +158,7 @@ def calibrate_lasers(
 
 
 def _breakdown(
-    spec: RobotSpec, lasers: list[_Laser], cost: LasersCost, solution: Solution,
+    spec: RobotFile, lasers: list[_Laser], cost: LasersCost, solution: Solution,
     unc: Uncertainty,
 ) -> dict[str, dict[str, Any]]:
     """Per laser: topic, frame, pairs used and rejected, noise, observability and why."""
@@ -198,7 +198,7 @@ def _breakdown(
 
 
 def _result(
-    log: LogData, spec: RobotSpec, lasers: list[_Laser], cost: LasersCost,
+    log: LogData, spec: RobotFile, lasers: list[_Laser], cost: LasersCost,
     solution: Solution, box: Box, unc: Uncertainty, timing: dict[str, float],
     evaluations: int, started: float,
 ) -> Result:

@@ -9,7 +9,7 @@ from typing import Any
 
 from calib.matching import MatchSettings
 from calib.solve import SolveSettings
-from contract.robotfile import RobotSpec, calibration_overrides
+from contract.robotfile import RobotFile, calibration_overrides
 from contract.sections import CalibrationSection
 
 Progress = Callable[[str, int, int], None]
@@ -43,7 +43,7 @@ def settings_from_table(table: dict[str, Any], base: Settings | None = None) -> 
     return _fixed_if_given(replace(base or Settings(), **calibration_overrides(table)), table)
 
 
-def settings_from_spec(spec: RobotSpec, base: Settings | None = None) -> Settings:
+def settings_from_spec(spec: RobotFile, base: Settings | None = None) -> Settings:
     """Settings with a loaded robot file's validated ``[calibration]`` overrides."""
     return _fixed_if_given(replace(base or Settings(), **spec.calibration), spec.calibration)
 

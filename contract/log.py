@@ -18,7 +18,7 @@ from contract.mcap_source import LogError, iter_messages, log_files
 from contract.readers import JointReader, PoseReader, ScanReader
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 __all__ = ["LogError", "load_log", "read_log", "topic_messages"]
 
@@ -84,7 +84,7 @@ def _laser_scans(
     return out
 
 
-def load_log(path: str | Path | Sequence[str | Path], spec: RobotSpec) -> LogData:
+def load_log(path: str | Path | Sequence[str | Path], spec: RobotFile) -> LogData:
     """Read the joints and scans (or laser poses) that the robot file ``spec`` names."""
     return read_log(
         path,

@@ -1,11 +1,11 @@
-"""The robot file (TOML): RobotSpec, its one error type, and loading.
+"""The robot file (TOML): RobotFile, its one error type, and loading.
 
 Values are SI; a key ending in ``_deg`` is given in degrees and stored in radians under
 the name without the suffix. Every section is validated when the file is loaded: the
 contract checks its own sections (``contract.sections``, ``contract.parameters``); a
 driver's section is checked by the reader the caller passes for it (the agent composes
 the whole file: ``agent.robotfile``). Paths in the file resolve against the robot file's
-folder. Warnings (suspicious but valid values) are in ``RobotSpec.warnings``.
+folder. Warnings (suspicious but valid values) are in ``RobotFile.warnings``.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ class RobotFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class RobotSpec:
+class RobotFile:
     """A validated robot file: model, joints by role, initial guess and box (SI), and the
     typed ``[calibration]`` overrides, ``[agent]``, ``[zenoh]`` and the drivers' sections
     (``can``, ``nav350``: the models their drivers own)."""
@@ -90,7 +90,7 @@ class RobotSpec:
         """Parameters with a non-zero bound, in the model's order."""
         return tuple(n for n in self.parameter_names if self.bounds.get(n, 0.0) > 0.0)
 
-    def with_initial(self, values: dict[str, float]) -> RobotSpec:
+    def with_initial(self, values: dict[str, float]) -> RobotFile:
         """The same robot starting from ``values`` (the calibration in force); same box."""
         initial = {n: float(values.get(n, v)) for n, v in self.initial.items()}
         return replace(self, initial=initial)
@@ -206,7 +206,7 @@ def check_robot(
     base_dir: Path,
     path: Path | None = None,
     readers: Mapping[str, SectionReader] | None = None,
-) -> RobotSpec:
+) -> RobotFile:
     """Validate a parsed robot file; RobotFileError lists every problem, one per line.
     ``readers`` check the drivers' sections (``can``, ``nav350``) by name."""
     readers = dict(readers or {})
@@ -265,7 +265,7 @@ def check_robot(
     if problems:
         raise RobotFileError("\n".join(problems), list(problems))
     assert robot is not None and model is not None
-    return RobotSpec(
+    return RobotFile(
         robot_id=robot.id,
         model=model.name,
         joints=joints,
@@ -309,14 +309,14 @@ def parse_robot(
     doc: dict[str, Any],
     base_dir: str | Path | None = None,
     readers: Mapping[str, SectionReader] | None = None,
-) -> RobotSpec:
+) -> RobotFile:
     """Validate a parsed TOML document; relative paths resolve against ``base_dir``
     (default: the current directory)."""
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
     return check_robot(doc, base, readers=readers)
 
 
-def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotSpec:
+def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotFile:
     """Read and validate a robot file; RobotFileError names the file and each bad key."""
     path = Path(path)
     try:

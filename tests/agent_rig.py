@@ -12,7 +12,7 @@ from pathlib import Path
 
 from contract.log import load_log
 from contract.messages import joint_state_message, laser_scan_message
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from drivers.sim import drive as legs
 from drivers.source import LogMessage
 
@@ -25,7 +25,7 @@ def rig_drive(seed: int = 3, manoeuvre: bool = True) -> legs.Drive:
     return route.then(legs.Stop(1.0), *legs.calibration_legs(2.5, 0.7, 1.3, 0.3, "cw"))
 
 
-def log_messages(path: Path, spec: RobotSpec) -> list[LogMessage]:
+def log_messages(path: Path, spec: RobotFile) -> list[LogMessage]:
     """Every joint sample and scan of a log as driver messages, in stamp order."""
     log = load_log(path, spec)
     names = list(spec.joint_names())

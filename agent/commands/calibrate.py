@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from contextlib import ExitStack
 
     from calib.calibrate import Result, Settings
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 
 # Files written beside the result when asked for: option dest -> (metavar, what it holds).
@@ -112,7 +112,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
+def settings_for(args: argparse.Namespace, spec: RobotFile) -> Settings:
     """Defaults, then the robot file's [calibration] table, then command-line options."""
     from calib.calibrate import settings_from_spec, settings_from_table
 
@@ -126,7 +126,7 @@ def settings_for(args: argparse.Namespace, spec: RobotSpec) -> Settings:
     return replace(settings, match=replace(settings.match, workers=workers))
 
 
-def warn(spec: RobotSpec) -> None:
+def warn(spec: RobotFile) -> None:
     """Print the robot file's warnings (suspicious values) to stderr."""
     for text in spec.warnings:
         print(f"selfcal: warning: {spec.path or 'robot file'}: {text}", file=sys.stderr)
@@ -150,7 +150,7 @@ def check_outputs(args: argparse.Namespace) -> None:
         check_directory(args.report)
 
 
-def _exports(args: argparse.Namespace, result: Result, spec: RobotSpec) -> dict[Path, str]:
+def _exports(args: argparse.Namespace, result: Result, spec: RobotFile) -> dict[Path, str]:
     """The export files asked for and their text."""
     from agent.exports import (
         calibration_toml,
@@ -268,7 +268,7 @@ def _run(args: argparse.Namespace, workers: ExitStack) -> int:
 
 
 def save(
-    args: argparse.Namespace, result: Result, spec: RobotSpec, code: int, extra: dict[str, Any]
+    args: argparse.Namespace, result: Result, spec: RobotFile, code: int, extra: dict[str, Any]
 ) -> int:
     """Write the result, exports and plots; a failure is a message, never a lost result."""
     from calib.report import write_plots

@@ -14,7 +14,7 @@ import numpy as np
 from agent.doctor.check import Check, fail, ok, warn
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 STEERING_LIMIT = math.radians(90.0)  # a real steering angle beyond this is a wrong setting
 
@@ -27,12 +27,12 @@ class CanFacts:
     checks: list[Check] = field(default_factory=list)
 
 
-def _steering_offset(spec: RobotSpec) -> float:
+def _steering_offset(spec: RobotFile) -> float:
     p = spec.initial
     return p.get("steering_offset", p.get("steering_offset_forward", 0.0))
 
 
-def check_can(spec: RobotSpec, seconds: float) -> CanFacts:
+def check_can(spec: RobotFile, seconds: float) -> CanFacts:
     """Every CAN check of ``spec``'s ``[can]`` over ``seconds`` of listening."""
     from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
     from drivers.can.config import load_dbc, with_dbc
@@ -121,7 +121,7 @@ def _message(role, message, frames: int, got: list[float], counts, seconds: floa
     return ok(name, f"{what} decoded at {rate:.1f} Hz", rate_hz=rate)
 
 
-def _joint(spec: RobotSpec, role: str, sig, q: np.ndarray) -> Check:  # noqa: ANN001
+def _joint(spec: RobotFile, role: str, sig, q: np.ndarray) -> Check:  # noqa: ANN001
     if sig.kind == "counter":
         turned = float(q.max() - q.min())
         if turned < 1e-3:

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 from agent.doctor.check import Check, fail, ok, warn
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 
 def _existing(path: Path) -> Path:
@@ -44,7 +44,7 @@ def check_directory(name: str, path: Path, budget_mb: float | None) -> Check:
     return ok(name, f"{path}{made} writable, {free_mb:.0f} MB free{extra}", free_mb=free_mb)
 
 
-def check_state(spec: RobotSpec) -> list[Check]:
+def check_state(spec: RobotFile) -> list[Check]:
     a = spec.agent
     out = [check_directory("state_dir", a.state_dir, a.disk_budget_mb)]
     if a.log_dir != a.state_dir / "logs":
@@ -52,7 +52,7 @@ def check_state(spec: RobotSpec) -> list[Check]:
     return out
 
 
-def check_zenoh(spec: RobotSpec) -> Check:
+def check_zenoh(spec: RobotFile) -> Check:
     """Open (and close) the session the agent would open."""
     try:
         import zenoh
@@ -78,7 +78,7 @@ def check_zenoh(spec: RobotSpec) -> Check:
     return ok("zenoh", f"session opens ({where})")
 
 
-def check_clocks(spec: RobotSpec, nav_latency: float | None, can_lag: float | None) -> Check:
+def check_clocks(spec: RobotFile, nav_latency: float | None, can_lag: float | None) -> Check:
     """Both sources stamped on the host clock, their disagreement within the offset box."""
     box = spec.bounds.get("time_offset", 0.0)
     parts = []

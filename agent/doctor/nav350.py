@@ -13,7 +13,7 @@ import numpy as np
 from agent.doctor.check import Check, fail, ok, warn
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 LATENCY_POLLS = 8
 SLOW_ANSWER_S = 0.02  # a poll answered at once taking longer: a stall or a slow link
@@ -29,7 +29,7 @@ class Nav350Facts:
     checks: list[Check] = field(default_factory=list)
 
 
-def _each(spec: RobotSpec, seconds: float) -> Nav350Facts:
+def _each(spec: RobotFile, seconds: float) -> Nav350Facts:
     """The checks of every laser's NAV350, each check named with its laser; the slowest
     answer latency."""
     facts = Nav350Facts()
@@ -41,7 +41,7 @@ def _each(spec: RobotSpec, seconds: float) -> Nav350Facts:
     return facts
 
 
-def check_nav350(spec: RobotSpec, seconds: float) -> Nav350Facts:
+def check_nav350(spec: RobotFile, seconds: float) -> Nav350Facts:
     """Every NAV350 check of ``spec``'s ``[nav350]``, stopping at the first failure."""
     from drivers.nav350.probe import Nav350Error, Nav350Probe
 
@@ -188,7 +188,7 @@ def _latency(probe) -> tuple[float, Check]:  # noqa: ANN001
     return median, ok("nav350 latency", text, latency_s=median, max_s=worst)
 
 
-def _time_offset_box(spec: RobotSpec) -> Check:
+def _time_offset_box(spec: RobotFile) -> Check:
     box = spec.bounds.get("time_offset", 0.0)
     if box <= 0.0:
         return warn("nav350 time offset", "time_offset is fixed: a NAV350 answer leaves an "

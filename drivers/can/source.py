@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import can
 from cantools.database import Database
 
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
 from drivers.can.config import CanConfig, CanConfigError, load_dbc, with_dbc
 from drivers.can.joints import JointStream
@@ -132,7 +132,7 @@ class CanJointSource(ThreadedSource):
                 self.push(out)
 
 
-def source_from_robot(spec: RobotSpec) -> CanJointSource:
+def source_from_robot(spec: RobotFile) -> CanJointSource:
     """The CAN driver a robot file describes: its validated ``[can]`` and every joint of
     its model, in role order (the loader resolved the paths)."""
     if spec.can is None:

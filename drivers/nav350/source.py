@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from contract.robotfile import RobotFileError, RobotSpec
+from contract.robotfile import RobotFile, RobotFileError
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.convert import Nav350Scan, log_messages
@@ -47,7 +47,7 @@ class Nav350Source(ThreadedSource):
         return self.client.stats()
 
 
-def sources_from_robot(spec: RobotSpec) -> list[Nav350Source]:
+def sources_from_robot(spec: RobotFile) -> list[Nav350Source]:
     """One source per NAV350: ``[nav350]`` on ``[topics]``, or each ``[nav350.<laser>]`` on
     its laser's topic (its pose on ``<topic>_pose``, frame_id the laser's unless given)."""
     if not isinstance(spec.nav350, dict):
@@ -64,7 +64,7 @@ def sources_from_robot(spec: RobotSpec) -> list[Nav350Source]:
     return out
 
 
-def source_from_robot(spec: RobotSpec) -> Nav350Source:
+def source_from_robot(spec: RobotFile) -> Nav350Source:
     """The NAV350 source of a robot file's validated ``[nav350]`` section and ``[topics]``."""
     if spec.nav350 is None:
         raise RobotFileError("[nav350] section is required to record the NAV350")

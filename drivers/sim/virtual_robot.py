@@ -29,7 +29,7 @@ import numpy as np
 
 from contract.arrays import JointSamples, Scans
 from contract.log import read_log
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from drivers.can.config import CanConfig, load_dbc, parse_can_section
 from drivers.can.fake import JointFrameEncoder
 from drivers.can.socketcand import SocketcandServer
@@ -147,7 +147,7 @@ class VirtualRobot:
     def __init__(
         self,
         log_path: str | Path,
-        spec: RobotSpec,
+        spec: RobotFile,
         *,
         base_dir: str | Path | None = None,
         nav350_port: int = 0,
