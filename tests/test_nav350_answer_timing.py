@@ -18,7 +18,7 @@ import pytest
 from contract.arrays import Scans
 from drivers.nav350.cola import make_framer
 from drivers.nav350.fake import FakeNav350, PeriodicSchedule
-from drivers.nav350.scansource import ReplaySource
+from drivers.nav350.scanfeed import ReplayFeed
 from drivers.nav350.telegrams import build_values, parse, read_pose_data
 
 PERIOD = 0.125
@@ -26,11 +26,11 @@ FRAMING = "cola-a"
 
 
 @pytest.fixture(scope="module")
-def source() -> ReplaySource:
+def source() -> ReplayFeed:
     n, beams = 8, 360
     ranges = np.full((n, beams), 5.0, dtype=np.float32)
     stamps = np.arange(n, dtype=np.int64) * 125_000_000
-    return ReplaySource(Scans(stamps, -math.pi, 2 * math.pi / beams, 1e-4, 0.05, 30.0, ranges))
+    return ReplayFeed(Scans(stamps, -math.pi, 2 * math.pi / beams, 1e-4, 0.05, 30.0, ranges))
 
 
 class Session:

@@ -16,7 +16,7 @@ from drivers.nav350.client import Nav350Client
 from drivers.nav350.cola import make_framer
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import ReplaySource
+from drivers.nav350.scanfeed import ReplayFeed
 from drivers.nav350.telegrams import (
     MODE_STANDBY,
     build_values,
@@ -30,7 +30,7 @@ BEAMS = 720
 
 
 @pytest.fixture(scope="module")
-def source() -> ReplaySource:
+def source() -> ReplayFeed:
     rng = np.random.default_rng(7)
     n = 40
     ranges = np.round(rng.uniform(0.3, 20.0, (n, BEAMS)), 3).astype(np.float32)
@@ -38,7 +38,7 @@ def source() -> ReplaySource:
     stamps = np.arange(n, dtype=np.int64) * 50_000_000
     scans = Scans(stamps, -math.pi, 2 * math.pi / BEAMS, 0.05 / BEAMS, 0.05, 30.0, ranges)
     poses = np.column_stack((np.linspace(0, 2, n), np.zeros(n), np.linspace(-3, 3, n)))
-    return ReplaySource(scans, PoseStream(stamps, poses))
+    return ReplayFeed(scans, PoseStream(stamps, poses))
 
 
 class Run:

@@ -16,7 +16,7 @@ import pytest
 
 from drivers.nav350.cola import make_framer
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import WorldSource
+from drivers.nav350.scanfeed import WorldFeed
 from drivers.nav350.telegrams import (
     Channel,
     Pose,
@@ -126,6 +126,6 @@ def test_fake_answers_with_the_golden_bytes(framing, login, wrong, ok, refused, 
     """The fake on a loopback socket: login accepted, a wrong password refused, a poll
     before login answered sFA 1, each byte for byte."""
     poll = make_framer(framing).encode(build_values(framing, "sMN", "mNPOSGetData", 1, 2))
-    with FakeNav350(WorldSource(), framing=framing) as fake:
+    with FakeNav350(WorldFeed(), framing=framing) as fake:
         for request, answer in ((login, ok), (wrong, refused), (poll, sfa)):
             assert _exchange(fake.port, request, len(answer)) == answer

@@ -15,7 +15,7 @@ import pytest
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import WorldSource
+from drivers.nav350.scanfeed import WorldFeed
 
 
 def _round_trips(fake: FakeNav350, quickack: bool, n: int = 10) -> list[float]:
@@ -36,7 +36,7 @@ def _round_trips(fake: FakeNav350, quickack: bool, n: int = 10) -> list[float]:
 
 @pytest.fixture(scope="module")
 def nagle_fake():
-    with FakeNav350(WorldSource(rate_hz=8.0, seed=0), nagle=True) as fake:
+    with FakeNav350(WorldFeed(rate_hz=8.0, seed=0), nagle=True) as fake:
         yield fake
 
 

@@ -16,7 +16,7 @@ from contract.log import read_log
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.convert import Nav350Scan, ranges_m, ros_angle
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import ReplaySource
+from drivers.nav350.scanfeed import ReplayFeed
 from drivers.nav350.source import Nav350Source
 from drivers.nav350.telegrams import (
     Channel,
@@ -30,8 +30,8 @@ MDEG = math.radians(0.001)
 
 
 @pytest.fixture(scope="module")
-def replay(sample_data) -> ReplaySource:
-    return ReplaySource.from_log(sample_data / "sample_tricycle.mcap")
+def replay(sample_data) -> ReplayFeed:
+    return ReplayFeed.from_log(sample_data / "sample_tricycle.mcap")
 
 
 def beam_angles(msg: dict) -> np.ndarray:

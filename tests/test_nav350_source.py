@@ -13,7 +13,7 @@ import pytest
 from contract.messages import yaw_of
 from drivers.nav350.config import Nav350Config
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import WorldSource
+from drivers.nav350.scanfeed import WorldFeed
 from drivers.source import LogMessage
 
 
@@ -28,7 +28,7 @@ def distance_to_segments(points: np.ndarray, seg: np.ndarray) -> np.ndarray:
 def world_run():
     from drivers.nav350.source import Nav350Source
 
-    world = WorldSource(rate_hz=16.0, seed=2, speed=0.001)  # almost still: no motion blur
+    world = WorldFeed(rate_hz=16.0, seed=2, speed=0.001)  # almost still: no motion blur
     msgs: list[LogMessage] = []
     with FakeNav350(world, framing="cola-b", rate_hz=16.0) as fake:
         src = Nav350Source(

@@ -13,7 +13,7 @@ from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import JointFrameEncoder, joint_arrays, publish
 from drivers.can.socketcand import SocketcandServer
 from drivers.nav350.fake import FakeNav350
-from drivers.nav350.scansource import ReplaySource
+from drivers.nav350.scanfeed import ReplayFeed
 from tests.robots import TRICYCLE
 
 ROBOT = TRICYCLE.replace('id = "jarvis-01"', 'id = "bench-robot"') + """
@@ -33,7 +33,7 @@ def robot_sensors(sample_data):
     """A fake NAV350 replaying the sample's scans and a socketcand bus with its joints."""
     sample = sample_data / "sample_tricycle.mcap"
     stop = threading.Event()
-    with FakeNav350(ReplaySource.from_log(sample)) as nav, SocketcandServer() as server:
+    with FakeNav350(ReplayFeed.from_log(sample)) as nav, SocketcandServer() as server:
         stamps, wheel, steering = joint_arrays(str(sample))
         config = CanConfig()
         encoder = JointFrameEncoder(config, load_dbc(config))

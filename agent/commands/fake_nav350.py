@@ -17,7 +17,7 @@ from agent.states import ExitCode
 from drivers.nav350.defaults import DEFAULT_PORTS
 
 if TYPE_CHECKING:
-    from drivers.nav350.scansource import ScanSource
+    from drivers.nav350.scanfeed import ScanFeed
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -50,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from contract.mcap_source import LogError
     from drivers.nav350.fake import FakeNav350
-    from drivers.nav350.scansource import ReplaySource, WorldSource
+    from drivers.nav350.scanfeed import ReplayFeed, WorldFeed
 
     if not 0 < args.rate <= 100:
         print(f"selfcal: bad input: --rate {args.rate} is outside 0..100 Hz", file=sys.stderr)
@@ -60,18 +60,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"selfcal: bad input: --port {port} is outside 0..65535", file=sys.stderr)
         return ExitCode.BAD_INPUT
     try:
-        source: ScanSource
+        feed: ScanFeed
         if args.log is not None:
-            replay = ReplaySource.from_log(args.log, args.topic, args.pose_topic)
-            source, what = replay, f"{replay.count} scans from {args.log}"
+            replay = ReplayFeed.from_log(args.log, args.topic, args.pose_topic)
+            feed, what = replay, f"{replay.count} scans from {args.log}"
         else:
-            source = WorldSource(rate_hz=args.rate, seed=args.seed)
+            feed = WorldFeed(rate_hz=args.rate, seed=args.seed)
             what = f"simulated world (seed {args.seed})"
     except (LogError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     fake = FakeNav350(
-        source,
+        feed,
         host=args.host,
         port=port,
         framing=args.framing,

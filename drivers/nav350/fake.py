@@ -3,7 +3,7 @@
 It implements the start-up telegrams, refuses what a real device refuses (methods before
 login: ``sFA 1``; writes before login: ``sFA A``; polling outside navigation mode:
 ``errorCode 1``; unknown names: ``sFA 2`` / ``sFA 3``) and answers ``mNPOSGetData`` from a
-``ScanSource`` on a ``Schedule`` of revolutions (its own 8 Hz one by default, or one a
+``ScanFeed`` on a ``Schedule`` of revolutions (its own 8 Hz one by default, or one a
 virtual robot plays from a log) and its own millisecond clock (settable start, so the
 uint32 wrap can be reached, and drift). As the real device, a poll is answered with the
 last COMPLETED revolution (its sweep ended and its pose was computed, ``processing_s``):
@@ -31,7 +31,7 @@ from typing import Any
 
 from drivers.nav350.cola import DEFAULT_MAX_FRAME, make_framer
 from drivers.nav350.defaults import PASSWORDS
-from drivers.nav350.scansource import FakeScan, ScanSource
+from drivers.nav350.scanfeed import FakeScan, ScanFeed
 from drivers.nav350.schedule import WRAP, PeriodicSchedule, Schedule
 from drivers.nav350.telegrams import (
     FIELDS,
@@ -128,7 +128,7 @@ class FakeNav350:
 
     def __init__(
         self,
-        source: ScanSource,
+        feed: ScanFeed,
         *,
         host: str = "127.0.0.1",
         port: int = 0,
@@ -145,7 +145,7 @@ class FakeNav350:
         make_framer(framing)  # validates the name
         self.nagle = nagle  # Nagle on, sMA and sAN apart: the sAN waits for the sMA's ACK
         self.refuse_navigation = refuse_navigation  # navigation mode refused (error 3)
-        self.source = source
+        self.feed = feed
         self.host = host
         self.port = port
         self.framing = framing
@@ -366,7 +366,7 @@ class FakeNav350:
         session["last_k"] = k
         code = int(params.get("code", 4)) if kind == "error" else 0
         shift = int(params.get("ms", 500)) if kind == "backwards" else 0
-        data = self._pose_data(k, self.source.scan(k), wait, mask, code, shift)
+        data = self._pose_data(k, self.feed.scan(k), wait, mask, code, shift)
         payload = write_pose_data(f, data)
         frame = make_framer(f).encode(payload)
         self._sleep(send_at - time.monotonic())
@@ -434,7 +434,7 @@ class FakeNav350:
                     d.reflectors.append(Reflector(polar=(dist, phi), opt=opt))
         scan_on, rem_on = fmt["NAVScanDataFormat"]
         if mask >= 2 and scan_on:
-            src = self.source
+            src = self.feed
             d.channels.append(
                 Channel("DIST1", src.start_angle_mdeg, src.angle_res_mdeg, ms, fs.ranges_mm)
             )

@@ -34,7 +34,7 @@ from drivers.can.config import CanConfig, load_dbc, parse_can_section
 from drivers.can.fake import JointFrameEncoder
 from drivers.can.socketcand import SocketcandServer
 from drivers.nav350.fake import WRAP, FakeNav350
-from drivers.nav350.scansource import FakeScan, ReplaySource
+from drivers.nav350.scanfeed import FakeScan, ReplayFeed
 
 log = logging.getLogger(__name__)
 
@@ -110,10 +110,10 @@ class LogSchedule:
 
 
 class HeldScans:
-    """A ``ScanSource`` of a log's scans by revolution; the first / last one outside the log."""
+    """A ``ScanFeed`` of a log's scans by revolution; the first / last one outside the log."""
 
     def __init__(self, scans: Scans) -> None:
-        self._replay = ReplaySource(scans)
+        self._replay = ReplayFeed(scans)
         self.count = self._replay.count
         self.start_angle_mdeg = self._replay.start_angle_mdeg
         self.angle_res_mdeg = self._replay.angle_res_mdeg

@@ -1,6 +1,6 @@
 """What the fake NAV350 measures: scans replayed from a log, or cast in a simulated world.
 
-A source gives the k-th revolution since the fake started, in NAV350 units: ranges in mm
+A feed gives the k-th revolution since the fake started, in NAV350 units: ranges in mm
 (0 = no return) in beam order from ``start_angle_mdeg``, remission, the sensor's pose in
 the map (mm, mdeg) when it has one, and the reflectors it sees.
 """
@@ -29,7 +29,7 @@ class FakeScan:
     reflectors: list[tuple[int, int, int, int]] = field(default_factory=list)  # x, y, dist, phi
 
 
-class ScanSource(Protocol):
+class ScanFeed(Protocol):
     start_angle_mdeg: int
     angle_res_mdeg: int
 
@@ -37,12 +37,12 @@ class ScanSource(Protocol):
 
 
 def synthetic_remission(mm: np.ndarray) -> np.ndarray:
-    """A plausible remission when the source has none: falls with range, 0 for no return."""
+    """A plausible remission when the feed has none: falls with range, 0 for no return."""
     r = mm.astype(np.float64) / 1000.0
     return np.where(mm > 0, np.clip(4000.0 / (1.0 + 0.2 * r), 1, 65535), 0).astype(np.uint16)
 
 
-class ReplaySource:
+class ReplayFeed:
     """Scans of a contract log, in order, looping at the end; poses if the log has them."""
 
     def __init__(self, scans: Scans, poses: PoseStream | None = None) -> None:
@@ -64,7 +64,7 @@ class ReplaySource:
     @classmethod
     def from_log(
         cls, path: str | Path, topic: str = "/scan", pose_topic: str | None = None
-    ) -> ReplaySource:
+    ) -> ReplayFeed:
         data = read_log(path, joint_names=(), scan_topic=topic, pose_topic=pose_topic)
         if data.scans is None:
             raise ValueError(f"{path}: no scans on {topic}")
@@ -82,7 +82,7 @@ class ReplaySource:
         return FakeScan(mm, synthetic_remission(mm), pose)
 
 
-class WorldSource:
+class WorldFeed:
     """The simulator's world: the laser drives a circle in a room with reflectors on walls."""
 
     def __init__(
