@@ -30,7 +30,7 @@ def _raw_times(files: list[Path]) -> tuple[dict[str, list[int]], dict[str, str]]
     from mcap.records import Channel, Message, Schema
     from mcap.stream_reader import StreamReader
 
-    from contract.mcap_source import _check_header
+    from contract.mcap_reader import _check_header
 
     times: dict[str, list[int]] = {}
     types: dict[str, str] = {}
@@ -154,7 +154,7 @@ def manoeuvre_rows(log: LogData, spec: RobotFile, t0: int) -> list[dict[str, Any
 def inspect_log(path: Path, spec: RobotFile | None) -> dict[str, Any]:
     """The whole report as one JSON-able dict (see the module docstring)."""
     from contract.log import load_log
-    from contract.mcap_source import log_files
+    from contract.mcap_reader import log_files
 
     files = log_files(path)
     rows, t0, t1 = topic_table(files)

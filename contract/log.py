@@ -4,7 +4,7 @@ Topics: ``sensor_msgs/msg/LaserScan`` scans, ``sensor_msgs/msg/JointState`` join
 cumulative in rad, steering in rad), ``geometry_msgs/msg/PoseStamped`` laser poses. Data
 times are the messages' header stamps (int64 ns). Messages and their definitions are in
 ``contract.messages``, writing in ``contract.writer``, file handling in
-``contract.mcap_source``, one reader per message type in ``contract.readers``.
+``contract.mcap_reader``, one reader per message type in ``contract.readers``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from contract.arrays import LogData, Scans
-from contract.mcap_source import LogError, iter_messages, log_files
+from contract.mcap_reader import LogError, iter_messages, log_files
 from contract.readers import JointReader, PoseReader, ScanReader
 
 if TYPE_CHECKING:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from contract.arrays import JointSamples, PoseStream, Scans
-from contract.mcap_source import LogError
+from contract.mcap_reader import LogError
 from contract.messages import stamp_ns, yaw_of
 
 

@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from contract.mcap_source import decode_joint_state, decode_laser_scan
+from contract.mcap_reader import decode_joint_state, decode_laser_scan
 from contract.writer import LogWriter
 
 FIELDS = (

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from contract.log import read_log
-from contract.mcap_source import LogError
+from contract.mcap_reader import LogError
 from contract.writer import LogWriter
 
 NAMES = ["left_wheel", "right_wheel"]

@@ -209,7 +209,7 @@ def _run(args: argparse.Namespace, workers: ExitStack) -> int:
     from calib.motions import match_workers
     from calib.summary import summary
     from contract.log import load_log
-    from contract.mcap_source import LogError
+    from contract.mcap_reader import LogError
 
     started_at = datetime.now(UTC)
     started = time.perf_counter()

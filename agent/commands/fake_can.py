@@ -102,7 +102,7 @@ def _replay(server: SocketcandServer, args: argparse.Namespace, stop: threading.
 
 
 def run(args: argparse.Namespace) -> int:
-    from contract.mcap_source import LogError
+    from contract.mcap_reader import LogError
     from contract.robotfile import RobotFileError
     from drivers.can.config import CanConfigError, load_dbc
     from drivers.can.fake import joint_arrays

@@ -48,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from contract.mcap_source import LogError
+    from contract.mcap_reader import LogError
     from drivers.nav350.fake import FakeNav350
     from drivers.nav350.scanfeed import ReplayFeed, WorldFeed
 

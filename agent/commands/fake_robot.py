@@ -63,7 +63,7 @@ def _write_ready(path: Path, info: dict[str, Any]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from agent.robotfile import RobotFileError, load_robot
-    from contract.mcap_source import LogError
+    from contract.mcap_reader import LogError
     from drivers.can.config import CanConfigError
     from drivers.sim.virtual_robot import VirtualRobot
 

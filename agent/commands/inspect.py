@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from agent.logstats import inspect_log
     from agent.robotfile import RobotFileError, load_robot
-    from contract.mcap_source import LogError
+    from contract.mcap_reader import LogError
 
     try:
         spec = load_robot(args.robot) if args.robot is not None else None
