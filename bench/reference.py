@@ -83,9 +83,9 @@ class ReferenceCost:
         self.matcher = PairMatcher(MatchSettings())
         self.failed_matches = 0
 
-    def __call__(self, p: Mapping[str, float]) -> float:
-        robot = self.odometry.poses_at(joint_clock(self.key_times, p), p)
-        x = np.array(laser_pose(p))
+    def __call__(self, params: Mapping[str, float]) -> float:
+        robot = self.odometry.poses_at(joint_clock(self.key_times, params), params)
+        x = np.array(laser_pose(params))
         odo = relative(robot[self.pairs[:, 0]], robot[self.pairs[:, 1]])
         laser = np.empty_like(odo)
         self.failed_matches = 0

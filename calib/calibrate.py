@@ -71,16 +71,16 @@ class _Passes:
     def run(
         self,
         ks: KeySet,
-        p: dict[str, float],
+        params: dict[str, float],
         start: np.ndarray | None,
         previous: LaserMotions | None = None,
     ) -> tuple[LaserMotions, PairCost, Solution]:
-        """Match the pairs of ``ks`` (deskewed with ``p``) and solve; refuse a pass whose
+        """Match the pairs of ``ks`` (deskewed with ``params``) and solve; refuse a pass whose
         matches mostly disagree with odometry."""
         settings, box = self.settings, self.box
         motions = self.timed(
             "match_s", laser_motions, self.log, self.odometry, self.t0, ks.keys, ks.times,
-            p, settings, self.progress, ks.groups, previous,
+            params, settings, self.progress, ks.groups, previous,
         )
         cost, solution = self.timed(
             "optimise_s", solve_pairs, motions, self.odometry, box, settings, self.progress,

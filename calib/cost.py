@@ -33,29 +33,29 @@ class PairCost:
     sigma_heading: float = 0.001
     use_heading: bool = True
 
-    def displacements(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    def displacements(self, params: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """Odometry and laser robot-frame displacements (P, 3) under parameters p."""
-        poses = self.odometry.poses_at(joint_clock(self.key_times, p), p)
+        poses = self.odometry.poses_at(joint_clock(self.key_times, params), params)
         odo = relative(poses[self.pairs[:, 0]], poses[self.pairs[:, 1]])
-        x = np.array(laser_pose(p))
+        x = np.array(laser_pose(params))
         return odo, conjugate(x, self.laser_motion)
 
-    def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:
+    def pair_errors(self, params: Mapping[str, float]) -> np.ndarray:
         """Raw errors (P, 3): dx, dy in m, dtheta in rad (odometry minus laser)."""
-        odo, las = self.displacements(p)
+        odo, las = self.displacements(params)
         err = odo - las
         err[:, 2] = wrap(err[:, 2])
         return err
 
-    def residuals(self, p: Mapping[str, float]) -> np.ndarray:
+    def residuals(self, params: Mapping[str, float]) -> np.ndarray:
         """Whitened residuals (P, 2 or 3)."""
-        err = self.pair_errors(p)
+        err = self.pair_errors(params)
         pos = err[:, :2] / self.sigma_position
         if not self.use_heading:
             return pos
         return np.column_stack((pos, err[:, 2] / self.sigma_heading))
 
-    def position_cost(self, p: Mapping[str, float]) -> float:
+    def position_cost(self, params: Mapping[str, float]) -> float:
         """The reference's cost: sum of squared position errors (m^2)."""
-        err = self.pair_errors(p)
+        err = self.pair_errors(params)
         return float(np.sum(err[:, :2] ** 2))

@@ -47,7 +47,7 @@ def key_set(
     log: LogData,
     odometry: Odometry,
     t0: int,
-    p: dict[str, float],
+    params: dict[str, float],
     segment_length: float,
     segment_angle: float,
     gap_factor: float = 5.0,
@@ -58,7 +58,7 @@ def key_set(
     offset's search half-width) of a joint segment's ends, or in a gap, is no candidate:
     its odometry would be interpolated across the gap."""
     found = candidates(log, t0)
-    t_joint = joint_clock(found, p)
+    t_joint = joint_clock(found, params)
     times = odometry.times
     joint_seg = split_at_gaps(times, gap_factor)
     scan_seg = split_at_gaps(found, gap_factor)
@@ -72,7 +72,7 @@ def key_set(
     if len(idx) < 2:
         raise InsufficientData("scans/poses and joint states do not overlap in time")
     group = (seg * (scan_seg[-1] + 1) + scan_seg)[idx]  # non-decreasing
-    dist, rot = odometry.travel(p)
+    dist, rot = odometry.travel(params)
     travel = np.interp(t_joint[idx], times, dist)
     rotation = np.interp(t_joint[idx], times, rot)
     keys, groups = [], []

@@ -46,10 +46,10 @@ class _Laser:
 
 def _matched(
     log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
-    odometry: Odometry, t0: int, laser: _Laser, p: dict[str, float], same_keys: bool,
+    odometry: Odometry, t0: int, laser: _Laser, params: dict[str, float], same_keys: bool,
 ) -> None:
-    """The laser's key instants (unless kept) and matches under parameters ``p``."""
-    view, local = log.laser(laser.name), laser_view(p, laser.name)
+    """The laser's key instants (unless kept) and matches under parameters ``params``."""
+    view, local = log.laser(laser.name), laser_view(params, laser.name)
     margin = float(spec.bounds.get(f"{laser.name}.time_offset", 0.0))
     previous = laser.motions if same_keys and settings.match.warm_refine else None
     if laser.keys is None or not same_keys:

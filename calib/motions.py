@@ -55,7 +55,7 @@ def deskewed_points(
     k: int,
     odometry: Odometry,
     t0: int,
-    p: dict[str, float],
+    params: dict[str, float],
     extrinsic: np.ndarray,
     robot_ref: np.ndarray,
     deskew: bool,
@@ -68,9 +68,9 @@ def deskewed_points(
     if not deskew or scans.time_increment <= 0.0:
         return scan_points(ranges, scans.angles)
     n = len(ranges)
-    start = joint_clock((int(scans.stamps_ns[k]) - t0) * 1e-9, p)
+    start = joint_clock((int(scans.stamps_ns[k]) - t0) * 1e-9, params)
     beam_times = start + scans.time_increment * np.arange(n)
-    robot = odometry.poses_at(beam_times, p, sample_poses)
+    robot = odometry.poses_at(beam_times, params, sample_poses)
     beam_poses = laser_of_robot(extrinsic, relative(robot_ref, robot))
     return scan_points(ranges, scans.angles, beam_poses)
 
@@ -82,7 +82,7 @@ def scan_motions(
     pairs: np.ndarray,
     odometry: Odometry,
     t0: int,
-    p: dict[str, float],
+    params: dict[str, float],
     settings: MatchSettings,
     deskew: bool,
     progress: Callable[[str, int, int], None] | None = None,
@@ -94,12 +94,12 @@ def scan_motions(
     each pair is only polished again from its previous pose: deskewing with a nearby
     solution moves the points by millimetres, well inside the point-to-line basin.
     """
-    extrinsic = np.array(laser_pose(p))
-    samples = odometry.sample_poses(p)  # once, not once a scan (cost linear in log length)
-    robot = odometry.poses_at(joint_clock(key_times, p), p, samples)
+    extrinsic = np.array(laser_pose(params))
+    samples = odometry.sample_poses(params)  # once, not once a scan (cost linear in log length)
+    robot = odometry.poses_at(joint_clock(key_times, params), params, samples)
     points = [
         deskewed_points(
-            scans, int(k), odometry, t0, p, extrinsic, robot[n], deskew, samples
+            scans, int(k), odometry, t0, params, extrinsic, robot[n], deskew, samples
         )
         for n, k in enumerate(keys)
     ]

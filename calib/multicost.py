@@ -47,30 +47,31 @@ class LasersCost:
         edges = np.cumsum([0, *self.counts])
         return {n: rows[edges[k]:edges[k + 1]] for k, n in enumerate(self.names)}
 
-    def displacements(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        both = [c.displacements(laser_view(p, n)) for n, c in zip(self.names, self.parts,
+    def displacements(self, params: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        both = [c.displacements(laser_view(params, n)) for n, c in zip(self.names, self.parts,
                                                                    strict=True)]
         return np.vstack([o for o, _ in both]), np.vstack([la for _, la in both])
 
-    def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:
+    def pair_errors(self, params: Mapping[str, float]) -> np.ndarray:
         return np.vstack([
-            c.pair_errors(laser_view(p, n)) for n, c in zip(self.names, self.parts, strict=True)
+            c.pair_errors(laser_view(params, n))
+            for n, c in zip(self.names, self.parts, strict=True)
         ])
 
-    def residuals(self, p: Mapping[str, float]) -> np.ndarray:
+    def residuals(self, params: Mapping[str, float]) -> np.ndarray:
         return np.vstack([
-            c.residuals(laser_view(p, n)) for n, c in zip(self.names, self.parts, strict=True)
+            c.residuals(laser_view(params, n)) for n, c in zip(self.names, self.parts, strict=True)
         ])
 
-    def position_cost(self, p: Mapping[str, float]) -> float:
-        err = self.pair_errors(p)
+    def position_cost(self, params: Mapping[str, float]) -> float:
+        err = self.pair_errors(params)
         return float(np.sum(err[:, :2] ** 2))
 
-    def estimate_noise(self, p: Mapping[str, float], mask: np.ndarray) -> None:
+    def estimate_noise(self, params: Mapping[str, float], mask: np.ndarray) -> None:
         """Each laser's noise from the robust spread of its own inlier errors."""
         masks = self.split(mask)
         for n, c in zip(self.names, self.parts, strict=True):
-            err = c.pair_errors(laser_view(p, n))[masks[n]]
+            err = c.pair_errors(laser_view(params, n))[masks[n]]
             c.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
             c.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
         self.sigma_position = float(np.median([c.sigma_position for c in self.parts]))

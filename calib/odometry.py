@@ -32,9 +32,9 @@ class Odometry:
     times: np.ndarray
     positions: np.ndarray
 
-    def sample_poses(self, p: Mapping[str, float]) -> np.ndarray:
+    def sample_poses(self, params: Mapping[str, float]) -> np.ndarray:
         """Robot poses (N, 3) at the joint samples, the first at the origin."""
-        return integrate(*self.model.increments(self.positions[:-1], self.positions[1:], p))
+        return integrate(*self.model.increments(self.positions[:-1], self.positions[1:], params))
 
     def locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sample index k and joint positions at times t (clipped into the samples)."""
@@ -45,18 +45,18 @@ class Odometry:
         return k, q
 
     def poses_at(
-        self, t: np.ndarray, p: Mapping[str, float], sample_poses: np.ndarray | None = None
+        self, t: np.ndarray, params: Mapping[str, float], sample_poses: np.ndarray | None = None
     ) -> np.ndarray:
         """Robot poses (len(t), 3) at times t, in the frame of the first sample."""
         if sample_poses is None:
-            sample_poses = self.sample_poses(p)
+            sample_poses = self.sample_poses(params)
         k, q = self.locate(t)
-        partial = np.stack(self.model.increments(self.positions[k], q, p), axis=-1)
+        partial = np.stack(self.model.increments(self.positions[k], q, params), axis=-1)
         return compose(sample_poses[k], partial)
 
-    def travel(self, p: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    def travel(self, params: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """Cumulative |distance| and |rotation| at each sample (for key instants)."""
-        dx, dy, dth = self.model.increments(self.positions[:-1], self.positions[1:], p)
+        dx, dy, dth = self.model.increments(self.positions[:-1], self.positions[1:], params)
         dist = np.concatenate(([0.0], np.cumsum(np.hypot(dx, dy))))
         rot = np.concatenate(([0.0], np.cumsum(np.abs(dth))))
         return dist, rot

@@ -103,11 +103,11 @@ class NoiseModel:
 
 
 def pair_lengths(
-    odometry: Odometry, key_times: np.ndarray, pairs: np.ndarray, p: dict[str, float]
+    odometry: Odometry, key_times: np.ndarray, pairs: np.ndarray, params: dict[str, float]
 ) -> np.ndarray:
     """Odometry travel (m) between each pair's key instants."""
-    dist, _ = odometry.travel(p)
-    at = np.interp(joint_clock(key_times, p), odometry.times, dist)
+    dist, _ = odometry.travel(params)
+    at = np.interp(joint_clock(key_times, params), odometry.times, dist)
     return np.abs(at[pairs[:, 1]] - at[pairs[:, 0]])
 
 

@@ -268,26 +268,26 @@ def hint(name: str, model: str | None = None) -> str:
 LASER_POSE = ("laser_x", "laser_y", "laser_yaw")
 
 
-def laser_pose(p: Mapping[str, float], laser: str | None = None) -> tuple[float, float, float]:
+def laser_pose(params: Mapping[str, float], laser: str | None = None) -> tuple[float, float, float]:
     """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict; with
     ``laser``, that laser's (``<laser>.laser_x`` ...)."""
     names = [n if laser is None else f"{laser}.{n}" for n in LASER_POSE]
-    missing = [k for k in names if k not in p]
+    missing = [k for k in names if k not in params]
     if missing:
         raise KeyError(f"the result has no {', '.join(missing)}")
-    x, y, yaw = (float(p[n]) for n in names)
+    x, y, yaw = (float(params[n]) for n in names)
     return x, y, yaw
 
 
-def joint_clock(laser_times: Any, p: Mapping[str, float]) -> Any:
+def joint_clock(laser_times: Any, params: Mapping[str, float]) -> Any:
     """Laser-clock times (s; a float or an array) on the joint clock: minus time_offset."""
-    return laser_times - p.get("time_offset", 0.0)
+    return laser_times - params.get("time_offset", 0.0)
 
 
-def laser_view(p: Mapping[str, float], laser: str) -> dict[str, float]:
+def laser_view(params: Mapping[str, float], laser: str) -> dict[str, float]:
     """One laser's parameters under the single-laser names (``front.laser_x`` ->
     ``laser_x``), beside the kinematic ones (the other lasers' left out)."""
-    out = {n: v for n, v in p.items() if laser_of(n) is None}
+    out = {n: v for n, v in params.items() if laser_of(n) is None}
     prefix = laser + "."
-    out.update({n[len(prefix):]: v for n, v in p.items() if n.startswith(prefix)})
+    out.update({n[len(prefix):]: v for n, v in params.items() if n.startswith(prefix)})
     return out

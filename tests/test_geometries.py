@@ -42,7 +42,7 @@ PARAMS = {
 }
 
 
-def _measured(model: str, joints: np.ndarray, p: dict[str, float]) -> np.ndarray:
+def _measured(model: str, joints: np.ndarray, params: dict[str, float]) -> np.ndarray:
     """The true joints as the sensors report them: a steering joint's measured angle."""
     roles = TABLES[model].joint_roles
     if "steering" not in roles:
@@ -51,10 +51,12 @@ def _measured(model: str, joints: np.ndarray, p: dict[str, float]) -> np.ndarray
     out = joints.copy()
     if model == "tricycle_asymmetric":
         back = np.gradient(joints[:, 0]) < 0
-        offset = np.where(back, p["steering_offset_reverse"], p["steering_offset_forward"])
+        offset = np.where(
+            back, params["steering_offset_reverse"], params["steering_offset_forward"]
+        )
     else:
-        offset = p["steering_offset"]
-    out[:, k] = (joints[:, k] - offset) / p.get("steering_scale", 1.0)
+        offset = params["steering_offset"]
+    out[:, k] = (joints[:, k] - offset) / params.get("steering_scale", 1.0)
     return out
 
 

@@ -237,10 +237,10 @@ def test_long_straight_drive_fills_its_axes(short_run):
         return np.column_stack((x, 0.3 * np.sin(x / 3), np.zeros_like(x)))
 
     class Straight:
-        def sample_poses(self, p):
+        def sample_poses(self, params):
             return straight(np.linspace(t0, t1, 200))
 
-        def poses_at(self, t, p):
+        def poses_at(self, t, params):
             return straight(t)
 
     inliers = np.zeros_like(result.details.inliers)  # laser chain = odometry's keys

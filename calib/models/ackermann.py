@@ -15,10 +15,10 @@ from calib.models.base import Increments, KinematicModel
 from contract.params import ACKERMANN, ACKERMANN_DUAL
 
 
-def _bicycle(travel: np.ndarray, measured: np.ndarray, p: Mapping[str, float]) -> Increments:
+def _bicycle(travel: np.ndarray, measured: np.ndarray, params: Mapping[str, float]) -> Increments:
     """Rear-axle travel and the mean measured steering angle of each step -> increments."""
-    steer = p["steering_scale"] * measured + p["steering_offset"]
-    return KinematicModel.arc(travel, np.tan(steer) / p["wheelbase"] * travel)
+    steer = params["steering_scale"] * measured + params["steering_offset"]
+    return KinematicModel.arc(travel, np.tan(steer) / params["wheelbase"] * travel)
 
 
 class Ackermann(KinematicModel):
@@ -32,10 +32,10 @@ class Ackermann(KinematicModel):
     params = ACKERMANN
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
-        travel = 0.5 * p["wheel_diameter"] * (q_end[:, 0] - q_start[:, 0])
-        return _bicycle(travel, 0.5 * (q_start[:, 1] + q_end[:, 1]), p)
+        travel = 0.5 * params["wheel_diameter"] * (q_end[:, 0] - q_start[:, 0])
+        return _bicycle(travel, 0.5 * (q_start[:, 1] + q_end[:, 1]), params)
 
 
 class AckermannDual(KinematicModel):
@@ -48,8 +48,8 @@ class AckermannDual(KinematicModel):
     params = ACKERMANN_DUAL
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         dq = q_end[:, :2] - q_start[:, :2]
-        travel = 0.25 * p["wheel_diameter"] * (dq[:, 0] + dq[:, 1])
-        return _bicycle(travel, 0.5 * (q_start[:, 2] + q_end[:, 2]), p)
+        travel = 0.25 * params["wheel_diameter"] * (dq[:, 0] + dq[:, 1])
+        return _bicycle(travel, 0.5 * (q_start[:, 2] + q_end[:, 2]), params)

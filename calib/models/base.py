@@ -38,7 +38,7 @@ class KinematicModel(ABC):
 
     @abstractmethod
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         """Body-frame (dx, dy, dth) for steps from ``q_start`` to ``q_end`` (both (N, J))."""
 

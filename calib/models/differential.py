@@ -16,8 +16,8 @@ class Differential(KinematicModel):
     params = DIFFERENTIAL
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
-        left = p["wheel_radius_left"] * (q_end[:, 0] - q_start[:, 0])
-        right = p["wheel_radius_right"] * (q_end[:, 1] - q_start[:, 1])
-        return self.arc(0.5 * (right + left), (right - left) / p["wheel_separation"])
+        left = params["wheel_radius_left"] * (q_end[:, 0] - q_start[:, 0])
+        right = params["wheel_radius_right"] * (q_end[:, 1] - q_start[:, 1])
+        return self.arc(0.5 * (right + left), (right - left) / params["wheel_separation"])

@@ -26,14 +26,14 @@ class Mecanum(KinematicModel):
     params = MECANUM
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         dq = q_end - q_start
         fl, fr, rl, rr = dq[:, 0], dq[:, 1], dq[:, 2], dq[:, 3]
-        r4 = 0.25 * p["wheel_radius"]
+        r4 = 0.25 * params["wheel_radius"]
         forward = r4 * (fl + fr + rl + rr)
-        sideways = p["lateral_scale"] * r4 * (-fl + fr + rl - rr)
-        dth = r4 / p["half_length_plus_width"] * (-fl + fr - rl + rr)
+        sideways = params["lateral_scale"] * r4 * (-fl + fr + rl - rr)
+        dth = r4 / params["half_length_plus_width"] * (-fl + fr - rl + rr)
         # Along the mean heading of the step, as ``arc`` does for the other models.
         c, s = np.cos(0.5 * dth), np.sin(0.5 * dth)
         return c * forward - s * sideways, s * forward + c * sideways, dth

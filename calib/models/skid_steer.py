@@ -28,9 +28,9 @@ class SkidSteer(KinematicModel):
     params = SKID_STEER
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         dq = q_end - q_start
-        left = 0.5 * p["wheel_radius_left"] * (dq[:, 0] + dq[:, 1])
-        right = 0.5 * p["wheel_radius_right"] * (dq[:, 2] + dq[:, 3])
-        return self.arc(0.5 * (right + left), (right - left) / p["effective_track"])
+        left = 0.5 * params["wheel_radius_left"] * (dq[:, 0] + dq[:, 1])
+        right = 0.5 * params["wheel_radius_right"] * (dq[:, 2] + dq[:, 3])
+        return self.arc(0.5 * (right + left), (right - left) / params["effective_track"])

@@ -20,11 +20,11 @@ class Tricycle(KinematicModel):
     params = TRICYCLE
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
-        wheel_travel = 0.5 * p["wheel_diameter"] * (q_end[:, 0] - q_start[:, 0])
+        wheel_travel = 0.5 * params["wheel_diameter"] * (q_end[:, 0] - q_start[:, 0])
         measured = 0.5 * (q_start[:, 1] + q_end[:, 1])
-        steer = p["steering_scale"] * measured + p["steering_offset"]
+        steer = params["steering_scale"] * measured + params["steering_offset"]
         distance = np.cos(steer) * wheel_travel
-        dth = np.sin(steer) / p["wheelbase"] * wheel_travel
+        dth = np.sin(steer) / params["wheelbase"] * wheel_travel
         return self.arc(distance, dth)

@@ -26,11 +26,13 @@ class TricycleAsymmetric(KinematicModel):
     params = TRICYCLE_ASYMMETRIC
 
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         dphi = q_end[:, 0] - q_start[:, 0]
-        wheel_travel = 0.5 * p["wheel_diameter"] * dphi
-        offset = np.where(dphi >= 0.0, p["steering_offset_forward"], p["steering_offset_reverse"])
-        steer = p["steering_scale"] * 0.5 * (q_start[:, 1] + q_end[:, 1]) + offset
+        wheel_travel = 0.5 * params["wheel_diameter"] * dphi
+        offset = np.where(
+            dphi >= 0.0, params["steering_offset_forward"], params["steering_offset_reverse"]
+        )
+        steer = params["steering_scale"] * 0.5 * (q_start[:, 1] + q_end[:, 1]) + offset
         distance = np.cos(steer) * wheel_travel
-        return self.arc(distance, np.sin(steer) / p["wheelbase"] * wheel_travel)
+        return self.arc(distance, np.sin(steer) / params["wheelbase"] * wheel_travel)
