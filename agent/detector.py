@@ -128,7 +128,7 @@ class ManoeuvreDetector:
         self._part: _Chunk | None = None
         self._still = 0.0
         self._paused = self._stopped = False
-        self._both_ways = self.model.params.manoeuvre.reverse
+        self._both_ways = self.model.model_params.manoeuvre.reverse
         self._pending: Detection | None = None  # a pair waiting for its reverse pair
         self._busy_ns = 0  # the last sample at which a candidate was under way
         self._reset()

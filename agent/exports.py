@@ -63,7 +63,7 @@ def calibration_toml(
     in degrees, the others in SI and radians; by default every angle is written in degrees,
     as the README's robot file does. Parameters the model does not know are left out.
     """
-    known = {p.name for p in spec.params.all_parameters()}
+    known = {p.name for p in spec.model_params.all_parameters()}
     lines = [f"# calibrated values for robot {_quoted(spec.robot_id)} ({spec.model})", "[initial]"]
     for name, value in parameters.items():
         if name not in known:

@@ -110,7 +110,9 @@ def motion(log: LogData, spec: RobotFile) -> dict[str, float]:
     from calib.models import get_model
 
     model = get_model(spec.model)
-    defaults = {p.name: p.default for p in spec.params.all_parameters() if p.default is not None}
+    defaults = {
+        p.name: p.default for p in spec.model_params.all_parameters() if p.default is not None
+    }
     params = {**defaults, **spec.initial}
     q = log.joints.positions
     if len(q) < 2:

@@ -67,11 +67,11 @@ def _shown(info: ParameterInfo, value: float) -> str:
 
 
 def _parameter_lines(
-    params: ModelParams, ref: dict[str, Any], nav350: bool
+    model_params: ModelParams, ref: dict[str, Any], nav350: bool
 ) -> tuple[list[str], list[str]]:
     """The [initial] and [bounds] lines: every parameter, its unit and where it comes from."""
     initial, bounds = [], []
-    for info in params.all_parameters():
+    for info in model_params.all_parameters():
         key = f"{_key(info):<23} "
         if info.name == "time_offset":
             initial.append(f"{key}= 0.0        # s, laser clock minus joint clock")
@@ -105,9 +105,9 @@ def _parameter_lines(
     return initial, bounds
 
 
-def _can_lines(params: ModelParams) -> list[str]:
+def _can_lines(model_params: ModelParams) -> list[str]:
     """A commented [can] section: the reference DBC's messages, or one table per role."""
-    roles = params.joint_roles
+    roles = model_params.joint_roles
     lines = [
         "# [can]                            # the CAN bus with the joints (python-can + DBC)",
         '# interface = "socketcan"          # any python-can interface; socketcand: host, port',
@@ -163,9 +163,9 @@ def robot_file(model: str, robot_id: str = "my-robot") -> str:
     from drivers.nav350.config import Nav350Config
     from drivers.sim.simulate import REFERENCE
 
-    params = model_params(model)
+    described = model_params(model)  # its parameters, joint roles and manoeuvre
     ref = REFERENCE[model]
-    initial, bounds = _parameter_lines(params, dict(ref), nav350=True)
+    initial, bounds = _parameter_lines(described, dict(ref), nav350=True)
     nav = _defaults(Nav350Config(host="192.168.1.10"))
     nav["password"] = f"{nav['password']:08X}"
     agent = _defaults(AgentSection())
@@ -177,14 +177,14 @@ def robot_file(model: str, robot_id: str = "my-robot") -> str:
         f"# selfcal robot file for a {model} robot, written by `selfcal init`.",
         "# Replace each value marked MEASURE with your robot's, uncomment and set the",
         "# sections of your NAV350 and CAN bus, then: selfcal doctor --robot THIS_FILE",
-        f"# The calibration manoeuvre this model needs: {params.manoeuvre.description}.",
+        f"# The calibration manoeuvre this model needs: {described.manoeuvre.description}.",
         "",
         "[robot]",
         f'id = "{robot_id}"',
         f'model = "{model}"',
         "",
         "[joints]                   # the JointState name of each joint, by role",
-        *(f'{role} = "{ref["joints"][role]}"' for role in params.joint_roles),
+        *(f'{role} = "{ref["joints"][role]}"' for role in described.joint_roles),
         "",
         "[initial]                  # the starting guess: SI, degrees where the key says _deg",
         *initial,
@@ -203,7 +203,7 @@ def robot_file(model: str, robot_id: str = "my-robot") -> str:
         "# [nav350]                         # the SICK NAV350 (CoLa-A port 2111, CoLa-B 2112)",
         *_section("nav350", nav)[1:],
         "",
-        *_can_lines(params),
+        *_can_lines(described),
         "",
         *_section("agent", agent, skip=("log_dir",)),
         '# log_dir = "<state_dir>/logs"',

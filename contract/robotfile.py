@@ -72,7 +72,7 @@ class RobotFile:
     lasers: dict[str, LaserSection] = field(default_factory=dict)  # [lasers]; empty: one
 
     @property
-    def params(self) -> ModelParams:
+    def model_params(self) -> ModelParams:
         return model_params(self.model).with_lasers(tuple(self.lasers))
 
     @property
@@ -83,7 +83,7 @@ class RobotFile:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """Every parameter of the model, in the model's order (the owner of that order)."""
-        return tuple(p.name for p in self.params.all_parameters())
+        return tuple(p.name for p in self.model_params.all_parameters())
 
     @property
     def estimated(self) -> tuple[str, ...]:
@@ -97,7 +97,7 @@ class RobotFile:
 
     def joint_names(self) -> tuple[str, ...]:
         """Joint names in the model's role order (the JointState order)."""
-        return tuple(self.joints[r] for r in self.params.joint_roles)
+        return tuple(self.joints[r] for r in self.model_params.joint_roles)
 
     def ordered(
         self, values: dict[str, float], names: tuple[str, ...] | None = None

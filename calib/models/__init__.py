@@ -15,7 +15,7 @@ from calib.models.tricycle import Tricycle
 from calib.models.tricycle_asymmetric import TricycleAsymmetric
 
 MODELS: dict[str, type[KinematicModel]] = {
-    m.params.name: m
+    m.model_params.name: m
     for m in (
         Tricycle,
         Differential,

@@ -29,7 +29,7 @@ class Ackermann(KinematicModel):
     travel = D/2 * dphi; rotation = tan(angle) / l * travel.
     """
 
-    params = ACKERMANN
+    model_params = ACKERMANN
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
@@ -45,7 +45,7 @@ class AckermannDual(KinematicModel):
     Joints: ``rear_left``, ``rear_right`` (cumulative rad), ``steering`` (measured, rad).
     """
 
-    params = ACKERMANN_DUAL
+    model_params = ACKERMANN_DUAL
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]

@@ -22,19 +22,19 @@ class KinematicModel(ABC):
     ``params`` (from ``contract.params``) names the model, its joint roles and parameters.
     """
 
-    params: ModelParams
+    model_params: ModelParams
 
     @property
     def name(self) -> str:
-        return self.params.name
+        return self.model_params.name
 
     @property
     def joint_roles(self) -> tuple[str, ...]:
-        return self.params.joint_roles
+        return self.model_params.joint_roles
 
     @property
     def parameters(self) -> tuple[ParameterInfo, ...]:
-        return self.params.parameters
+        return self.model_params.parameters
 
     @abstractmethod
     def increments(

@@ -13,7 +13,7 @@ from contract.params import DIFFERENTIAL
 class Differential(KinematicModel):
     """Wheel radii r_l, r_r and separation b. Joints: ``left``, ``right`` (cumulative, rad)."""
 
-    params = DIFFERENTIAL
+    model_params = DIFFERENTIAL
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]

@@ -23,7 +23,7 @@ class Mecanum(KinematicModel):
     """Joints: ``front_left``, ``front_right``, ``rear_left``, ``rear_right`` (cumulative
     rad, each positive when its wheel rolls the robot forwards)."""
 
-    params = MECANUM
+    model_params = MECANUM
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]

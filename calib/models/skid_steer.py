@@ -25,7 +25,7 @@ class SkidSteer(KinematicModel):
     r_l * dphi_left) / B, each side's dphi the mean of its two wheels.
     """
 
-    params = SKID_STEER
+    model_params = SKID_STEER
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]

@@ -17,7 +17,7 @@ class Tricycle(KinematicModel):
     Real steering angle = steering_scale * measured + steering_offset.
     """
 
-    params = TRICYCLE
+    model_params = TRICYCLE
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]

@@ -23,7 +23,7 @@ class TricycleAsymmetric(KinematicModel):
     wheel rolls backwards uses the reverse offset.
     """
 
-    params = TRICYCLE_ASYMMETRIC
+    model_params = TRICYCLE_ASYMMETRIC
 
     def increments(
         self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
