@@ -28,7 +28,7 @@ from contract.sections import (
     TopicsSection,
     ZenohSection,
 )
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 
 # A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
 SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]

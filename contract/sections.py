@@ -15,7 +15,7 @@ from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from contract.choices import PAIRINGS, PairingName
 from contract.schema import Number, Section, Texts, resolve
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 
 
 def _base_dir(info: ValidationInfo) -> Path:

@@ -10,7 +10,7 @@ import pytest
 from agent.exports import degree_keys, laser_frames, static_frames
 from agent.robotfile import RobotFileError, load_robot
 from contract.params import hint, human_unit, is_angle, laser_pose, laser_view
-from contract.watchspec import default_min_change
+from contract.watch import default_min_change
 from tests.robots import TRICYCLE as ONE
 
 TWO = """

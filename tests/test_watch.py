@@ -15,7 +15,7 @@ from agent.watch.confirm import Confirmer, Window
 from agent.watch.judge import CONSISTENT, DRIFT, INSUFFICIENT, judge
 from agent.watch.store import WatchStore
 from agent.watch.windows import Motion, Planner
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 from drivers.sim.simulate import reference_robot_toml
 
 IN_FORCE = {"laser_yaw": 0.0, "laser_x": 0.2, "wheel_diameter": 0.15}

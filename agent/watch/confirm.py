@@ -17,7 +17,7 @@ from typing import Any
 
 from agent.watch.judge import CONSISTENT, DRIFT
 from contract.params import is_angle
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 
 
 @dataclass

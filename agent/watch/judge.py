@@ -20,7 +20,7 @@ from typing import Any
 
 from agent.states import WatchVerdict
 from contract.params import human_unit, is_angle
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 
 CONSISTENT, DRIFT, INSUFFICIENT = (
     WatchVerdict.CONSISTENT, WatchVerdict.DRIFT, WatchVerdict.INSUFFICIENT

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from calib.models import KinematicModel, get_model
-from contract.watchspec import WatchSection
+from contract.watch import WatchSection
 
 
 class Motion:
