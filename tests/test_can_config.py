@@ -8,11 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from agent.robotfile import load_robot
+from agent.robotfile import RobotFileError, load_robot
 from drivers.can.config import (
     REFERENCE_DBC,
     CanConfig,
-    CanConfigError,
     load_dbc,
     parse_can_section,
 )
@@ -91,22 +90,22 @@ def test_other_keys_go_to_python_can() -> None:
     ],
 )
 def test_bad_values_name_the_key(table: dict, names: str) -> None:
-    with pytest.raises(CanConfigError, match=names):
+    with pytest.raises(RobotFileError, match=names):
         parse_can_section(table)
 
 
 def test_dbc_is_checked_against_the_signals(tmp_path: Path) -> None:
-    with pytest.raises(CanConfigError, match="no such file"):
+    with pytest.raises(RobotFileError, match="no such file"):
         load_dbc(parse_can_section({"dbc": "missing.dbc"}, tmp_path))
     bad = tmp_path / "bad.dbc"
     bad.write_text("this is not a DBC")
-    with pytest.raises(CanConfigError, match="not a valid DBC"):
+    with pytest.raises(RobotFileError, match="not a valid DBC"):
         load_dbc(parse_can_section({"dbc": "bad.dbc"}, tmp_path))
-    with pytest.raises(CanConfigError, match=r"\[can.wheel\] message 'Nope'.*TractionTPDO1"):
+    with pytest.raises(RobotFileError, match=r"\[can.wheel\] message 'Nope'.*TractionTPDO1"):
         load_dbc(parse_can_section({"wheel": {"message": "Nope"}}))
-    with pytest.raises(CanConfigError, match=r"\[can.steering\] status_signal 'X'"):
+    with pytest.raises(RobotFileError, match=r"\[can.steering\] status_signal 'X'"):
         load_dbc(parse_can_section({"steering": {"status_signal": "X"}}))
-    with pytest.raises(CanConfigError, match="counter_bits 40 exceeds"):
+    with pytest.raises(RobotFileError, match="counter_bits 40 exceeds"):
         load_dbc(parse_can_section({"wheel": {"counter_bits": 40}}))
 
 
@@ -124,5 +123,5 @@ def test_source_from_robot_file(tmp_path: Path) -> None:
 
 def test_source_needs_a_can_section(sample_data: Path) -> None:
     spec = load_robot(sample_data / "sample_differential.robot.toml")
-    with pytest.raises(CanConfigError, match=re.escape("[can] section is required")):
+    with pytest.raises(RobotFileError, match=re.escape("[can] section is required")):
         source_from_robot(spec)

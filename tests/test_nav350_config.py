@@ -7,7 +7,7 @@ import re
 import pytest
 
 from agent.robotfile import RobotFileError, load_robot
-from drivers.nav350.config import Nav350ConfigError, config_from_table
+from drivers.nav350.config import config_from_table
 from drivers.nav350.source import Nav350Source, source_from_robot
 
 
@@ -38,7 +38,7 @@ def test_defaults_follow_the_framing():
     ],
 )
 def test_bad_tables_name_the_key(table, message):
-    with pytest.raises(Nav350ConfigError, match=re.escape(message)) as info:
+    with pytest.raises(RobotFileError, match=re.escape(message)) as info:
         config_from_table(table)
     assert isinstance(info.value, RobotFileError)
     assert str(info.value).startswith("[nav350]")
@@ -58,5 +58,5 @@ def test_source_from_robot_reads_section_and_topics(sample_data, tmp_path):
 def test_robot_file_without_host_fails_clearly(sample_data, tmp_path):
     text = (sample_data / "sample_tricycle.robot.toml").read_text() + "\n[nav350]\nport = 2111\n"
     (tmp_path / "r.toml").write_text(text)
-    with pytest.raises(Nav350ConfigError, match="host is required"):
+    with pytest.raises(RobotFileError, match="host is required"):
         source_from_robot(load_robot(tmp_path / "r.toml"))

@@ -49,12 +49,13 @@ def register(subparsers: Any) -> None:
 
 def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, str]]:
     from agent.robotfile import load_robot
-    from drivers.can.config import CanConfigError, parse_can_section, with_dbc
+    from contract.robotfile import RobotFileError
+    from drivers.can.config import parse_can_section, with_dbc
 
     names = tuple(args.joints.split(","))
     if args.robot is None:
         if len(names) != 2 or not all(names):
-            raise CanConfigError(f"--joints must be two names, wheel,steering; got {args.joints!r}")
+            raise RobotFileError(f"--joints must be two names, wheel,steering; got {args.joints!r}")
         return parse_can_section({}), (names[0], names[1])
     spec = load_robot(args.robot)
     for text in spec.warnings:
@@ -62,7 +63,7 @@ def _config(args: argparse.Namespace) -> tuple[CanConfig, tuple[str, str]]:
     config = with_dbc(spec.can or parse_can_section({}, model=spec.model))
     joints = tuple(spec.joints[role] for role in config.roles)
     if len(joints) != 2:  # the log's joint states drive two joints (wheel, steering)
-        raise CanConfigError(
+        raise RobotFileError(
             f"{args.robot}: fake-can drives two CAN joints, the robot has {len(joints)}"
         )
     return config, (joints[0], joints[1])
@@ -104,7 +105,7 @@ def _replay(server: SocketcandServer, args: argparse.Namespace, stop: threading.
 def run(args: argparse.Namespace) -> int:
     from contract.mcap_reader import LogError
     from contract.robotfile import RobotFileError
-    from drivers.can.config import CanConfigError, load_dbc
+    from drivers.can.config import load_dbc
     from drivers.can.fake import joint_arrays
     from drivers.can.replay import ReplayError, read_frames
     from drivers.can.socketcand import SocketcandServer
@@ -123,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         if args.candump is not None:
             next(iter(read_frames(args.candump)), None)
         server = SocketcandServer("127.0.0.1", args.port, args.channel)
-    except (CanConfigError, RobotFileError, LogError, ReplayError, OSError) as exc:
+    except (RobotFileError, LogError, ReplayError, OSError) as exc:
         print(f"fake-can: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     stop = threading.Event()

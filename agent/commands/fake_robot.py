@@ -64,7 +64,6 @@ def _write_ready(path: Path, info: dict[str, Any]) -> None:
 def run(args: argparse.Namespace) -> int:
     from agent.robotfile import RobotFileError, load_robot
     from contract.mcap_reader import LogError
-    from drivers.can.config import CanConfigError
     from drivers.sim.virtual_robot import VirtualRobot
 
     for name in ("nav350_port", "can_port"):
@@ -81,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
             args.log, spec, base_dir=args.robot.parent, **{k: getattr(args, k) for k in same}
         )
         robot.start()
-    except (RobotFileError, LogError, CanConfigError, ValueError) as exc:
+    except (RobotFileError, LogError, ValueError) as exc:
         print(f"selfcal: bad input: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     except OSError as exc:

@@ -20,7 +20,6 @@ from drivers.can.section import DEFAULT_BUS, AngleSignal, CanConfig, CounterSign
 
 REFERENCE_DBC = Path(__file__).with_name("reference.dbc")
 DIFFERENTIAL_DBC = Path(__file__).with_name("differential.dbc")
-CanConfigError = RobotFileError  # one error type for every robot-file problem
 
 __all__ = [
     "DEFAULT_BUS",
@@ -28,7 +27,6 @@ __all__ = [
     "REFERENCE_DBC",
     "AngleSignal",
     "CanConfig",
-    "CanConfigError",
     "CounterSignal",
     "dbc_path",
     "load_dbc",
@@ -44,7 +42,7 @@ def parse_can_section(
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
     config, problems = check_can(table, model_params(model), base)
     if config is None:
-        raise CanConfigError("\n".join(problems), list(problems))
+        raise RobotFileError("\n".join(problems), list(problems))
     return with_dbc(config)
 
 
@@ -62,14 +60,14 @@ def _signal(db: Database, where: str, message: str, signal: str, what: str = "si
         msg = db.get_message_by_name(message)
     except KeyError:
         names = sorted(m.name for m in db.messages)
-        raise CanConfigError(
+        raise RobotFileError(
             f"{where} message {message!r} not in the DBC; messages: {names}"
         ) from None
     try:
         return msg.get_signal_by_name(signal)
     except KeyError:
         names = sorted(s.name for s in msg.signals)
-        raise CanConfigError(
+        raise RobotFileError(
             f"{where} {what} {signal!r} not in message {message}; signals: {names}"
         ) from None
 
@@ -85,21 +83,21 @@ def load_dbc(config: CanConfig) -> Database:
     try:
         db = cantools.database.load_file(str(path), database_format="dbc")
     except FileNotFoundError:
-        raise CanConfigError(f"[can] dbc: no such file {path}") from None
+        raise RobotFileError(f"[can] dbc: no such file {path}") from None
     except Exception as exc:  # noqa: BLE001 - cantools raises many parse error types
-        raise CanConfigError(f"[can] dbc: {path} is not a valid DBC file: {exc}") from None
+        raise RobotFileError(f"[can] dbc: {path} is not a valid DBC file: {exc}") from None
     if not isinstance(db, Database):  # load_file may also return a diagnostics database
-        raise CanConfigError(f"[can] dbc: {path} is not a CAN database")
+        raise RobotFileError(f"[can] dbc: {path} is not a CAN database")
     for role, joint in config.joints.items():
         where = _where(config, role)
         sig = _signal(db, where, joint.message, joint.signal)
         if isinstance(joint, CounterSignal):
             if sig.is_float:
-                raise CanConfigError(
+                raise RobotFileError(
                     f"{where} signal {joint.signal} is a float; a counter is needed"
                 )
             if joint.counter_bits is not None and joint.counter_bits > sig.length:
-                raise CanConfigError(
+                raise RobotFileError(
                     f"{where} counter_bits {joint.counter_bits} exceeds the {sig.length}-bit "
                     f"signal {joint.signal}"
                 )

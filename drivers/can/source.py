@@ -15,9 +15,9 @@ from collections.abc import Sequence
 import can
 from cantools.database import Database
 
-from contract.robotfile import RobotFile
+from contract.robotfile import RobotFile, RobotFileError
 from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
-from drivers.can.config import CanConfig, CanConfigError, load_dbc, with_dbc
+from drivers.can.config import CanConfig, load_dbc, with_dbc
 from drivers.can.joints import JointStream
 from drivers.source import Backoff, ThreadedSource
 
@@ -136,7 +136,7 @@ def source_from_robot(spec: RobotFile) -> CanJointSource:
     """The CAN driver a robot file describes: its validated ``[can]`` and every joint of
     its model, in role order (the loader resolved the paths)."""
     if spec.can is None:
-        raise CanConfigError("[can] section is required to record over CAN")
+        raise RobotFileError("[can] section is required to record over CAN")
     config = with_dbc(spec.can)
     names = tuple(spec.joints[role] for role in config.roles)
     return CanJointSource(config, names, joints_topic=spec.topics.joints)

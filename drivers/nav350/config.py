@@ -20,10 +20,8 @@ from contract.schema import Number, Problems, Section, Text, check, hint, table
 from drivers.nav350.defaults import DEFAULT_PASSWORD, DEFAULT_PORTS
 
 _HEX8 = re.compile(r"[0-9A-Fa-f]{8}\Z")
-Nav350ConfigError = RobotFileError  # one error type for every robot-file problem
 
-__all__ = ["DEFAULT_PASSWORD", "DEFAULT_PORTS", "Nav350Config", "Nav350ConfigError",
-           "check_nav350", "config_from_table"]
+__all__ = ["DEFAULT_PASSWORD", "DEFAULT_PORTS", "Nav350Config", "check_nav350", "config_from_table"]
 
 
 class Nav350Config(Section):
@@ -117,5 +115,5 @@ def config_from_table(table: dict[str, Any]) -> Nav350Config:
     """Validate a raw ``[nav350]`` table (as parsed from TOML) into a Nav350Config."""
     config, problems = check_nav350(table)
     if not isinstance(config, Nav350Config):
-        raise Nav350ConfigError("\n".join(problems), list(problems))
+        raise RobotFileError("\n".join(problems), list(problems))
     return config
