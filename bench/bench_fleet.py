@@ -1,4 +1,4 @@
-"""Fleet service under N robots: ``python bench/bench_fleet.py --robots N [--seconds 60]``.
+"""Fleet service under N robots: ``python -m bench.bench_fleet --robots N [--seconds 60]``.
 
 Processes, loopback only: ``selfcal router``; ``selfcal fleet`` (SQLite) as a client of it;
 ``bench/fleet_load.py`` playing N robots through the router (status 1 Hz, liveliness,
@@ -29,11 +29,9 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from agent.rig import free_port
 
-from tests.zenoh_harness import free_port  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 RESULTS = ROOT / "bench" / "results"
 TICKS = os.sysconf("SC_CLK_TCK")
@@ -147,7 +145,7 @@ def run(args: argparse.Namespace, work: Path) -> dict[str, Any]:
                          http, "--status-every", str(args.status_every), "--log-level",
                          "warning"], stderr=open(work / "fleet.log", "w"))  # noqa: SIM115
         wait_http(f"http://{http}/api/stats", service)
-        load = start([sys.executable, str(ROOT / "bench" / "fleet_load.py"), "--connect",
+        load = start([sys.executable, "-m", "bench.fleet_load", "--connect",
                       endpoint, "--robots", str(args.robots), "--seconds", str(args.seconds),
                       "--out", str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                      text=True)

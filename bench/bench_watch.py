@@ -1,6 +1,6 @@
 """The drift watch's cost: the worker's CPU share and the recorder's latency while watching.
 
-Run: ``python bench/bench_watch.py [--seconds 120]``. The ordinary drive (shunting,
+Run: ``python -m bench.bench_watch [--seconds 120]``. The ordinary drive (shunting,
 circles of 2 m and 1.2 m one way, straights, a person walking by) is played by
 ``selfcal fake-robot`` and recorded by ``selfcal agent``, each its own process on loopback,
 twice: with ``[agent.watch] mode = "off"``, then with the default watch (``propose``).
@@ -23,10 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from agent import rig
 
-from agent import rig  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 P99_LIMIT_MS = 100.0
 WARM_UP_S = 60.0  # the default window_s: no window is due before

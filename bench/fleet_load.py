@@ -1,6 +1,6 @@
 """Load generator for bench/bench_fleet.py: N robots on Zenoh in the agent's exact schema.
 
-``python bench/fleet_load.py --connect ENDPOINT --robots N --seconds S --out FILE``
+``python -m bench.fleet_load --connect ENDPOINT --robots N --seconds S --out FILE``
 
 Robots are spread over ``--sessions`` client sessions of one router. Each robot: a
 liveliness token, a status put at 1 Hz (the agent's status, with a ``watch`` object), a
@@ -26,11 +26,7 @@ from typing import Any
 
 import zenoh
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from agent.api import encode  # noqa: E402
+from agent.api import encode
 
 PARAMS = {"wheel_diameter": 0.1522, "wheelbase": 0.5891, "steering_offset": -0.98995,
           "laser_x": 0.194, "laser_y": 0.0, "laser_yaw": 0.0012}
