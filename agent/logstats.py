@@ -14,8 +14,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
 
 from agent.times import iso_ns
+from agent.windows import find_manoeuvres
+from calib.models import get_model
+from contract.log import load_log
+from contract.mcap_reader import _check_header, log_files
 
 if TYPE_CHECKING:
     from contract.arrays import LogData
@@ -27,11 +33,6 @@ MAX_GAPS_LISTED = 20
 
 def _raw_times(files: list[Path]) -> tuple[dict[str, list[int]], dict[str, str]]:
     """Log times (ns) per topic and each topic's message type, from the raw records."""
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-
-    from contract.mcap_reader import _check_header
-
     times: dict[str, list[int]] = {}
     types: dict[str, str] = {}
     for path in files:
@@ -107,8 +108,6 @@ def joint_ranges(log: LogData) -> dict[str, dict[str, float]]:
 
 def motion(log: LogData, spec: RobotFile) -> dict[str, float]:
     """Distance driven (m, forwards and backwards), turning (rad) under the initial values."""
-    from calib.models import get_model
-
     model = get_model(spec.model)
     defaults = {
         p.name: p.default for p in spec.model_params.all_parameters() if p.default is not None
@@ -130,8 +129,6 @@ def motion(log: LogData, spec: RobotFile) -> dict[str, float]:
 
 def manoeuvre_rows(log: LogData, spec: RobotFile, t0: int) -> list[dict[str, Any]]:
     """The detector's manoeuvres: window (s from the log's start, ISO), turns, travel."""
-    from agent.windows import find_manoeuvres
-
     rows = []
     margin = spec.agent.window_margin_s
     for n, d in enumerate(find_manoeuvres(log, spec), start=1):
@@ -155,9 +152,6 @@ def manoeuvre_rows(log: LogData, spec: RobotFile, t0: int) -> list[dict[str, Any
 
 def inspect_log(path: Path, spec: RobotFile | None) -> dict[str, Any]:
     """The whole report as one JSON-able dict (see the module docstring)."""
-    from contract.log import load_log
-    from contract.mcap_reader import log_files
-
     files = log_files(path)
     rows, t0, t1 = topic_table(files)
     report: dict[str, Any] = {

@@ -18,6 +18,9 @@ from typing import Any
 from pydantic import BaseModel
 
 from contract.params import ModelParams, ParameterInfo, model_params
+from contract.sections import AgentSection, ZenohSection
+from drivers.nav350.config import Nav350Config
+from drivers.sim.simulate import REFERENCE
 
 TIME_OFFSET_BOX_S = 0.1  # s: the NAV350's answer latency is unknown, about this at most
 
@@ -159,10 +162,6 @@ def _section(name: str, values: dict[str, Any], skip: tuple[str, ...] = ()) -> l
 
 def robot_file(model: str, robot_id: str = "my-robot") -> str:
     """The robot file text for ``model`` (ValueError names the known models)."""
-    from contract.sections import AgentSection, ZenohSection
-    from drivers.nav350.config import Nav350Config
-    from drivers.sim.simulate import REFERENCE
-
     described = model_params(model)  # its parameters, joint roles and manoeuvre
     ref = REFERENCE[model]
     initial, bounds = _parameter_lines(described, dict(ref), nav350=True)

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from agent.detector import ManoeuvreDetector
+from agent.provenance import data_span
 from agent.times import iso_ns, parse_iso
 
 if TYPE_CHECKING:
@@ -51,8 +53,6 @@ class Window:
 
 def find_manoeuvres(log: LogData, spec: RobotFile) -> list[Detection]:
     """Every manoeuvre the agent's detector finds in ``log``'s joints, in time order."""
-    from agent.detector import ManoeuvreDetector
-
     detector = ManoeuvreDetector(spec.model, spec.initial, spec.agent.detector)
     found: list[Detection] = []
     joints = log.joints
@@ -96,8 +96,6 @@ def choose_window(
     manoeuvre: int | None = None,
 ) -> Window | None:
     """The window the options ask for (None: the whole log); WindowError when unusable."""
-    from agent.provenance import data_span
-
     if manoeuvre is not None and (start is not None or end is not None):
         raise WindowError("--manoeuvre cannot be combined with --start or --end")
     log_start, log_end = data_span(log)

@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 
 from agent import rig
+from drivers.sim import drive as legs
+from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,8 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     if not 30.0 <= args.seconds <= 3600.0:
         print("bench_watch: --seconds must be in 30..3600", file=sys.stderr)
         return 2
-    from drivers.sim import drive as legs
-    from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
 
     loops = int((WARM_UP_S + args.seconds) // 99) + 2
     with tempfile.TemporaryDirectory(prefix="bench-watch-") as tmp:

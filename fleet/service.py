@@ -14,8 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import uvicorn
+import zenoh
+
 from fleet import actions, views
+from fleet.ingest import Ingest
+from fleet.live import watch_windows
 from fleet.store import Store
+from fleet.web.app import create_app
 
 log = logging.getLogger(__name__)
 
@@ -51,13 +57,6 @@ class ServiceConfig:
 def serve(zenoh_config: Any, options: ServiceConfig,
           on_ready: Callable[[str], None] | None = None) -> int:
     """Run until stopped; raises ServiceError when it cannot start."""
-    import uvicorn
-    import zenoh
-
-    from fleet.ingest import Ingest
-    from fleet.live import watch_windows
-    from fleet.web.app import create_app
-
     try:
         host, port = parse_http(options.http)
         tokens = actions.load_tokens(options.token_file) if options.token_file else None

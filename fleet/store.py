@@ -26,6 +26,7 @@ from sqlalchemy import (
     select,
     update,
 )
+from sqlalchemy.dialects import postgresql, sqlite
 
 from fleet import schema as t
 from fleet.times import parse_iso
@@ -111,8 +112,6 @@ class Store:
     # -- writing ------------------------------------------------------------------------
     def _ignoring_duplicates(self, table: Any) -> Any:
         """An INSERT that skips rows whose primary key is there (another service wrote it)."""
-        from sqlalchemy.dialects import postgresql, sqlite
-
         if self.engine.dialect.name == "sqlite":
             return sqlite.insert(table).on_conflict_do_nothing()
         return postgresql.insert(table).on_conflict_do_nothing()

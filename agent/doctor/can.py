@@ -12,6 +12,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agent.doctor.check import Check, fail, ok, warn
+from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
+from drivers.can.config import load_dbc, with_dbc
+from drivers.can.decoder import FrameDecoder
 
 if TYPE_CHECKING:
     from contract.robotfile import RobotFile
@@ -34,10 +37,6 @@ def _steering_offset(spec: RobotFile) -> float:
 
 def check_can(spec: RobotFile, seconds: float) -> CanFacts:
     """Every CAN check of ``spec``'s ``[can]`` over ``seconds`` of listening."""
-    from drivers.can.bus import BusOpenError, close_bus, describe, open_bus
-    from drivers.can.config import load_dbc, with_dbc
-    from drivers.can.decoder import FrameDecoder
-
     assert spec.can is not None
     facts = CanFacts()
     out = facts.checks

@@ -9,7 +9,10 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import zenoh
+
 from agent.doctor.check import Check, fail, ok, warn
+from agent.zenoh_config import session_config
 
 if TYPE_CHECKING:
     from contract.robotfile import RobotFile
@@ -55,10 +58,6 @@ def check_state(spec: RobotFile) -> list[Check]:
 def check_zenoh(spec: RobotFile) -> Check:
     """Open (and close) the session the agent would open."""
     try:
-        import zenoh
-
-        from agent.zenoh_config import session_config
-
         table = dict(spec.sections.get("zenoh", {}))
         if spec.zenoh.config is not None:
             table["config"] = str(spec.zenoh.config)

@@ -11,6 +11,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agent.doctor.check import Check, fail, ok, warn
+from drivers.nav350.clock import SensorClock
+from drivers.nav350.probe import Nav350Error, Nav350Probe
+from drivers.nav350.telegrams import ERROR_CODES
+from drivers.unwrap import CounterUnwrapper
 
 if TYPE_CHECKING:
     from contract.robotfile import RobotFile
@@ -43,8 +47,6 @@ def _each(spec: RobotFile, seconds: float) -> Nav350Facts:
 
 def check_nav350(spec: RobotFile, seconds: float) -> Nav350Facts:
     """Every NAV350 check of ``spec``'s ``[nav350]``, stopping at the first failure."""
-    from drivers.nav350.probe import Nav350Error, Nav350Probe
-
     if isinstance(spec.nav350, dict):  # [nav350.<laser>]: each checked, named by its laser
         return _each(spec, seconds)
     cfg = spec.nav350
@@ -72,8 +74,6 @@ def check_nav350(spec: RobotFile, seconds: float) -> Nav350Facts:
         probe.formats()
         err, mode = probe.navigation()
         if err != 0 or mode != 4:
-            from drivers.nav350.telegrams import ERROR_CODES
-
             out.append(fail("nav350 navigation mode",
                             f"mNEVAChangeState 4 refused: error {err} "
                             f"({ERROR_CODES.get(err, '?')}), mode {mode}",
@@ -97,9 +97,6 @@ def check_nav350(spec: RobotFile, seconds: float) -> Nav350Facts:
 
 def _scans(probe, cfg, seconds: float) -> list[Check]:  # noqa: ANN001 - the probe, its config
     """Poll as the driver does for ``seconds``: rate, beams, clock settled and drift."""
-    from drivers.nav350.clock import SensorClock
-    from drivers.unwrap import CounterUnwrapper
-
     clock = SensorClock(min_span_s=max(1.0, 0.6 * seconds))
     unwrap = CounterUnwrapper(32)
     stamps, beams, codes = [], set(), []

@@ -27,6 +27,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 from starlette.templating import Jinja2Templates
 
+from contract.params import MODELS
 from fleet import actions, views
 from fleet.store import Store
 
@@ -57,8 +58,6 @@ def _count(request: Request, name: str, low: int = 1) -> int | None:
 
 def units() -> dict[str, list[Any]]:
     """``{parameter: [factor, unit]}`` that show each known parameter to a person."""
-    from contract.params import MODELS
-
     return {i.name: list(i.human()) for m in MODELS.values() for i in m.all_parameters()}
 
 
