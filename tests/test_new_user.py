@@ -21,6 +21,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from agent.rig import free_port
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -341,20 +343,14 @@ def test_readme_first_hour_from_init_to_a_calibration(tmp_path):
     robot, doctor, record, inspect, calibrate; the result is within the engine's
     tolerances of the simulator's truth. The ports are swapped for free ones (other tests
     may hold the README's), nothing else is changed."""
-    import socket
-
-    def free() -> int:
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            return s.getsockname()[1]
-
     script = _readme_walkthrough()
     assert script.startswith("selfcal init --model tricycle")
     for port in ("2111", "29536"):
         assert port in script
-        script = script.replace(port, str(free()))
+        script = script.replace(port, str(free_port()))
+    listen = f"tcp/127.0.0.1:{free_port()}"
     script = script.replace('state_dir = "state"\n',
-                            f'state_dir = "state"\n[zenoh]\nlisten = ["tcp/127.0.0.1:{free()}"]\n')
+                            f'state_dir = "state"\n[zenoh]\nlisten = ["{listen}"]\n')
     bin_dir = Path(sys.executable).parent
     env = dict(os.environ, PYTHONPATH=str(REPO), PATH=f"{bin_dir}:{os.environ['PATH']}")
     (tmp_path / "walk.sh").write_text(script)
