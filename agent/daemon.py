@@ -26,13 +26,13 @@ from agent.jobs import Job, WorkerProcess
 from agent.notify import Notifier, Watchdog
 from agent.recorder import SegmentRecorder
 from agent.requests import TriggerReply, TriggerRequest
-from agent.settings import AgentSettings
 from agent.states import AgentState, Phase, Trigger, WorkerExit, job_phase
 from agent.status import job_progress
 from agent.store import StateStore, new_id
 from agent.times import iso, utc_now
 from agent.watch.runner import WatchRunner
 from contract.robotfile import RobotFile
+from contract.sections import AgentSection
 from drivers.source import Source
 
 log = logging.getLogger("selfcal.agent")
@@ -69,7 +69,7 @@ class Agent:
         self,
         spec: RobotFile,
         robot_file: Path,
-        settings: AgentSettings,
+        settings: AgentSection,
         sources: Sequence[Source],
         *,
         fleet: Callable[[Agent], Any] | None = None,

@@ -7,8 +7,6 @@ from pathlib import Path
 from contract.robotfile import RobotFile
 from contract.sections import AgentSection
 
-AgentSettings = AgentSection
-
 
 def agent_settings(spec: RobotFile, state_dir: Path | None = None) -> AgentSection:
     """``spec.agent``; a ``--state-dir`` overrides the file's and, unless the file names a
