@@ -50,8 +50,8 @@ class Confirmed:
 class Confirmer:
     """Streaks of agreeing drift windows; ``feed`` returns a Confirmed drift once."""
 
-    def __init__(self, spec: WatchSection) -> None:
-        self.spec = spec
+    def __init__(self, section: WatchSection) -> None:
+        self.section = section
         self.streak: list[Window] = []
         self.confirmed: Confirmed | None = None
 
@@ -63,9 +63,9 @@ class Confirmer:
             return False
         for name in a.drifted:
             gap = abs(a.estimate[name] - b.estimate[name])
-            spread = self.spec.z_threshold * math.hypot(a.sigma.get(name, 0.0),
+            spread = self.section.z_threshold * math.hypot(a.sigma.get(name, 0.0),
                                                         b.sigma.get(name, 0.0))
-            if gap > max(self.spec.change_needed(name, is_angle(name)), spread):
+            if gap > max(self.section.change_needed(name, is_angle(name)), spread):
                 return False
         return True
 
@@ -83,7 +83,7 @@ class Confirmer:
         if self.streak and not self.agrees(self.streak[-1], window):
             self.streak = []
         self.streak.append(window)
-        if len(self.streak) >= self.spec.confirm:
+        if len(self.streak) >= self.section.confirm:
             self.confirmed = Confirmed(list(self.streak))
             return self.confirmed
         return None

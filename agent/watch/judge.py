@@ -65,7 +65,7 @@ def judge(
     result: Mapping[str, Any],
     in_force: Mapping[str, float],
     in_force_sigma: Mapping[str, float],
-    spec: WatchSection,
+    section: WatchSection,
     max_rejected_fraction: float = 0.3,
 ) -> Judgement:
     """The verdict of one window's result (the result JSON of ``selfcal calibrate``)."""
@@ -85,8 +85,8 @@ def judge(
         if not (combined > 0 and math.isfinite(combined)):
             continue
         z[name], change[name] = delta / combined, delta
-        needed = spec.change_needed(name, is_angle(name))
-        if abs(z[name]) > spec.z_threshold and abs(delta) > needed:
+        needed = section.change_needed(name, is_angle(name))
+        if abs(z[name]) > section.z_threshold and abs(delta) > needed:
             drifted.append(name)
             notes.append(f"{name} moved {_show(name, delta)} ({z[name]:+.1f} sigma)")
     if not z:

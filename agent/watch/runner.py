@@ -41,14 +41,14 @@ class WatchRunner:
 
     def __init__(self, agent: Agent) -> None:
         self.agent = agent
-        self.spec = agent.settings.watch
-        self.store = WatchStore(agent.settings.state_dir, self.spec.keep)
+        self.section = agent.settings.watch
+        self.store = WatchStore(agent.settings.state_dir, self.section.keep)
         self.jobs_dir = agent.settings.state_dir / "watch-jobs"
         shutil.rmtree(self.jobs_dir, ignore_errors=True)  # what a crash left
-        keep = self.spec.window_s + 2 * self.spec.every_s + 10.0
+        keep = self.section.window_s + 2 * self.section.every_s + 10.0
         self.motion = Motion(agent.spec.model, agent.store.initial(), keep)
-        self.planner = Planner(self.spec, agent.clock_ns())
-        self.confirmer = Confirmer(self.spec)
+        self.planner = Planner(self.section, agent.clock_ns())
+        self.confirmer = Confirmer(self.section)
         self.queued: tuple[int, int] | None = None  # a window waiting for its data on disk
         self.worker: WorkerProcess | None = None
         self.pin: int | None = None
@@ -57,7 +57,7 @@ class WatchRunner:
 
     @property
     def on(self) -> bool:
-        return self.spec.mode != "off"
+        return self.section.mode != "off"
 
     # ------------------------------------------------------------------ the loop
 
@@ -166,7 +166,7 @@ class WatchRunner:
         current = self.agent.store.current
         sigma = (current or {}).get("uncertainty") or {}
         max_rejected = self.agent.settings.gates.max_rejected_fraction
-        j = judge(result, in_force, sigma, self.spec, max_rejected)
+        j = judge(result, in_force, sigma, self.section, max_rejected)
         body = {k: v for k, v in result.items() if k not in ("exit", "report")}
         self._judged(window, body, j.verdict, z=j.z, drifted=list(j.drifted),
                      reasons=list(j.reasons), entry_id=job_id)
@@ -210,14 +210,14 @@ class WatchRunner:
             "in_force": latest["in_force"],
             "since": first["created"],
             "watch": confirmed.ids,
-            "mode": self.spec.mode,
+            "mode": self.section.mode,
             "applied": None,
         }
         log.warning(
             "calibration drift confirmed by %d windows: %s", len(confirmed.ids),
             "; ".join(latest["reasons"]),
         )
-        if self.spec.mode == "auto":
+        if self.section.mode == "auto":
             entry, reasons = self.history_entry(latest)
             if reasons:
                 log.warning("drift not applied: %s", "; ".join(reasons))
@@ -275,5 +275,5 @@ class WatchRunner:
     def status(self) -> dict[str, Any]:
         """``status.watch``: mode, the last verdict and when, the confirmed drift if any."""
         running = self.worker.job.id if self.worker is not None else None
-        return {"mode": self.spec.mode, "last": self.last, "drift": self.drift,
+        return {"mode": self.section.mode, "last": self.last, "drift": self.drift,
                 "running": running}

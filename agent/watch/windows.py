@@ -53,8 +53,8 @@ class Motion:
 class Planner:
     """When the next window is due, and whether it has the motion it needs."""
 
-    def __init__(self, spec: WatchSection, start_ns: int) -> None:
-        self.spec = spec
+    def __init__(self, section: WatchSection, start_ns: int) -> None:
+        self.section = section
         self.reset(start_ns)
 
     def reset(self, start_ns: int) -> None:
@@ -65,7 +65,7 @@ class Planner:
     def due(self, now_ns: int) -> tuple[int, int] | None:
         """The window ending now when one is due: every ``every_s`` s once a whole
         ``window_s`` lies after the last reset."""
-        length, every = int(self.spec.window_s * 1e9), int(self.spec.every_s * 1e9)
+        length, every = int(self.section.window_s * 1e9), int(self.section.every_s * 1e9)
         if now_ns - self.floor_ns < length or now_ns - self.last_end_ns < every:
             return None
         self.last_end_ns = now_ns
@@ -74,13 +74,13 @@ class Planner:
     def shortfall(self, travel: float, turn: float) -> list[str]:
         """Why a window with this motion is not worth calibrating (empty: it is)."""
         out = []
-        if travel < self.spec.min_travel:
+        if travel < self.section.min_travel:
             out.append(
-                f"too little motion: {travel:.1f} m of travel, needs {self.spec.min_travel:g}"
+                f"too little motion: {travel:.1f} m of travel, needs {self.section.min_travel:g}"
             )
-        if turn < self.spec.min_turn:
+        if turn < self.section.min_turn:
             out.append(
                 f"too little turning: {np.degrees(turn):.0f} deg, needs "
-                f"{np.degrees(self.spec.min_turn):.0f}"
+                f"{np.degrees(self.section.min_turn):.0f}"
             )
         return out
