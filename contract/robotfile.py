@@ -169,18 +169,18 @@ def _agent(
     if isinstance(watch, dict):  # its keys are the model's parameters: checked below
         change_given = watch.get("min_change")
         agent["watch"] = {k: v for k, v in watch.items() if k != "min_change"}
-    spec = check(AgentSection, problems, ("agent",), agent, context={"base_dir": base_dir})
+    section = check(AgentSection, problems, ("agent",), agent, context={"base_dir": base_dir})
     path = ("agent", "gates", "max_sigma")
     sigma_t = flatten(problems, path, table(problems, path, sigma_given) or {}, lasers or {}) or {}
     sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
-    spec = spec or AgentSection()
-    gates_spec: GatesSection = spec.gates.model_copy(update={"max_sigma": sigma})
+    section = section or AgentSection()
+    gates_section: GatesSection = section.gates.model_copy(update={"max_sigma": sigma})
     path = ("agent", "watch", "min_change")
     change_t = flatten(problems, path, table(problems, path, change_given) or {}, lasers or {})
     change_t = change_t or {}
     change = angles(problems, warnings, path, change_t, model, positive_only=True) if model else {}
-    watch_spec: WatchSection = spec.watch.model_copy(update={"min_change": change})
-    return spec.model_copy(update={"gates": gates_spec, "watch": watch_spec})
+    watch_section: WatchSection = section.watch.model_copy(update={"min_change": change})
+    return section.model_copy(update={"gates": gates_section, "watch": watch_section})
 
 
 def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSection:
