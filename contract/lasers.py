@@ -43,17 +43,19 @@ def read_lasers(problems: Problems, given: object) -> dict[str, LaserSection]:
         t = table(problems, path, value)
         if t is None:
             continue
-        spec = check(LaserSection, problems, path, t)
-        if spec is None:
+        section = check(LaserSection, problems, path, t)
+        if section is None:
             continue
-        if not spec.topic.startswith("/"):
-            problems.add(path, f"topic must be a topic name starting with '/', got {spec.topic!r}")
+        if not section.topic.startswith("/"):
+            problems.add(
+                path, f"topic must be a topic name starting with '/', got {section.topic!r}"
+            )
             continue
-        if spec.topic in topics:
-            problems.add(path, f"topic {spec.topic!r} is laser {topics[spec.topic]!r}'s too")
+        if section.topic in topics:
+            problems.add(path, f"topic {section.topic!r} is laser {topics[section.topic]!r}'s too")
             continue
-        topics[spec.topic] = name
-        out[name] = spec if spec.frame_id else spec.model_copy(update={"frame_id": name})
+        topics[section.topic] = name
+        out[name] = section if section.frame_id else section.model_copy(update={"frame_id": name})
     return out
 
 

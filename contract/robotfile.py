@@ -186,11 +186,11 @@ def _agent(
 def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSection:
     """``[zenoh]``: mode, endpoints ``proto/host:port``, a JSON5 config file that exists."""
     z = table(problems, ("zenoh",), given) or {}
-    spec = check(ZenohSection, problems, ("zenoh",), z, context={"base_dir": base_dir})
-    if spec is None:
+    section = check(ZenohSection, problems, ("zenoh",), z, context={"base_dir": base_dir})
+    if section is None:
         return ZenohSection()
     for key in ("listen", "connect"):
-        for i, endpoint in enumerate(getattr(spec, key)):
+        for i, endpoint in enumerate(getattr(section, key)):
             m = ENDPOINT.match(endpoint)
             if m is None or int(m.group(2)) > 65535:
                 problems.add(
@@ -198,7 +198,7 @@ def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSection:
                     f"{key}[{i}] must look like proto/host:port "
                     f"(e.g. tcp/127.0.0.1:7447), got {endpoint!r}",
                 )
-    return spec
+    return section
 
 
 def check_robot(

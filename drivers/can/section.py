@@ -239,12 +239,12 @@ def check_can(
     if can is None:
         return None, problems
     own = {k: v for k, v in can.items() if k in OWN_KEYS}
-    spec = check(CanConfig, problems, ("can",), own, context={"base_dir": base_dir})
+    config = check(CanConfig, problems, ("can",), own, context={"base_dir": base_dir})
     bus = _bus(problems, can)
     joints = _joints(problems, can, model) if model is not None else {}
     policies = ("pair", *(model.joint_roles if model else ()))
-    if spec is not None and model is not None and spec.policy not in policies:
-        problems.add(("can",), f"policy must be one of {list(policies)}, got {spec.policy!r}")
-    if problems or spec is None:
+    if config is not None and model is not None and config.policy not in policies:
+        problems.add(("can",), f"policy must be one of {list(policies)}, got {config.policy!r}")
+    if problems or config is None:
         return None, problems
-    return spec.model_copy(update={"bus": bus, "joints": joints}), problems
+    return config.model_copy(update={"bus": bus, "joints": joints}), problems
