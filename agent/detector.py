@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calib.models import KinematicModel, get_model
-from contract.sections import DetectorSection as DetectorThresholds
+from contract.sections import DetectorSection
 
 IDLE, SPIRAL_IN, SPIRAL_OUT = "idle", "spiral_in", "spiral_out"
 _STILL_SPEED = 0.02  # m/s: slower than this is standing still
@@ -116,12 +116,12 @@ class ManoeuvreDetector:
         self,
         model: KinematicModel | str,
         params: Mapping[str, float],
-        thresholds: DetectorThresholds | None = None,
+        thresholds: DetectorSection | None = None,
     ) -> None:
         self.model = get_model(model) if isinstance(model, str) else model
         defaults = {p.name: p.default for p in self.model.parameters if p.default is not None}
         self.params = {**defaults, **params}
-        self.th = thresholds or DetectorThresholds()
+        self.th = thresholds or DetectorSection()
         self._need = 2 * math.pi * self.th.min_turns  # rad, the mean of the halves
         self._half = _HALF_SHARE * self._need  # rad, each half at least
         self._last: tuple[int, np.ndarray] | None = None
@@ -373,7 +373,7 @@ class ManoeuvreDetector:
         )
 
 
-def _best_start(chunks: list[_Chunk], sign: int, need: float, th: DetectorThresholds) -> int | None:
+def _best_start(chunks: list[_Chunk], sign: int, need: float, th: DetectorSection) -> int | None:
     """The earliest start from which the chunks are a complete inward half turning the
     ``sign`` way, or None."""
     travel = np.array([c.travel for c in chunks])
@@ -385,7 +385,7 @@ def _best_start(chunks: list[_Chunk], sign: int, need: float, th: DetectorThresh
     return None
 
 
-def _inward_half(travel: np.ndarray, turn: np.ndarray, th: DetectorThresholds) -> bool:
+def _inward_half(travel: np.ndarray, turn: np.ndarray, th: DetectorSection) -> bool:
     """Whether the radius falls by the ratio from the first to the last eighth of the turn,
     and steadily: in every eighth."""
     cum = np.cumsum(turn)

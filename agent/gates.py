@@ -12,9 +12,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from contract.params import human_unit
-from contract.sections import GatesSection as GateLimits  # [agent.gates], validated at load
+from contract.sections import GatesSection  # [agent.gates], validated at load
 
-__all__ = ["GateLimits", "evaluate"]
+__all__ = ["evaluate"]
 
 
 def _show(name: str, value: float) -> str:
@@ -22,21 +22,21 @@ def _show(name: str, value: float) -> str:
     return f"{value * factor:.4g} {unit}".rstrip()
 
 
-def gate_observable(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+def gate_observable(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
     bad = list(result.get("unobservable") or [])
     if not result.get("observable", False) and not bad:
         bad = ["(unspecified)"]
     return [f"unobservable: {', '.join(bad)}"] if bad else []
 
 
-def gate_edge(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+def gate_edge(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
     return [
         f"{name} ended at the edge of its search box (initial guess or bounds wrong?)"
         for name in result.get("at_edge") or []
     ]
 
 
-def gate_sigma(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+def gate_sigma(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
     out = []
     sigmas = result.get("uncertainty") or {}
     for name, limit in limits.max_sigma.items():
@@ -48,7 +48,7 @@ def gate_sigma(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
     return out
 
 
-def gate_cost(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+def gate_cost(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
     cost = result.get("cost") or {}
     before, after = cost.get("initial"), cost.get("final")
     if before is None or after is None or not (math.isfinite(before) and math.isfinite(after)):
@@ -58,7 +58,7 @@ def gate_cost(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
     return []
 
 
-def gate_rejected(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
+def gate_rejected(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
     used, rejected = int(result.get("pairs", 0)), int(result.get("rejected_pairs", 0))
     total = used + rejected
     if total == 0:
@@ -72,7 +72,7 @@ def gate_rejected(result: Mapping[str, Any], limits: GateLimits) -> list[str]:
 
 
 def gate_jump(
-    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GateLimits
+    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GatesSection
 ) -> list[str]:
     """A change of many combined sigma from the calibration in force needs a clear cost gain."""
     if current is None:
@@ -103,7 +103,7 @@ def gate_jump(
 
 
 def evaluate(
-    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GateLimits
+    result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GatesSection
 ) -> list[str]:
     """Every gate's reasons to refuse ``result``; empty when it may be applied."""
     reasons: list[str] = []

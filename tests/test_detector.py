@@ -8,10 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from agent.detector import (
-    DetectorThresholds,
-    ManoeuvreDetector,
-)
+from agent.detector import ManoeuvreDetector
+from contract.sections import DetectorSection
 from drivers.sim import drive as dv
 from drivers.sim.simulate import SimConfig, simulate_joints
 
@@ -118,7 +116,7 @@ def test_does_not_fire_on_ordinary_routes(seed):
 def test_progress_grows_through_the_manoeuvre():
     drive = dv.Straight(3.0), *dv.calibration_legs(handedness=dv.CCW)
     j = simulate_joints(SimConfig(seed=5, drive=dv.Drive(drive), sim_rate_hz=100.0))
-    det = ManoeuvreDetector("tricycle", j.initial, DetectorThresholds())
+    det = ManoeuvreDetector("tricycle", j.initial, DetectorSection())
     fractions, phases = [], []
     for s, q in zip(j.stamps, j.positions, strict=True):
         if det.feed(int(s), q) is not None:
@@ -141,6 +139,6 @@ def test_stricter_thresholds_refuse_the_reference_manoeuvre():
     drive = dv.calibration_manoeuvre()
     j = simulate_joints(SimConfig(seed=1, drive=drive, sim_rate_hz=100.0))
     for change in ({"min_turns": 2.0}, {"min_radius_ratio": 6.0}, {"max_speed": 0.2}):
-        det = ManoeuvreDetector("tricycle", j.initial, DetectorThresholds(**change))
+        det = ManoeuvreDetector("tricycle", j.initial, DetectorSection(**change))
         found = [det.feed(int(s), q) for s, q in zip(j.stamps, j.positions, strict=True)]
         assert not any(found) and det.finish() is None, change

@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from agent.gates import GateLimits, evaluate
+from agent.gates import evaluate
+from contract.sections import GatesSection
 
 
 def _good() -> dict:
@@ -23,7 +24,7 @@ def _good() -> dict:
     }
 
 
-LIMITS = GateLimits(max_sigma={"wheel_diameter": 1e-3, "laser_yaw": math.radians(0.3)})
+LIMITS = GatesSection(max_sigma={"wheel_diameter": 1e-3, "laser_yaw": math.radians(0.3)})
 
 
 def test_a_good_result_passes() -> None:
