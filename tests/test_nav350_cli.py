@@ -47,10 +47,14 @@ def test_fake_process_serves_a_driver_and_stops_on_sigterm(sample_data):
                 client.stop()
                 break
         assert len(got) == 3 and got[0].ranges.shape == (1440,)
+        # Three scans take three answers, or more while the clock holds the first ones until
+        # it settles: the fake must have sent exactly the answers the client received.
+        answers = client.stats()["answers"]
+        assert answers >= 3, client.stats()
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=5)
         assert proc.returncode == 0
-        assert "fake NAV350 stopped" in out and "'answers': 3" in out
+        assert "fake NAV350 stopped" in out and f"'answers': {answers}" in out, out
     finally:
         if proc.poll() is None:
             proc.kill()
