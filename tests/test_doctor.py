@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from agent.rig import free_port
+from tests.processes import stop
 from tests.test_new_user import REPO, selfcal
 
 SECONDS = "1.5"
@@ -28,15 +29,6 @@ def _spawn(*args: object) -> subprocess.Popen:
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO,
         env=dict(os.environ, PYTHONPATH=str(REPO)),
     )
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    proc.terminate()
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +55,7 @@ def robot(sim, tmp_path) -> Iterator[dict]:
             time.sleep(0.1)
         yield info
     finally:
-        _stop(proc)
+        stop(proc, 20.0)
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +72,7 @@ def fake_nav350() -> Iterator[callable]:
 
     yield start
     for proc in procs:
-        _stop(proc)
+        stop(proc, 20.0)
 
 
 def robot_file(sim, path: Path, extra: str, state: Path | None = None,
@@ -212,7 +204,7 @@ def test_undecodable_frames(sim, tmp_path):
         path = robot_file(sim, tmp_path / "r.toml", can_section(port))
         code, checks = doctor(path)
     finally:
-        _stop(proc)
+        stop(proc, 20.0)
     assert code == 3
     c = only_fail(checks, "can wheel", "none decoded")
     assert "wrong length" in c["reason"] and "DBC" in c["fix"]
