@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contract.choices import PAIRINGS as STRATEGIES
+from contract.choices import PAIRINGS
 
 
 def key_instants(
@@ -44,7 +44,7 @@ def split_at_gaps(times: np.ndarray, factor: float = 5.0) -> np.ndarray:
 
 
 def make_pairs(
-    n_keys: int, strategy: str = "consecutive", groups: np.ndarray | None = None
+    n_keys: int, pairing: str = "consecutive", groups: np.ndarray | None = None
 ) -> np.ndarray:
     """Pairs (P, 2) of key-instant indices i < j.
 
@@ -57,22 +57,22 @@ def make_pairs(
     """
     if groups is not None:
         groups = np.asarray(groups)
-        if strategy == "first":
+        if pairing == "first":
             first = np.searchsorted(groups, groups, side="left")  # groups are sorted
             j = np.flatnonzero(first != np.arange(n_keys))
             return np.column_stack((first[j], j)).astype(int)
-        pairs = make_pairs(n_keys, strategy)
+        pairs = make_pairs(n_keys, pairing)
         return pairs[groups[pairs[:, 0]] == groups[pairs[:, 1]]]
     if n_keys < 2:
         return np.zeros((0, 2), dtype=int)
     j = np.arange(1, n_keys)
-    if strategy == "consecutive":
+    if pairing == "consecutive":
         return np.column_stack((j - 1, j))
-    if strategy == "first":
+    if pairing == "first":
         return np.column_stack((np.zeros_like(j), j))
-    if strategy == "mixed":
+    if pairing == "mixed":
         spans = [
             np.column_stack((np.arange(0, n_keys - s), np.arange(s, n_keys))) for s in (1, 2, 4)
         ]
         return np.vstack([p for p in spans if len(p)])
-    raise ValueError(f"unknown pairing strategy {strategy!r}; known: {list(STRATEGIES)}")
+    raise ValueError(f"unknown pairing strategy {pairing!r}; known: {list(PAIRINGS)}")
