@@ -18,6 +18,9 @@ from typing import Any
 from pydantic import BaseModel
 
 from contract.params import ModelParams, ParameterInfo, model_params
+from contract.sections import AgentSection, ZenohSection
+from drivers.nav350.config import Nav350Config
+from drivers.sim.simulate import REFERENCE
 
 TIME_OFFSET_BOX_S = 0.1  # s: the NAV350's answer latency is unknown, about this at most
 
@@ -67,11 +70,11 @@ def _shown(info: ParameterInfo, value: float) -> str:
 
 
 def _parameter_lines(
-    params: ModelParams, ref: dict[str, Any], nav350: bool
+    model_params: ModelParams, ref: dict[str, Any], nav350: bool
 ) -> tuple[list[str], list[str]]:
     """The [initial] and [bounds] lines: every parameter, its unit and where it comes from."""
     initial, bounds = [], []
-    for info in params.all_parameters():
+    for info in model_params.all_parameters():
         key = f"{_key(info):<23} "
         if info.name == "time_offset":
             initial.append(f"{key}= 0.0        # s, laser clock minus joint clock")
@@ -105,9 +108,9 @@ def _parameter_lines(
     return initial, bounds
 
 
-def _can_lines(params: ModelParams) -> list[str]:
+def _can_lines(model_params: ModelParams) -> list[str]:
     """A commented [can] section: the reference DBC's messages, or one table per role."""
-    roles = params.joint_roles
+    roles = model_params.joint_roles
     lines = [
         "# [can]                            # the CAN bus with the joints (python-can + DBC)",
         '# interface = "socketcan"          # any python-can interface; socketcand: host, port',
@@ -159,32 +162,28 @@ def _section(name: str, values: dict[str, Any], skip: tuple[str, ...] = ()) -> l
 
 def robot_file(model: str, robot_id: str = "my-robot") -> str:
     """The robot file text for ``model`` (ValueError names the known models)."""
-    from contract.sections import AgentSpec, ZenohSpec
-    from drivers.nav350.config import Nav350Config
-    from drivers.sim.simulate import REFERENCE
-
-    params = model_params(model)
+    described = model_params(model)  # its parameters, joint roles and manoeuvre
     ref = REFERENCE[model]
-    initial, bounds = _parameter_lines(params, dict(ref), nav350=True)
+    initial, bounds = _parameter_lines(described, dict(ref), nav350=True)
     nav = _defaults(Nav350Config(host="192.168.1.10"))
     nav["password"] = f"{nav['password']:08X}"
-    agent = _defaults(AgentSpec())
-    detector = _defaults(AgentSpec().detector)
-    gates = _defaults(AgentSpec().gates)
-    watch = _defaults(AgentSpec().watch)
-    zenoh = _defaults(ZenohSpec())
+    agent = _defaults(AgentSection())
+    detector = _defaults(AgentSection().detector)
+    gates = _defaults(AgentSection().gates)
+    watch = _defaults(AgentSection().watch)
+    zenoh = _defaults(ZenohSection())
     lines = [
         f"# selfcal robot file for a {model} robot, written by `selfcal init`.",
         "# Replace each value marked MEASURE with your robot's, uncomment and set the",
         "# sections of your NAV350 and CAN bus, then: selfcal doctor --robot THIS_FILE",
-        f"# The calibration manoeuvre this model needs: {params.manoeuvre.description}.",
+        f"# The calibration manoeuvre this model needs: {described.manoeuvre.description}.",
         "",
         "[robot]",
         f'id = "{robot_id}"',
         f'model = "{model}"',
         "",
         "[joints]                   # the JointState name of each joint, by role",
-        *(f'{role} = "{ref["joints"][role]}"' for role in params.joint_roles),
+        *(f'{role} = "{ref["joints"][role]}"' for role in described.joint_roles),
         "",
         "[initial]                  # the starting guess: SI, degrees where the key says _deg",
         *initial,
@@ -203,7 +202,7 @@ def robot_file(model: str, robot_id: str = "my-robot") -> str:
         "# [nav350]                         # the SICK NAV350 (CoLa-A port 2111, CoLa-B 2112)",
         *_section("nav350", nav)[1:],
         "",
-        *_can_lines(params),
+        *_can_lines(described),
         "",
         *_section("agent", agent, skip=("log_dir",)),
         '# log_dir = "<state_dir>/logs"',

@@ -4,13 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from contract.robotfile import RobotSpec
-from contract.sections import AgentSpec
-
-AgentSettings = AgentSpec
+from contract.robotfile import RobotFile
+from contract.sections import AgentSection
 
 
-def agent_settings(spec: RobotSpec, state_dir: Path | None = None) -> AgentSpec:
+def agent_settings(spec: RobotFile, state_dir: Path | None = None) -> AgentSection:
     """``spec.agent``; a ``--state-dir`` overrides the file's and, unless the file names a
     ``log_dir`` of its own, moves the logs with it."""
     a = spec.agent

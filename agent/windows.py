@@ -13,12 +13,14 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from agent.detector import ManoeuvreDetector
+from agent.provenance import data_span
 from agent.times import iso_ns, parse_iso
 
 if TYPE_CHECKING:
     from agent.detector import Detection
     from contract.arrays import LogData
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 
 class WindowError(ValueError):
@@ -49,10 +51,8 @@ class Window:
         return out
 
 
-def find_manoeuvres(log: LogData, spec: RobotSpec) -> list[Detection]:
+def find_manoeuvres(log: LogData, spec: RobotFile) -> list[Detection]:
     """Every manoeuvre the agent's detector finds in ``log``'s joints, in time order."""
-    from agent.detector import ManoeuvreDetector
-
     detector = ManoeuvreDetector(spec.model, spec.initial, spec.agent.detector)
     found: list[Detection] = []
     joints = log.joints
@@ -89,15 +89,13 @@ def parse_instant(text: str, log_start_ns: int, option: str) -> int:
 
 def choose_window(
     log: LogData,
-    spec: RobotSpec,
+    spec: RobotFile,
     *,
     start: str | None = None,
     end: str | None = None,
     manoeuvre: int | None = None,
 ) -> Window | None:
     """The window the options ask for (None: the whole log); WindowError when unusable."""
-    from agent.provenance import data_span
-
     if manoeuvre is not None and (start is not None or end is not None):
         raise WindowError("--manoeuvre cannot be combined with --start or --end")
     log_start, log_end = data_span(log)

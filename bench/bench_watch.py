@@ -1,6 +1,6 @@
 """The drift watch's cost: the worker's CPU share and the recorder's latency while watching.
 
-Run: ``python bench/bench_watch.py [--seconds 120]``. The ordinary drive (shunting,
+Run: ``python -m bench.bench_watch [--seconds 120]``. The ordinary drive (shunting,
 circles of 2 m and 1.2 m one way, straights, a person walking by) is played by
 ``selfcal fake-robot`` and recorded by ``selfcal agent``, each its own process on loopback,
 twice: with ``[agent.watch] mode = "off"``, then with the default watch (``propose``).
@@ -23,10 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from agent import rig
+from drivers.sim import drive as legs
+from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
 
-from agent import rig  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 P99_LIMIT_MS = 100.0
 WARM_UP_S = 60.0  # the default window_s: no window is due before
@@ -90,8 +91,6 @@ def main(argv: list[str] | None = None) -> int:
     if not 30.0 <= args.seconds <= 3600.0:
         print("bench_watch: --seconds must be in 30..3600", file=sys.stderr)
         return 2
-    from drivers.sim import drive as legs
-    from drivers.sim.simulate import REFERENCE, SimConfig, simulate, write
 
     loops = int((WARM_UP_S + args.seconds) // 99) + 2
     with tempfile.TemporaryDirectory(prefix="bench-watch-") as tmp:

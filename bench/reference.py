@@ -45,7 +45,7 @@ from calib.pairs import key_instants, make_pairs
 from calib.solve import Box
 from contract.arrays import LogData
 from contract.params import joint_clock, laser_pose
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 from contract.se2 import conjugate, relative
 from drivers.sim.truth import errors
 
@@ -55,7 +55,7 @@ PUBLISHED_EVALUATIONS = 200
 class ReferenceCost:
     """Position-only cost that re-matches every start -> j pair at every evaluation."""
 
-    def __init__(self, log: LogData, spec: RobotSpec, segment_length: float = 0.5) -> None:
+    def __init__(self, log: LogData, spec: RobotFile, segment_length: float = 0.5) -> None:
         joints, scans = log.joints, log.scans
         if scans is None:
             raise ValueError("the reference formulation needs scans")
@@ -83,9 +83,9 @@ class ReferenceCost:
         self.matcher = PairMatcher(MatchSettings())
         self.failed_matches = 0
 
-    def __call__(self, p: Mapping[str, float]) -> float:
-        robot = self.odometry.poses_at(joint_clock(self.key_times, p), p)
-        x = np.array(laser_pose(p))
+    def __call__(self, params: Mapping[str, float]) -> float:
+        robot = self.odometry.poses_at(joint_clock(self.key_times, params), params)
+        x = np.array(laser_pose(params))
         odo = relative(robot[self.pairs[:, 0]], robot[self.pairs[:, 1]])
         laser = np.empty_like(odo)
         self.failed_matches = 0
@@ -97,7 +97,7 @@ class ReferenceCost:
         return float(np.sum(err[:, :2] ** 2))
 
 
-def run_reference(log: LogData, spec: RobotSpec, evaluations: int) -> dict:
+def run_reference(log: LogData, spec: RobotFile, evaluations: int) -> dict:
     """NLopt DIRECT over the box with the reference cost; per-evaluation times."""
     cost = ReferenceCost(log, spec)
     box = Box.from_spec(spec.initial, spec.bounds)

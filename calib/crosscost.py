@@ -37,9 +37,9 @@ class CrossCost:
     def __len__(self) -> int:
         return len(self.motion)
 
-    def predicted(self, p: Mapping[str, float]) -> np.ndarray:
-        """B's pose in A's frame (C, 3) under parameters ``p`` (dotted laser names)."""
-        pa, pb = laser_view(p, self.a), laser_view(p, self.b)
+    def predicted(self, params: Mapping[str, float]) -> np.ndarray:
+        """B's pose in A's frame (C, 3) under parameters ``params`` (dotted laser names)."""
+        pa, pb = laser_view(params, self.a), laser_view(params, self.b)
         times = np.concatenate((joint_clock(self.times_a, pa), joint_clock(self.times_b, pb)))
         robot = self.odometry.poses_at(times, pa)
         n = len(self.times_a)
@@ -47,16 +47,16 @@ class CrossCost:
         xa, xb = np.array(laser_pose(pa)), np.array(laser_pose(pb))
         return compose(compose(inverse(xa), between), xb)
 
-    def pair_errors(self, p: Mapping[str, float]) -> np.ndarray:
+    def pair_errors(self, params: Mapping[str, float]) -> np.ndarray:
         """Raw errors (C, 3): dx, dy in m (in A's frame), dtheta in rad (predicted minus
         matched)."""
-        err = self.predicted(p) - self.motion
+        err = self.predicted(params) - self.motion
         err[:, 2] = wrap(err[:, 2])
         return err
 
-    def residuals(self, p: Mapping[str, float]) -> np.ndarray:
+    def residuals(self, params: Mapping[str, float]) -> np.ndarray:
         """Whitened residuals (C, 2 or 3), as the pairs' (heading when they use it)."""
-        err = self.pair_errors(p)
+        err = self.pair_errors(params)
         pos = err[:, :2] / self.sigma_position
         if not self.use_heading:
             return pos

@@ -88,15 +88,15 @@ def _period(scans: Scans) -> float:
 
 def cross_matches(
     log: LogData, odometry: Odometry, t0: int, a: str, b: str, keys_a: np.ndarray,
-    p: dict[str, float], match: MatchSettings, settings: CrossSettings, deskew: bool,
+    params: dict[str, float], match: MatchSettings, settings: CrossSettings, deskew: bool,
     previous: CrossMatches | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> CrossMatches:
     """Laser ``b``'s scans matched against laser ``a``'s at A's key scans ``keys_a``,
-    under parameters ``p`` (every laser's dotted names). With ``previous`` (the same
+    under parameters ``params`` (every laser's dotted names). With ``previous`` (the same
     scan pairs matched under other parameters), each usable one is only polished again;
     ``progress("cross-match", done, total)`` after each match."""
-    pa, pb = laser_view(p, a), laser_view(p, b)
+    pa, pb = laser_view(params, a), laser_view(params, b)
     sa, sb = log.lasers[a], log.lasers[b]
     mid_a, mid_b = candidates(log.laser(a), t0), candidates(log.laser(b), t0)
     ja, jb = joint_clock(mid_a, pa), joint_clock(mid_b, pb)
@@ -107,9 +107,9 @@ def cross_matches(
     if previous is not None:  # the same scan pairs as before: polished again if usable
         pairs = previous.scans[previous.ok]
     xa, xb = np.array(laser_pose(pa)), np.array(laser_pose(pb))
-    samples = odometry.sample_poses(p)
-    robot_a = odometry.poses_at(ja[pairs[:, 0]], p, samples)
-    robot_b = odometry.poses_at(jb[pairs[:, 1]], p, samples)
+    samples = odometry.sample_poses(params)
+    robot_a = odometry.poses_at(ja[pairs[:, 0]], params, samples)
+    robot_b = odometry.poses_at(jb[pairs[:, 1]], params, samples)
     guesses = compose(compose(inverse(xa), relative(robot_a, robot_b)), xb).reshape(-1, 3)
     if previous is not None:
         guesses = previous.motion[previous.ok]

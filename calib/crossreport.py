@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 
 def relative_pose(
-    p: dict[str, float], a: str, b: str, box: Box, covariance: np.ndarray,
+    params: dict[str, float], a: str, b: str, box: Box, covariance: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Laser ``b``'s pose in laser ``a``'s frame (x, y in m, yaw in rad) and its 1-sigma,
     the covariance (of ``box.names``, SI) carried through by a numerical Jacobian."""
@@ -26,7 +26,7 @@ def relative_pose(
     def rel(q: dict[str, float]) -> np.ndarray:
         return relative(np.array(laser_pose(q, a)), np.array(laser_pose(q, b)))
 
-    centre = rel(p)
+    centre = rel(params)
     centre[2] = wrap(centre[2])
     index = {n: k for k, n in enumerate(box.names)}
     jac = np.zeros((3, len(box.names)))
@@ -34,7 +34,7 @@ def relative_pose(
         if n not in index:  # held: no uncertainty
             continue
         step = 1e-6
-        plus, minus = dict(p), dict(p)
+        plus, minus = dict(params), dict(params)
         plus[n] += step
         minus[n] -= step
         jac[:, index[n]] = (rel(plus) - rel(minus)) / (2 * step)
@@ -45,7 +45,7 @@ def relative_pose(
 
 
 def cross_json(
-    crosses: list[CrossPair], p: dict[str, float], box: Box, covariance: np.ndarray,
+    crosses: list[CrossPair], params: dict[str, float], box: Box, covariance: np.ndarray,
     used_lasers: set[str], noise: dict[str, tuple[float, float]],
 ) -> dict[str, Any]:
     """``cross_laser_matching``: used (any pair's term in the solve), pairs (the cross
@@ -72,7 +72,7 @@ def cross_json(
             if cp.label in noise else {"position": None, "heading": None},
         }
         if cp.a in used_lasers and cp.b in used_lasers:
-            pose, sigma = relative_pose(p, cp.a, cp.b, box, covariance)
+            pose, sigma = relative_pose(params, cp.a, cp.b, box, covariance)
             row["relative_pose"] = dict(zip(("x", "y", "yaw"), pose.tolist(), strict=True))
             row["relative_sigma"] = dict(zip(("x", "y", "yaw"), sigma.tolist(), strict=True))
         rows.append(row)

@@ -39,7 +39,7 @@ from calib.uncertainty import Uncertainty, assess
 from contract.arrays import LogData
 from contract.params import hint, laser_of, laser_view
 from contract.result import Result
-from contract.robotfile import RobotSpec
+from contract.robotfile import RobotFile
 
 
 @dataclass
@@ -53,11 +53,11 @@ class _Laser:
 
 
 def _matched(
-    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
-    odometry: Odometry, t0: int, laser: _Laser, p: dict[str, float], same_keys: bool,
+    log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
+    odometry: Odometry, t0: int, laser: _Laser, params: dict[str, float], same_keys: bool,
 ) -> None:
-    """The laser's key instants (unless kept) and matches under parameters ``p``."""
-    view, local = log.laser(laser.name), laser_view(p, laser.name)
+    """The laser's key instants (unless kept) and matches under parameters ``params``."""
+    view, local = log.laser(laser.name), laser_view(params, laser.name)
     margin = float(spec.bounds.get(f"{laser.name}.time_offset", 0.0))
     previous = laser.motions if same_keys and settings.match.warm_refine else None
     if laser.keys is None or not same_keys:
@@ -80,9 +80,9 @@ def _matched(
 
 def _cross_matched(
     log: LogData, settings: Settings, progress: Progress | None, odometry: Odometry, t0: int,
-    lasers: list[_Laser], cross: CrossPair, p: dict[str, float], same_keys: bool,
+    lasers: list[_Laser], cross: CrossPair, params: dict[str, float], same_keys: bool,
 ) -> None:
-    """The cross matches of a pair of lasers under ``p`` (a pass after the first, its
+    """The cross matches of a pair of lasers under ``params`` (a pass after the first, its
     matches kept in the solve: polished again), or why the pair has none."""
     if not settings.cross_laser_matching:
         cross.left_out = "off (the engine's cross_laser_matching setting)"
@@ -96,7 +96,7 @@ def _cross_matched(
     assert keys is not None
     warm = same_keys and settings.match.warm_refine and not cross.left_out
     cross.matches = cross_matches(
-        log, odometry, t0, cross.a, cross.b, keys.keys, p, settings.match, settings.cross,
+        log, odometry, t0, cross.a, cross.b, keys.keys, params, settings.match, settings.cross,
         settings.deskew, cross.matches if warm else None, progress,
     )
     cross.left_out = judge(cross.matches, settings.cross)
@@ -116,7 +116,7 @@ def _cross_costs(
     return out
 
 
-def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
+def _box(spec: RobotFile, lasers: list[_Laser]) -> Box:
     """The search box with every left-out laser's parameters held at the initial guess."""
     out = {laser.name for laser in lasers if laser.left_out}
     bounds = {n: (0.0 if laser_of(n) in out else v) for n, v in spec.bounds.items()}
@@ -124,7 +124,7 @@ def _box(spec: RobotSpec, lasers: list[_Laser]) -> Box:
 
 
 def _solve(
-    lasers: list[_Laser], crosses: list[CrossPair], odometry: Odometry, spec: RobotSpec,
+    lasers: list[_Laser], crosses: list[CrossPair], odometry: Odometry, spec: RobotFile,
     settings: Settings, progress: Progress | None, start: dict[str, float] | None,
 ) -> tuple[LasersCost, Solution, Box]:
     """Solve over the lasers in use and the cross terms in use; a laser whose pairs mostly
@@ -182,7 +182,7 @@ def _solve(
 
 
 def calibrate_lasers(
-    log: LogData, spec: RobotSpec, settings: Settings, progress: Progress | None,
+    log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
     odometry: Odometry, t0: int, started: float,
 ) -> Result:
     """The calibration of a robot file with [lasers] (see the module's docstring)."""
@@ -228,7 +228,7 @@ def calibrate_lasers(
 
 
 def _breakdown(
-    spec: RobotSpec, lasers: list[_Laser], cost: LasersCost, solution: Solution,
+    spec: RobotFile, lasers: list[_Laser], cost: LasersCost, solution: Solution,
     unc: Uncertainty,
 ) -> dict[str, dict[str, Any]]:
     """Per laser: topic, frame, pairs used and rejected, noise, observability and why."""
@@ -268,7 +268,7 @@ def _breakdown(
 
 
 def _result(
-    log: LogData, spec: RobotSpec, lasers: list[_Laser], cost: LasersCost,
+    log: LogData, spec: RobotFile, lasers: list[_Laser], cost: LasersCost,
     solution: Solution, box: Box, unc: Uncertainty, timing: dict[str, float],
     evaluations: int, started: float,
 ) -> Result:

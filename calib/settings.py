@@ -1,5 +1,5 @@
 """The engine's settings: the robot file's [calibration] options (their defaults written
-once, in ``contract.sections.CalibrationOptions``) and the engine's own."""
+once, in ``contract.sections.CalibrationSection``) and the engine's own."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from typing import Any
 from calib.crossmatch import CrossSettings
 from calib.matching import MatchSettings
 from calib.solve import SolveSettings
-from contract.robotfile import RobotSpec, calibration_overrides
-from contract.sections import CalibrationOptions
+from contract.robotfile import RobotFile, calibration_overrides
+from contract.sections import CalibrationSection
 
 Progress = Callable[[str, int, int], None]
-OPTIONS = CalibrationOptions()
+OPTIONS = CalibrationSection()
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ def settings_from_table(table: dict[str, Any], base: Settings | None = None) -> 
     return _fixed_if_given(replace(base or Settings(), **calibration_overrides(table)), table)
 
 
-def settings_from_spec(spec: RobotSpec, base: Settings | None = None) -> Settings:
+def settings_from_spec(spec: RobotFile, base: Settings | None = None) -> Settings:
     """Settings with a loaded robot file's validated ``[calibration]`` overrides."""
     return _fixed_if_given(replace(base or Settings(), **spec.calibration), spec.calibration)
 

@@ -4,7 +4,7 @@ Topics: ``sensor_msgs/msg/LaserScan`` scans, ``sensor_msgs/msg/JointState`` join
 cumulative in rad, steering in rad), ``geometry_msgs/msg/PoseStamped`` laser poses. Data
 times are the messages' header stamps (int64 ns). Messages and their definitions are in
 ``contract.messages``, writing in ``contract.writer``, file handling in
-``contract.mcap_source``, one reader per message type in ``contract.readers``.
+``contract.mcap_reader``, one reader per message type in ``contract.readers``.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from contract.arrays import LogData, Scans
-from contract.mcap_source import LogError, iter_messages, log_files
+from contract.mcap_reader import LogError, iter_messages, log_files
 from contract.readers import JointReader, PoseReader, ScanReader
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 __all__ = ["LogError", "load_log", "read_log", "topic_messages"]
 
@@ -84,7 +84,7 @@ def _laser_scans(
     return out
 
 
-def load_log(path: str | Path | Sequence[str | Path], spec: RobotSpec) -> LogData:
+def load_log(path: str | Path | Sequence[str | Path], spec: RobotFile) -> LogData:
     """Read the joints and scans (or laser poses) that the robot file ``spec`` names."""
     return read_log(
         path,

@@ -112,41 +112,33 @@ def laser_of(name: str) -> str | None:
     return head if dot else None
 
 
+_SPIRAL = "turn: drive curves of several radii (the calibration spiral)"
+_WHEEL_DIAMETER = ParameterInfo("wheel_diameter", positive=True, bound=0.01,
+                                hint="drive a longer distance")
+_WHEELBASE = ParameterInfo("wheelbase", positive=True, bound=0.025, hint=_SPIRAL)
+_STEERING_OFFSET = ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
+                                 hint="drive straight and curved, turning both ways")
+_STEERING_SCALE = ParameterInfo(
+    "steering_scale", unit="", positive=True, default=1.0, bound=0.05,
+    hint="turn with a wide range of steering angles, both ways",
+)
+# The two sides' wheel radii (differential, skid-steer).
+_WHEEL_RADII = tuple(
+    ParameterInfo(f"wheel_radius_{side}", positive=True, bound=0.005,
+                  hint="drive a longer distance, with turns both ways")
+    for side in ("left", "right")
+)
+
 TRICYCLE = ModelParams(
     "tricycle",
     ("wheel", "steering"),
-    (
-        ParameterInfo("wheel_diameter", positive=True, bound=0.01,
-                      hint="drive a longer distance"),
-        ParameterInfo("wheelbase", positive=True, bound=0.025,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-        ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
-                      hint="drive straight and curved, turning both ways"),
-        ParameterInfo("steering_scale", unit="", positive=True, default=1.0, bound=0.05,
-                      hint="turn with a wide range of steering angles, both ways"),
-    ),
+    (_WHEEL_DIAMETER, _WHEELBASE, _STEERING_OFFSET, _STEERING_SCALE),
 )
 
 DIFFERENTIAL = ModelParams(
     "differential",
     ("left", "right"),
-    (
-        ParameterInfo("wheel_radius_left", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_radius_right", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_separation", positive=True, bound=0.02,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-    ),
-)
-
-_WHEEL_DIAMETER = ParameterInfo("wheel_diameter", positive=True, bound=0.01,
-                                hint="drive a longer distance")
-_WHEELBASE = ParameterInfo("wheelbase", positive=True, bound=0.025,
-                           hint="turn: drive curves of several radii (the calibration spiral)")
-_STEERING_SCALE = ParameterInfo(
-    "steering_scale", unit="", positive=True, default=1.0, bound=0.05,
-    hint="turn with a wide range of steering angles, both ways",
+    (*_WHEEL_RADII, ParameterInfo("wheel_separation", positive=True, bound=0.02, hint=_SPIRAL)),
 )
 
 # Car-like: driven rear axle, steered front axle as one virtual (bicycle) steering angle;
@@ -154,13 +146,7 @@ _STEERING_SCALE = ParameterInfo(
 ACKERMANN = ModelParams(
     "ackermann",
     ("wheel", "steering"),
-    (
-        _WHEEL_DIAMETER,
-        _WHEELBASE,
-        ParameterInfo("steering_offset", unit="rad", bound=math.radians(2.5),
-                      hint="drive straight and curved, turning both ways"),
-        _STEERING_SCALE,
-    ),
+    (_WHEEL_DIAMETER, _WHEELBASE, _STEERING_OFFSET, _STEERING_SCALE),
 )
 
 # The same car with an encoder on each rear wheel: the axle's travel is their mean.
@@ -174,14 +160,7 @@ ACKERMANN_DUAL = ModelParams(
 SKID_STEER = ModelParams(
     "skid_steer",
     ("front_left", "rear_left", "front_right", "rear_right"),
-    (
-        ParameterInfo("wheel_radius_left", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("wheel_radius_right", positive=True, bound=0.005,
-                      hint="drive a longer distance, with turns both ways"),
-        ParameterInfo("effective_track", positive=True, bound=0.1,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
-    ),
+    (*_WHEEL_RADII, ParameterInfo("effective_track", positive=True, bound=0.1, hint=_SPIRAL)),
 )
 
 _SWAY = "sway sideways while driving the spiral pair (selfcal manoeuvre plans it)"
@@ -194,8 +173,7 @@ MECANUM = ModelParams(
     (
         ParameterInfo("wheel_radius", positive=True, bound=0.004,
                       hint="drive a longer distance"),
-        ParameterInfo("half_length_plus_width", positive=True, bound=0.03,
-                      hint="turn: drive curves of several radii (the calibration spiral)"),
+        ParameterInfo("half_length_plus_width", positive=True, bound=0.03, hint=_SPIRAL),
         ParameterInfo("lateral_scale", unit="", positive=True, default=1.0, bound=0.05,
                       hint=_SWAY),
     ),
@@ -290,26 +268,26 @@ def hint(name: str, model: str | None = None) -> str:
 LASER_POSE = ("laser_x", "laser_y", "laser_yaw")
 
 
-def laser_pose(p: Mapping[str, float], laser: str | None = None) -> tuple[float, float, float]:
+def laser_pose(params: Mapping[str, float], laser: str | None = None) -> tuple[float, float, float]:
     """The laser's pose on the robot (x, y in m, yaw in rad) from a parameter dict; with
     ``laser``, that laser's (``<laser>.laser_x`` ...)."""
     names = [n if laser is None else f"{laser}.{n}" for n in LASER_POSE]
-    missing = [k for k in names if k not in p]
+    missing = [k for k in names if k not in params]
     if missing:
         raise KeyError(f"the result has no {', '.join(missing)}")
-    x, y, yaw = (float(p[n]) for n in names)
+    x, y, yaw = (float(params[n]) for n in names)
     return x, y, yaw
 
 
-def joint_clock(laser_times: Any, p: Mapping[str, float]) -> Any:
+def joint_clock(laser_times: Any, params: Mapping[str, float]) -> Any:
     """Laser-clock times (s; a float or an array) on the joint clock: minus time_offset."""
-    return laser_times - p.get("time_offset", 0.0)
+    return laser_times - params.get("time_offset", 0.0)
 
 
-def laser_view(p: Mapping[str, float], laser: str) -> dict[str, float]:
+def laser_view(params: Mapping[str, float], laser: str) -> dict[str, float]:
     """One laser's parameters under the single-laser names (``front.laser_x`` ->
     ``laser_x``), beside the kinematic ones (the other lasers' left out)."""
-    out = {n: v for n, v in p.items() if laser_of(n) is None}
+    out = {n: v for n, v in params.items() if laser_of(n) is None}
     prefix = laser + "."
-    out.update({n[len(prefix):]: v for n, v in p.items() if n.startswith(prefix)})
+    out.update({n[len(prefix):]: v for n, v in params.items() if n.startswith(prefix)})
     return out

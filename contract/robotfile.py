@@ -1,11 +1,11 @@
-"""The robot file (TOML): RobotSpec, its one error type, and loading.
+"""The robot file (TOML): RobotFile, its one error type, and loading.
 
 Values are SI; a key ending in ``_deg`` is given in degrees and stored in radians under
 the name without the suffix. Every section is validated when the file is loaded: the
 contract checks its own sections (``contract.sections``, ``contract.parameters``); a
 driver's section is checked by the reader the caller passes for it (the agent composes
 the whole file: ``agent.robotfile``). Paths in the file resolve against the robot file's
-folder. Warnings (suspicious but valid values) are in ``RobotSpec.warnings``.
+folder. Warnings (suspicious but valid values) are in ``RobotFile.warnings``.
 """
 
 from __future__ import annotations
@@ -21,8 +21,14 @@ from contract.lasers import LaserSection, flatten, read_lasers
 from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
 from contract.schema import Problems, Section, Text, check, table
-from contract.sections import AgentSpec, CalibrationOptions, GatesSpec, Topics, ZenohSpec
-from contract.watchspec import WatchSpec
+from contract.sections import (
+    AgentSection,
+    CalibrationSection,
+    GatesSection,
+    TopicsSection,
+    ZenohSection,
+)
+from contract.watch import WatchSection
 
 # A driver section's reader: (raw table, model or None, base_dir) -> (value or None, problems)
 SectionReader = Callable[[Any, ModelParams | None, Path], tuple[Any, Problems]]
@@ -43,7 +49,7 @@ class RobotFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class RobotSpec:
+class RobotFile:
     """A validated robot file: model, joints by role, initial guess and box (SI), and the
     typed ``[calibration]`` overrides, ``[agent]``, ``[zenoh]`` and the drivers' sections
     (``can``, ``nav350``: the models their drivers own)."""
@@ -53,20 +59,20 @@ class RobotSpec:
     joints: dict[str, str]
     initial: dict[str, float]
     bounds: dict[str, float]
-    topics: Topics = Topics()
+    topics: TopicsSection = TopicsSection()
     sections: dict[str, dict[str, Any]] = field(default_factory=dict)  # raw tables, as given
     calibration: dict[str, Any] = field(default_factory=dict)  # engine settings overridden
-    can: Any = None  # drivers.can.section.CanSpec
+    can: Any = None  # drivers.can.section.CanConfig
     nav350: Any = None  # drivers.nav350.config.Nav350Config
-    agent: AgentSpec = AgentSpec()
-    zenoh: ZenohSpec = ZenohSpec()
+    agent: AgentSection = AgentSection()
+    zenoh: ZenohSection = ZenohSection()
     warnings: list[str] = field(default_factory=list)
     path: Path | None = None  # the robot file, when loaded from one
     base_dir: Path = field(default_factory=Path.cwd)  # where relative paths resolved
     lasers: dict[str, LaserSection] = field(default_factory=dict)  # [lasers]; empty: one
 
     @property
-    def params(self) -> ModelParams:
+    def model_params(self) -> ModelParams:
         return model_params(self.model).with_lasers(tuple(self.lasers))
 
     @property
@@ -77,21 +83,21 @@ class RobotSpec:
     @property
     def parameter_names(self) -> tuple[str, ...]:
         """Every parameter of the model, in the model's order (the owner of that order)."""
-        return tuple(p.name for p in self.params.all_parameters())
+        return tuple(p.name for p in self.model_params.all_parameters())
 
     @property
     def estimated(self) -> tuple[str, ...]:
         """Parameters with a non-zero bound, in the model's order."""
         return tuple(n for n in self.parameter_names if self.bounds.get(n, 0.0) > 0.0)
 
-    def with_initial(self, values: dict[str, float]) -> RobotSpec:
+    def with_initial(self, values: dict[str, float]) -> RobotFile:
         """The same robot starting from ``values`` (the calibration in force); same box."""
         initial = {n: float(values.get(n, v)) for n, v in self.initial.items()}
         return replace(self, initial=initial)
 
     def joint_names(self) -> tuple[str, ...]:
         """Joint names in the model's role order (the JointState order)."""
-        return tuple(self.joints[r] for r in self.params.joint_roles)
+        return tuple(self.joints[r] for r in self.model_params.joint_roles)
 
     def ordered(
         self, values: dict[str, float], names: tuple[str, ...] | None = None
@@ -119,11 +125,11 @@ def calibration_overrides(given: object) -> dict[str, Any]:
 
 def _calibration(problems: Problems, given: object) -> dict[str, Any]:
     t = table(problems, ("calibration",), given) or {}
-    options = check(CalibrationOptions, problems, ("calibration",), t)
+    options = check(CalibrationSection, problems, ("calibration",), t)
     return {} if options is None else options.model_dump(include=set(t))
 
 
-def _topics(problems: Problems, given: object) -> Topics:
+def _topics(problems: Problems, given: object) -> TopicsSection:
     t = table(problems, ("topics",), given) or {}
     values = check(_TopicNames, problems, ("topics",), t)
     named = {} if values is None else values.model_dump(include=set(t))
@@ -134,9 +140,9 @@ def _topics(problems: Problems, given: object) -> Topics:
             )
             del named[key]
     pose = named.get("laser_pose")
-    return Topics(
-        joints=named.get("joints", Topics().joints),
-        scan=named.get("scan", None if pose else Topics().scan),
+    return TopicsSection(
+        joints=named.get("joints", TopicsSection().joints),
+        scan=named.get("scan", None if pose else TopicsSection().scan),
         laser_pose=pose,
     )
 
@@ -150,7 +156,7 @@ class _TopicNames(Section):
 def _agent(
     problems: Problems, given: object, model: ModelParams | None, base_dir: Path,
     warnings: list[str], lasers: dict[str, LaserSection] | None = None,
-) -> AgentSpec:
+) -> AgentSection:
     """``[agent]`` with its sub-tables, paths resolved (defaults where it has problems)."""
     agent = dict(table(problems, ("agent",), given) or {})
     gates = agent.get("gates")
@@ -163,28 +169,28 @@ def _agent(
     if isinstance(watch, dict):  # its keys are the model's parameters: checked below
         change_given = watch.get("min_change")
         agent["watch"] = {k: v for k, v in watch.items() if k != "min_change"}
-    spec = check(AgentSpec, problems, ("agent",), agent, context={"base_dir": base_dir})
+    section = check(AgentSection, problems, ("agent",), agent, context={"base_dir": base_dir})
     path = ("agent", "gates", "max_sigma")
     sigma_t = flatten(problems, path, table(problems, path, sigma_given) or {}, lasers or {}) or {}
     sigma = angles(problems, warnings, path, sigma_t, model, positive_only=True) if model else {}
-    spec = spec or AgentSpec()
-    gates_spec: GatesSpec = spec.gates.model_copy(update={"max_sigma": sigma})
+    section = section or AgentSection()
+    gates_section: GatesSection = section.gates.model_copy(update={"max_sigma": sigma})
     path = ("agent", "watch", "min_change")
     change_t = flatten(problems, path, table(problems, path, change_given) or {}, lasers or {})
     change_t = change_t or {}
     change = angles(problems, warnings, path, change_t, model, positive_only=True) if model else {}
-    watch_spec: WatchSpec = spec.watch.model_copy(update={"min_change": change})
-    return spec.model_copy(update={"gates": gates_spec, "watch": watch_spec})
+    watch_section: WatchSection = section.watch.model_copy(update={"min_change": change})
+    return section.model_copy(update={"gates": gates_section, "watch": watch_section})
 
 
-def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSpec:
+def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSection:
     """``[zenoh]``: mode, endpoints ``proto/host:port``, a JSON5 config file that exists."""
     z = table(problems, ("zenoh",), given) or {}
-    spec = check(ZenohSpec, problems, ("zenoh",), z, context={"base_dir": base_dir})
-    if spec is None:
-        return ZenohSpec()
+    section = check(ZenohSection, problems, ("zenoh",), z, context={"base_dir": base_dir})
+    if section is None:
+        return ZenohSection()
     for key in ("listen", "connect"):
-        for i, endpoint in enumerate(getattr(spec, key)):
+        for i, endpoint in enumerate(getattr(section, key)):
             m = ENDPOINT.match(endpoint)
             if m is None or int(m.group(2)) > 65535:
                 problems.add(
@@ -192,7 +198,7 @@ def _zenoh(problems: Problems, given: object, base_dir: Path) -> ZenohSpec:
                     f"{key}[{i}] must look like proto/host:port "
                     f"(e.g. tcp/127.0.0.1:7447), got {endpoint!r}",
                 )
-    return spec
+    return section
 
 
 def check_robot(
@@ -200,7 +206,7 @@ def check_robot(
     base_dir: Path,
     path: Path | None = None,
     readers: Mapping[str, SectionReader] | None = None,
-) -> RobotSpec:
+) -> RobotFile:
     """Validate a parsed robot file; RobotFileError lists every problem, one per line.
     ``readers`` check the drivers' sections (``can``, ``nav350``) by name."""
     readers = dict(readers or {})
@@ -247,7 +253,7 @@ def check_robot(
             if key in topics_t:
                 problems.add(("topics",), f"{key}: with [lasers], each laser names its topic "
                              "in [lasers.<name>] topic")
-        topics = Topics(joints=topics.joints, scan=None, laser_pose=None)
+        topics = TopicsSection(joints=topics.joints, scan=None, laser_pose=None)
     calibration = _calibration(problems, doc.get("calibration"))
     drivers: dict[str, Any] = {}
     for name, reader in readers.items():
@@ -259,7 +265,7 @@ def check_robot(
     if problems:
         raise RobotFileError("\n".join(problems), list(problems))
     assert robot is not None and model is not None
-    return RobotSpec(
+    return RobotFile(
         robot_id=robot.id,
         model=model.name,
         joints=joints,
@@ -303,14 +309,14 @@ def parse_robot(
     doc: dict[str, Any],
     base_dir: str | Path | None = None,
     readers: Mapping[str, SectionReader] | None = None,
-) -> RobotSpec:
+) -> RobotFile:
     """Validate a parsed TOML document; relative paths resolve against ``base_dir``
     (default: the current directory)."""
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
     return check_robot(doc, base, readers=readers)
 
 
-def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotSpec:
+def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotFile:
     """Read and validate a robot file; RobotFileError names the file and each bad key."""
     path = Path(path)
     try:

@@ -9,10 +9,13 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import zenoh
+
 from agent.doctor.check import Check, fail, ok, warn
+from agent.zenoh_config import session_config
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 
 def _existing(path: Path) -> Path:
@@ -44,7 +47,7 @@ def check_directory(name: str, path: Path, budget_mb: float | None) -> Check:
     return ok(name, f"{path}{made} writable, {free_mb:.0f} MB free{extra}", free_mb=free_mb)
 
 
-def check_state(spec: RobotSpec) -> list[Check]:
+def check_state(spec: RobotFile) -> list[Check]:
     a = spec.agent
     out = [check_directory("state_dir", a.state_dir, a.disk_budget_mb)]
     if a.log_dir != a.state_dir / "logs":
@@ -52,13 +55,9 @@ def check_state(spec: RobotSpec) -> list[Check]:
     return out
 
 
-def check_zenoh(spec: RobotSpec) -> Check:
+def check_zenoh(spec: RobotFile) -> Check:
     """Open (and close) the session the agent would open."""
     try:
-        import zenoh
-
-        from agent.zenoh_config import session_config
-
         table = dict(spec.sections.get("zenoh", {}))
         if spec.zenoh.config is not None:
             table["config"] = str(spec.zenoh.config)
@@ -78,7 +77,7 @@ def check_zenoh(spec: RobotSpec) -> Check:
     return ok("zenoh", f"session opens ({where})")
 
 
-def check_clocks(spec: RobotSpec, nav_latency: float | None, can_lag: float | None) -> Check:
+def check_clocks(spec: RobotFile, nav_latency: float | None, can_lag: float | None) -> Check:
     """Both sources stamped on the host clock, their disagreement within the offset box."""
     box = spec.bounds.get("time_offset", 0.0)
     parts = []

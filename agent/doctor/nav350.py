@@ -11,9 +11,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agent.doctor.check import Check, fail, ok, warn
+from drivers.nav350.clock import SensorClock
+from drivers.nav350.probe import Nav350Error, Nav350Probe
+from drivers.nav350.telegrams import ERROR_CODES
+from drivers.unwrap import CounterUnwrapper
 
 if TYPE_CHECKING:
-    from contract.robotfile import RobotSpec
+    from contract.robotfile import RobotFile
 
 LATENCY_POLLS = 8
 SLOW_ANSWER_S = 0.02  # a poll answered at once taking longer: a stall or a slow link
@@ -29,7 +33,7 @@ class Nav350Facts:
     checks: list[Check] = field(default_factory=list)
 
 
-def _each(spec: RobotSpec, seconds: float) -> Nav350Facts:
+def _each(spec: RobotFile, seconds: float) -> Nav350Facts:
     """The checks of every laser's NAV350, each check named with its laser; the slowest
     answer latency."""
     facts = Nav350Facts()
@@ -41,10 +45,8 @@ def _each(spec: RobotSpec, seconds: float) -> Nav350Facts:
     return facts
 
 
-def check_nav350(spec: RobotSpec, seconds: float) -> Nav350Facts:
+def check_nav350(spec: RobotFile, seconds: float) -> Nav350Facts:
     """Every NAV350 check of ``spec``'s ``[nav350]``, stopping at the first failure."""
-    from drivers.nav350.probe import Nav350Error, Nav350Probe
-
     if isinstance(spec.nav350, dict):  # [nav350.<laser>]: each checked, named by its laser
         return _each(spec, seconds)
     cfg = spec.nav350
@@ -72,8 +74,6 @@ def check_nav350(spec: RobotSpec, seconds: float) -> Nav350Facts:
         probe.formats()
         err, mode = probe.navigation()
         if err != 0 or mode != 4:
-            from drivers.nav350.telegrams import ERROR_CODES
-
             out.append(fail("nav350 navigation mode",
                             f"mNEVAChangeState 4 refused: error {err} "
                             f"({ERROR_CODES.get(err, '?')}), mode {mode}",
@@ -97,9 +97,6 @@ def check_nav350(spec: RobotSpec, seconds: float) -> Nav350Facts:
 
 def _scans(probe, cfg, seconds: float) -> list[Check]:  # noqa: ANN001 - the probe, its config
     """Poll as the driver does for ``seconds``: rate, beams, clock settled and drift."""
-    from drivers.nav350.clock import SensorClock
-    from drivers.unwrap import CounterUnwrapper
-
     clock = SensorClock(min_span_s=max(1.0, 0.6 * seconds))
     unwrap = CounterUnwrapper(32)
     stamps, beams, codes = [], set(), []
@@ -188,7 +185,7 @@ def _latency(probe) -> tuple[float, Check]:  # noqa: ANN001
     return median, ok("nav350 latency", text, latency_s=median, max_s=worst)
 
 
-def _time_offset_box(spec: RobotSpec) -> Check:
+def _time_offset_box(spec: RobotFile) -> Check:
     box = spec.bounds.get("time_offset", 0.0)
     if box <= 0.0:
         return warn("nav350 time offset", "time_offset is fixed: a NAV350 answer leaves an "

@@ -22,23 +22,23 @@ class KinematicModel(ABC):
     ``params`` (from ``contract.params``) names the model, its joint roles and parameters.
     """
 
-    params: ModelParams
+    model_params: ModelParams
 
     @property
     def name(self) -> str:
-        return self.params.name
+        return self.model_params.name
 
     @property
     def joint_roles(self) -> tuple[str, ...]:
-        return self.params.joint_roles
+        return self.model_params.joint_roles
 
     @property
     def parameters(self) -> tuple[ParameterInfo, ...]:
-        return self.params.parameters
+        return self.model_params.parameters
 
     @abstractmethod
     def increments(
-        self, q_start: np.ndarray, q_end: np.ndarray, p: Mapping[str, float]
+        self, q_start: np.ndarray, q_end: np.ndarray, params: Mapping[str, float]
     ) -> Increments:
         """Body-frame (dx, dy, dth) for steps from ``q_start`` to ``q_end`` (both (N, J))."""
 
