@@ -35,6 +35,14 @@ class MatchSettings:
     # sampled walls carries a bias of a few tenths of a millimetre along the motion.
     line_iterations: int = 10
     line_neighbours: int = 6
+    # Points within this many beams of a line end (a range cut, an occlusion edge, a jump
+    # in range: wherever the next beam is missing or lands elsewhere) take no part in the
+    # polish (0: all do). Their one-sided neighbourhoods and the ends moving with the view
+    # pulled the 240-degree, 5.6 m matches short along the motion (docs/benchmarks.md).
+    line_end_beams: int = 2
+    # Symmetric point-to-line: each correspondence's normal is the mean of the target's and
+    # the source's local normals, so neither scan's normal noise biases the match.
+    line_symmetric: bool = True
     line_max_distance: float = 0.05
     line_kernel: float = 0.01
     # The Cauchy scale is at least this many robust sigmas (1.4826 MAD) of the current
@@ -94,11 +102,40 @@ def _as3d(points: np.ndarray) -> np.ndarray:
     return np.column_stack((points, np.zeros(len(points))))
 
 
-class Target:
-    """A target scan prepared once: its points, k-d tree and local line normals."""
+# Consecutive points (in beam order) lie on one line when their bearings are at most this
+# many of the scan's typical bearing steps apart and their ranges within JUMP_M + JUMP_REL r.
+GAP_STEPS = 1.5
+JUMP_M, JUMP_REL = 0.05, 0.02
 
-    def __init__(self, points: np.ndarray, neighbours: int) -> None:
+
+def inner_points(points: np.ndarray, end_beams: int) -> np.ndarray:
+    """Which points (N, 2, in beam order) have ``end_beams`` unbroken neighbours on each
+    side: no missing beam, no jump in range. All True when ``end_beams`` is 0, or when
+    fewer than half would be inner (points not in beam order: nothing is left out)."""
+    n = len(points)
+    if end_beams <= 0 or n < 2 * end_beams + 3:
+        return np.ones(n, dtype=bool)
+    rng = np.hypot(points[:, 0], points[:, 1])
+    bearing = np.arctan2(points[:, 1], points[:, 0])
+    step = np.abs(np.angle(np.exp(1j * np.diff(bearing))))
+    typical = float(np.median(step))
+    link = (step <= GAP_STEPS * typical) & (
+        np.abs(np.diff(rng)) <= JUMP_M + JUMP_REL * np.minimum(rng[:-1], rng[1:])
+    )
+    # broken[k]: a break within end_beams links on either side of point k.
+    broken = np.concatenate(([True] * end_beams, ~link, [True] * end_beams)).astype(int)
+    window = np.convolve(broken, np.ones(2 * end_beams, dtype=int), mode="valid")
+    inner = window[: n] == 0
+    return inner if inner.sum() >= n // 2 else np.ones(n, dtype=bool)
+
+
+class Target:
+    """A scan prepared once: its points, k-d tree, local line normals and which points
+    are away from line ends (``inner``)."""
+
+    def __init__(self, points: np.ndarray, neighbours: int, end_beams: int = 0) -> None:
         self.points = points
+        self.inner = inner_points(points, end_beams)
         self.tree = cKDTree(points)
         k = min(neighbours, len(points))
         _, nbr = self.tree.query(points, k=k)
@@ -137,7 +174,7 @@ class PairMatcher:
             )
         target3 = kiss._Vector3dVector(_as3d(target))
         source3 = kiss._Vector3dVector(_as3d(source))
-        lines = Target(target, s.line_neighbours)
+        lines = self.target(target)
         n = len(s.stages)
         per_voxel = s.stage_points_per_voxel or (s.max_points_per_voxel,) * n
         thin = s.stage_source_voxel or (0.0,) * n
@@ -203,21 +240,34 @@ class PairMatcher:
         self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
     ) -> np.ndarray:
         """Refine ``pose`` by robust Gauss-Newton on source-point distances to the target's
-        local lines (normals from the target's nearest neighbours)."""
+        local lines (normals from nearest neighbours; symmetric: the mean of both scans'
+        normals), points near line ends left out (``line_end_beams``)."""
         s = self.settings
         if not isinstance(target, Target):
-            target = Target(target, s.line_neighbours)
-        tree, normals, target = target.tree, target.normals, target.points
+            target = self.target(target)
+        tree, normals, points = target.tree, target.normals, target.points
+        src = Target(source, s.line_neighbours, s.line_end_beams) if (
+            s.line_symmetric or s.line_end_beams > 0) else None
+        use = src.inner if src is not None else np.ones(len(source), dtype=bool)
+        source = source[use]
+        src_normals = src.normals[use] if src is not None and s.line_symmetric else None
         pose = np.asarray(pose, dtype=float).copy()
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
             d, idx = tree.query(moved, distance_upper_bound=s.line_max_distance)
             ok = np.isfinite(d)
+            ok[ok] = target.inner[idx[ok]]
             if ok.sum() < 10:
                 break
             n = normals[idx[ok]]
+            if src_normals is not None:
+                c, sn = np.cos(pose[2]), np.sin(pose[2])
+                ns = src_normals[ok] @ np.array([[c, sn], [-sn, c]])  # rotated into target
+                ns *= np.where(np.einsum("ij,ij->i", ns, n) < 0, -1.0, 1.0)[:, None]
+                n = n + ns
+                n /= np.linalg.norm(n, axis=1, keepdims=True)
             p = moved[ok]
-            r = np.einsum("ij,ij->i", n, p - target[idx[ok]])
+            r = np.einsum("ij,ij->i", n, p - points[idx[ok]])
             # d(moved)/d(theta) = perpendicular of (moved - translation)
             rel = p - pose[:2]
             jac = np.column_stack((n[:, 0], n[:, 1], n[:, 0] * -rel[:, 1] + n[:, 1] * rel[:, 0]))
@@ -231,6 +281,10 @@ class PairMatcher:
             if np.abs(step[:2]).max() < 1e-7 and abs(step[2]) < 1e-8:
                 break
         return pose
+
+    def target(self, points: np.ndarray) -> Target:
+        """``points`` prepared as a target with these settings."""
+        return Target(points, self.settings.line_neighbours, self.settings.line_end_beams)
 
     def quality(
         self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray

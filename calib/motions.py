@@ -16,7 +16,7 @@ from multiprocessing.pool import Pool
 
 import numpy as np
 
-from calib.matching import Match, MatchSettings, PairMatcher, Target, scan_points
+from calib.matching import Match, MatchSettings, PairMatcher, scan_points
 from calib.odometry import Odometry
 from contract.arrays import PoseStream, Scans
 from contract.params import joint_clock, laser_pose
@@ -139,7 +139,7 @@ def _match_one(task: Task) -> Match:
     target, source, start, warm = task
     assert _matcher is not None
     if warm:
-        return _matcher.polish(Target(target, _matcher.settings.line_neighbours), source, start)
+        return _matcher.polish(_matcher.target(target), source, start)
     return _matcher.match(target, source, start)
 
 
