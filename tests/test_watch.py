@@ -302,3 +302,71 @@ def test_a_knock_needs_a_time_and_ordinary_driving_is_not_the_manoeuvre() -> Non
              if (d := detector.feed(int(t), q)) is not None]
     assert found == []
     assert (joints.stamps[-1] - joints.stamps[0]) / 1e9 > 180.0  # two loops of ~99 s
+
+
+def _with_covariance(r: dict, names: list[str], matrix: np.ndarray) -> dict:
+    return {**r, "covariance": {"estimated": names, "matrix": matrix.tolist()}}
+
+
+RADII = {"wheel_radius_left": 0.075, "wheel_radius_right": 0.075}
+
+
+def _radii_result(left: float, right: float, cov: np.ndarray) -> dict:
+    r = {"parameters": {"wheel_radius_left": 0.075 + left, "wheel_radius_right": 0.075 + right},
+         "uncertainty": {n: float(math.sqrt(cov[k, k])) for k, n in enumerate(RADII)},
+         "observable": True, "unobservable": [], "pairs": 40, "rejected_pairs": 2}
+    return _with_covariance(r, list(RADII), cov)
+
+
+# The two radii, each within 0.1 mm (1 sigma) alone, their difference pinned to 5 um.
+CORRELATED = np.array([[1.0, 0.9975], [0.9975, 1.0]]) * 1e-4**2
+
+
+def test_the_full_covariance_sees_the_radii_move_apart() -> None:
+    """Each radius moves 0.3 mm (3 sigma alone, correlated 0.9975): apart, the joint z is
+    about 85 (a drift the diagonal misses); together, about 3 (consistent)."""
+    spec = WatchSpec()
+    apart = judge(_radii_result(0.0003, -0.0003, CORRELATED), RADII, {}, spec)
+    assert all(abs(z) == pytest.approx(3.0) for z in apart.z.values())
+    assert apart.verdict == DRIFT and set(apart.drifted) == set(RADII)
+    assert apart.z_joint == pytest.approx(0.0006 / math.sqrt(2 * 1e-8 * 0.0025), rel=0.02)
+    assert "full covariance" in apart.reasons[0]
+    together = judge(_radii_result(0.0003, 0.0003, CORRELATED), RADII, {}, spec)
+    assert together.verdict == CONSISTENT and together.z_joint < 3.5
+
+
+def test_the_joint_z_of_one_parameter_is_its_z_and_needs_the_minimum_change() -> None:
+    r = _with_covariance(result(laser_yaw=math.radians(0.06)), ["laser_yaw"],
+                         np.array([[math.radians(0.02) ** 2]]))
+    j = judge(r, IN_FORCE, {}, WatchSpec())
+    assert j.z_joint == pytest.approx(3.0, rel=1e-6) and j.verdict == CONSISTENT
+    # Tiny radii moving apart: jointly many sigma, but below every minimum change.
+    tiny = judge(_radii_result(0.00003, -0.00003, CORRELATED * 1e-2), RADII, {}, WatchSpec())
+    assert tiny.z_joint > 10 and tiny.verdict == CONSISTENT
+
+
+def test_the_in_force_covariance_widens_the_joint_sigma() -> None:
+    window = _radii_result(0.0003, -0.0003, CORRELATED)
+    alone = judge(window, RADII, {}, WatchSpec())
+    held = _with_covariance({}, list(RADII), CORRELATED)
+    both = judge(window, RADII, {}, WatchSpec(), in_force_result=held)
+    assert both.z_joint == pytest.approx(alone.z_joint / math.sqrt(2), rel=0.02)
+    # Its sigma alone (no covariance) counts on the diagonal.
+    sigma = {n: 1e-4 for n in RADII}
+    diag = judge(window, RADII, sigma, WatchSpec())
+    assert diag.z_joint < alone.z_joint / 5
+
+
+@pytest.mark.parametrize(
+    "covariance",
+    [None, {"estimated": ["laser_yaw"], "matrix": "nonsense"},
+     {"estimated": ["laser_yaw"], "matrix": [[1.0, 2.0]]},
+     {"estimated": ["laser_yaw"], "matrix": [[float("nan")]]},
+     {"estimated": ["steering_offset"], "matrix": [[1e-6]]}],
+)
+def test_a_missing_or_malformed_covariance_judges_the_diagonal(covariance) -> None:
+    r = result(laser_yaw=math.radians(1.5))
+    if covariance is not None:
+        r["covariance"] = covariance
+    j = judge(r, IN_FORCE, {}, WatchSpec())
+    assert j.z_joint is None and j.verdict == DRIFT and j.drifted == ("laser_yaw",)

@@ -140,3 +140,30 @@ def test_the_robot_file_section_is_in_the_settings(tmp_path: Path) -> None:
     spec = parse_robot(tomllib.loads(reference_robot_toml("tricycle", "r")
                                      + "[agent.watch]\nwindow_s = 30\n"))
     assert agent_settings(spec, tmp_path).watch.window_s == pytest.approx(30.0)
+
+
+def test_the_watch_judges_with_both_full_covariances(tmp_path: Path) -> None:
+    """The stored window carries ``z_joint``: its change under its own covariance plus the
+    calibration in force's (not that one's sigma alone)."""
+    import numpy as np
+
+    from agent.watch.judge import joint_z
+
+    agent, _ = _agent(tmp_path, "auto")
+    names = list(agent.spec.estimated)
+
+    def judged(yaw_change: float, k: int, variance: float) -> dict:
+        r = _result(agent, yaw_change)
+        r["covariance"] = {"estimated": names, "matrix": (np.eye(len(names)) * variance).tolist()}
+        s = 1_000_000_000
+        agent.watch._judge((k * 60 * s, (k + 1) * 60 * s), r, f"w{k}", agent.store.initial())
+        return agent.watch.store.recent(1)[0]
+
+    judged(math.radians(1.5), 0, 1e-8)
+    judged(math.radians(1.5), 1, 4e-8)  # applied: in force, its covariance 4x its sigma^2
+    assert agent.store.current["id"] == "w1"
+    last = judged(4e-4, 2, 1e-8)  # from the one in force
+    delta = np.array([4e-4 if n == "laser_yaw" else 0.0 for n in names])
+    assert last["z"]["laser_yaw"] == pytest.approx(4e-4 / math.sqrt(2e-8), rel=1e-3)
+    assert last["z_joint"] == pytest.approx(joint_z(delta, np.eye(len(names)) * 5e-8), rel=1e-6)
+    assert last["z_joint"] != pytest.approx(joint_z(delta, np.eye(len(names)) * 2e-8), rel=1e-2)

@@ -5,8 +5,15 @@ the in-force calibration's sigma in quadrature; the robot file's ``[initial]`` h
 The verdict:
 - ``insufficient``: the calibration failed, a parameter is unobservable, or too many pairs
   were rejected (people everywhere, slip) - nothing can be said;
-- ``drift``: some parameter has |z| > ``z_threshold`` and |change| > its minimum change;
+- ``drift``: some parameter has |z| > ``z_threshold`` and |change| > its minimum change,
+  or the change of all judged parameters together is beyond ``z_threshold`` under their
+  full combined covariance (``z_joint``, the one-parameter z of the same tail probability
+  of the Mahalanobis distance) and some parameter's |change| > its minimum change;
 - ``consistent`` otherwise.
+The full covariance (the result JSON's ``covariance``, the window's plus the calibration in
+force's, or its sigma squared where it has none) sees what the diagonal misses: a change
+along a combination the data pin down tightly (the two wheel radii moving apart, say)
+while each parameter alone stays within its wide, correlated sigma.
 The engine's sigma can be optimistic (a few times too small on ordinary driving), hence a
 z threshold of about ten and a physical minimum change on top.
 """
@@ -17,6 +24,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from agent.states import WatchVerdict
 from contract.params import human_unit, is_angle
@@ -36,6 +45,49 @@ class Judgement:
     change: dict[str, float] = field(default_factory=dict)  # estimate - in force (SI)
     drifted: tuple[str, ...] = ()
     reasons: tuple[str, ...] = ()
+    z_joint: float | None = None  # all judged parameters together (None: no covariance)
+
+
+def covariance_of(
+    result: Mapping[str, Any] | None, names: list[str]
+) -> tuple[list[str], np.ndarray] | None:
+    """Those of ``names`` that a result JSON's ``covariance`` has, and its matrix over them
+    (SI); None where it has none of them or is malformed."""
+    cov = (result or {}).get("covariance") or {}
+    estimated = list(cov.get("estimated") or [])
+    try:
+        m = np.asarray(cov.get("matrix"), dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if m.shape != (len(estimated), len(estimated)) or not np.isfinite(m).all():
+        return None
+    kept = [n for n in names if n in estimated]
+    if not kept:
+        return None
+    index = [estimated.index(n) for n in kept]
+    return kept, m[np.ix_(index, index)]
+
+
+def joint_z(delta: np.ndarray, covariance: np.ndarray) -> float | None:
+    """The change ``delta`` under ``covariance`` as one z: the two-sided normal z with the
+    tail probability of its Mahalanobis distance squared (chi-square, one degree a
+    direction the covariance constrains); a one-parameter change gives |delta| / sigma.
+    None: the covariance constrains nothing."""
+    from scipy.stats import chi2, norm
+
+    values, vectors = np.linalg.eigh(0.5 * (covariance + covariance.T))
+    keep = values > 1e-12 * max(float(values.max()), 0.0)
+    if not keep.any():
+        return None
+    projected = vectors[:, keep].T @ delta
+    d2 = float(np.sum(projected**2 / values[keep]))
+    k = int(keep.sum())
+    log_tail = float(chi2.logsf(d2, k))
+    if not math.isfinite(log_tail):  # beyond double precision: the tail's leading terms
+        log_tail = -0.5 * d2 + (0.5 * k - 1.0) * math.log(0.5 * d2) - math.lgamma(0.5 * k)
+    if log_tail > -700:
+        return float(norm.isf(0.5 * math.exp(log_tail)))
+    return math.sqrt(2.0 * (math.log(2.0) - log_tail))  # the normal tail's asymptote
 
 
 def _show(name: str, value: float) -> str:
@@ -67,8 +119,10 @@ def judge(
     in_force_sigma: Mapping[str, float],
     spec: WatchSpec,
     max_rejected_fraction: float = 0.3,
+    in_force_result: Mapping[str, Any] | None = None,
 ) -> Judgement:
-    """The verdict of one window's result (the result JSON of ``selfcal calibrate``)."""
+    """The verdict of one window's result (the result JSON of ``selfcal calibrate``);
+    ``in_force_result``: the calibration in force's own result JSON, for its covariance."""
     reasons = refusals(result, max_rejected_fraction)
     if reasons:
         return Judgement(INSUFFICIENT, reasons=tuple(reasons))
@@ -91,6 +145,23 @@ def judge(
             notes.append(f"{name} moved {_show(name, delta)} ({z[name]:+.1f} sigma)")
     if not z:
         return Judgement(INSUFFICIENT, reasons=("no parameter with a sigma to judge",))
+    window = covariance_of(result, list(z))
+    together, names = None, list(z)
+    if window is not None:
+        names, cov = window
+        held = covariance_of(in_force_result, names)
+        if held is not None and held[0] == names:
+            cov = cov + held[1]
+        else:
+            cov = cov + np.diag([float(in_force_sigma.get(n) or 0.0) ** 2 for n in names])
+        together = joint_z(np.array([change[n] for n in names]), cov)
+    if together is not None and together > spec.z_threshold and not drifted:
+        big = [n for n in names if abs(change[n]) > spec.change_needed(n, is_angle(n))]
+        if big:
+            drifted = big
+            notes = [f"together {together:.1f} sigma (full covariance): "
+                     + ", ".join(f"{n} moved {_show(n, change[n])} ({z[n]:+.1f} sigma alone)"
+                                 for n in big)]
     if drifted:
-        return Judgement(DRIFT, z, change, tuple(drifted), tuple(notes))
-    return Judgement(CONSISTENT, z, change)
+        return Judgement(DRIFT, z, change, tuple(drifted), tuple(notes), together)
+    return Judgement(CONSISTENT, z, change, z_joint=together)

@@ -166,15 +166,16 @@ class WatchRunner:
         current = self.agent.store.current
         sigma = (current or {}).get("uncertainty") or {}
         max_rejected = self.agent.settings.gates.max_rejected_fraction
-        j = judge(result, in_force, sigma, self.spec, max_rejected)
+        j = judge(result, in_force, sigma, self.spec, max_rejected, current)
         body = {k: v for k, v in result.items() if k not in ("exit", "report")}
         self._judged(window, body, j.verdict, z=j.z, drifted=list(j.drifted),
-                     reasons=list(j.reasons), entry_id=job_id)
+                     reasons=list(j.reasons), entry_id=job_id, z_joint=j.z_joint)
 
     def _judged(
         self, window: tuple[int, int], body: dict[str, Any], verdict: str, *,
         z: dict[str, float] | None = None, drifted: list[str] | None = None,
         reasons: list[str] | None = None, entry_id: str | None = None,
+        z_joint: float | None = None,
     ) -> None:
         current = self.agent.store.current
         entry = {
@@ -183,6 +184,7 @@ class WatchRunner:
             "window": {"start_ns": window[0], "end_ns": window[1]},
             "in_force": current.get("id") if current else "robot_file",
             "z": z or {},
+            "z_joint": z_joint,
             "verdict": verdict,
             "drifted": drifted or [],
             "reasons": reasons or [],
@@ -240,7 +242,7 @@ class WatchRunner:
         to refuse it (empty: it may be applied)."""
         body = {
             k: v for k, v in watch.items()
-            if k not in ("z", "verdict", "drifted", "reasons", "in_force", "error")
+            if k not in ("z", "z_joint", "verdict", "drifted", "reasons", "in_force", "error")
         }
         reasons = [] if watch.get("parameters") else ["the window has no estimate"]
         if not reasons:
