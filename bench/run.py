@@ -1,5 +1,5 @@
 """Run the benchmark set: ``python -m bench.run`` (standard, < 15 min on 2 cores) or
-``python -m bench.run --quick`` (< 2 min; exits 1 if accuracy or speed regress).
+``python -m bench.run --quick`` (< 2 min; exits 1 if accuracy, coverage or speed regress).
 
 Results: bench/results/*.json, and a short table per benchmark on stdout.
 """
@@ -38,6 +38,9 @@ QUICK = {
     "calibration_s": 8.0,  # read + calibrate a 2.5-min tricycle log (one process; ~2 s idle)
     "censi_published_std": 5.0,  # |estimate - published| in published std, real log
     "reference_evaluations": 2,  # measured reference evaluations (per-evaluation time)
+    # Coverage: every quick run's every parameter within this many reported sigma (the
+    # 240-degree differential, once biased by -2 to -3 sigma on its wheels, among them).
+    "max_abs_z": 3.5,
 }
 QUICK_SEED = 1
 
@@ -45,10 +48,12 @@ QUICK_SEED = 1
 def quick(workdir: Path, jobs: int) -> tuple[dict, list[str]]:
     """A few checks with thresholds; returns the results and the failures."""
     cases = [Case(sim_config(m, QUICK_SEED)) for m in ("tricycle", "differential")]
+    cases.append(Case(sim_config("differential", QUICK_SEED, time_offset=True, scanner="urg04lx")))
+    names = ["tricycle", "differential", "differential-urg04lx"]
     logs = parallel(_ensure, [(c, workdir) for c in cases], jobs)
     failures: list[str] = []
     out: dict = {"thresholds": QUICK, "accuracy": {}}
-    for k, (case, paths) in enumerate(zip(cases, logs, strict=True)):
+    for k, (case, paths, name) in enumerate(zip(cases, logs, names, strict=True)):
         kept: list = []
         if k == 0:  # the tricycle run is also the timed one
             st = timed_calibration(paths["log"], paths["robot"], keep=kept)
@@ -57,15 +62,21 @@ def quick(workdir: Path, jobs: int) -> tuple[dict, list[str]]:
             r = describe(kept[1], kept[0], truth)
         else:
             r = calibrate_case((case, workdir, None))
-        out["accuracy"][case.config.model] = r
+        out["accuracy"][name] = r
         if r["failure"]:
-            failures.append(f"{case.config.model}: calibration failed: {r['failure']}")
+            failures.append(f"{name}: calibration failed: {r['failure']}")
         for n, e in r.get("error", {}).items():
+            f, u = unit(n)
             if abs(e) > QUICK["tolerance_factor"] * TOLERANCE[n]:
-                f, u = unit(n)
                 failures.append(
-                    f"{case.config.model} {n}: error {e * f:+.4f} {u} beyond tolerance "
+                    f"{name} {n}: error {e * f:+.4f} {u} beyond tolerance "
                     f"{TOLERANCE[n] * f:.4f} {u}"
+                )
+            sigma = (r.get("sigma") or {}).get(n)
+            if sigma and abs(e / sigma) > QUICK["max_abs_z"]:
+                failures.append(
+                    f"{name} {n}: error {e * f:+.4f} {u} is {e / sigma:+.1f} reported sigma "
+                    f"(coverage: at most {QUICK['max_abs_z']})"
                 )
     st = out["stages"]
     if st["total_s"] > QUICK["calibration_s"]:
@@ -116,11 +127,12 @@ def quick_report(res: dict) -> str:
                     f"{e * f:+.4f}",
                     f"{TOLERANCE[n] * f:.4f}",
                     f"{(r['sigma'][n] or 0) * f:.4f}",
+                    f"{e / r['sigma'][n]:+.1f}" if r["sigma"].get(n) else "",
                 ]
             )
     st, ref = res["stages"], res["reference"]
     lines = [
-        table(("model", "parameter", "unit", "error", "tolerance", "reported σ"), rows),
+        table(("model", "parameter", "unit", "error", "tolerance", "reported σ", "z"), rows),
         f"2.5-min tricycle: {st['total_s']:.2f} s (read {st['read_s']:.2f}, deskew "
         f"{st['deskew_s']:.2f}, match {st['match_s']:.2f}, optimise {st['optimise_s']:.2f}; "
         f"{st['evaluations']} evaluations, {st['per_evaluation_s'] * 1e6:.0f} µs each)",
