@@ -187,3 +187,29 @@ def test_workers_that_cannot_start_leave_the_matching_to_this_process(monkeypatc
     for a, b in zip(alone, fallen, strict=True):
         np.testing.assert_array_equal(a.pose, b.pose)
     np.testing.assert_allclose([m.pose[0] for m in alone], [0.05, 0.1, 0.15], atol=1e-3)
+
+
+def test_calibrate_without_report_imports_no_matplotlib(sample_data, tmp_path):
+    """`selfcal calibrate` without --report writes no plots, so it does not pay for
+    importing Matplotlib (~0.7 s of a 2.5-minute log's few seconds); with it, the plots."""
+    import subprocess
+    import sys
+
+    log, robot = sample_data / "sample_tricycle.mcap", sample_data / "sample_tricycle.robot.toml"
+    probe = (
+        "import sys; from agent.cli import main; code = main(sys.argv[1:]); "
+        "print('matplotlib' in sys.modules); sys.exit(code)"
+    )
+    base = [sys.executable, "-c", probe, "calibrate", str(log), "--robot", str(robot), "--quiet"]
+    plain = subprocess.run(
+        [*base, "--output", str(tmp_path / "a.json")], capture_output=True, text=True, timeout=600
+    )
+    assert plain.returncode == 0, plain.stderr
+    assert plain.stdout.strip().splitlines()[-1] == "False"
+    plots = subprocess.run(
+        [*base, "--output", str(tmp_path / "b.json"), "--report", str(tmp_path / "plots")],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert plots.returncode == 0, plots.stderr
+    assert plots.stdout.strip().splitlines()[-1] == "True"
+    assert any((tmp_path / "plots").iterdir())

@@ -271,8 +271,6 @@ def save(
     args: argparse.Namespace, result: Result, spec: RobotSpec, code: int, extra: dict[str, Any]
 ) -> int:
     """Write the result, exports and plots; a failure is a message, never a lost result."""
-    from calib.report import write_plots
-
     failed = False
     text = result_json(result, extra)
     where, error = write_with_fallback(args.output, text)
@@ -293,6 +291,8 @@ def save(
     elif any(getattr(args, dest, None) is not None for dest in EXPORTS):
         print("selfcal: no exports written: the calibration is not usable", file=sys.stderr)
     if args.report is not None:
+        from calib.report import write_plots  # Matplotlib (~0.7 s): only for plots asked for
+
         try:
             write_plots(result, args.report)
         except OSError as exc:
