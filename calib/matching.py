@@ -59,6 +59,11 @@ class MatchSettings:
     # The refining pass (scans deskewed with the first solution, same key instants):
     # True re-polishes each pair from its first match; False matches again from odometry.
     warm_refine: bool = True
+    # Point-to-line iterations of that warm re-polish (0: line_iterations). The scans
+    # deskewed again move by millimetres, so the pose is already near: 5 iterations leave
+    # every parameter within 2 % of its sigma of 10 iterations' on the speed log, for half
+    # the refining pass's matching time (docs/benchmarks.md).
+    refine_iterations: int = 5
 
 
 @dataclass(frozen=True)

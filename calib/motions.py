@@ -11,7 +11,7 @@ import multiprocessing
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing.pool import Pool
 
 import numpy as np
@@ -133,50 +133,64 @@ Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start,
 # costs more than it saves (a 2.5-minute log has ~75 pairs).
 MIN_PARALLEL_TASKS = 150
 _matcher: PairMatcher | None = None
+_refiner: PairMatcher | None = None  # the warm re-polish: refine_iterations
 
 
 def _match_one(task: Task) -> Match:
     target, source, start, warm = task
-    assert _matcher is not None
+    assert _matcher is not None and _refiner is not None
     if warm:
-        return _matcher.polish(Target(target, _matcher.settings.line_neighbours), source, start)
+        return _refiner.polish(Target(target, _refiner.settings.line_neighbours), source, start)
     return _matcher.match(target, source, start)
 
 
 def _init_worker(settings: MatchSettings) -> None:
-    global _matcher
+    global _matcher, _refiner
     _matcher = PairMatcher(settings)
+    iterations = settings.refine_iterations or settings.line_iterations
+    _refiner = PairMatcher(replace(settings, line_iterations=iterations))
 
 
-def _pool(settings: MatchSettings, workers: int) -> Pool:
-    """``workers`` matching processes from a fork server (see ``match_all``)."""
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([__name__])
+def _pool(settings: MatchSettings, workers: int, method: str = "forkserver") -> Pool:
+    """``workers`` matching processes from a fork server (see ``match_all``), or forked
+    from this process (``method="fork"``: only while it runs no other thread)."""
+    context = multiprocessing.get_context(method)
+    if method == "forkserver":
+        context.set_forkserver_preload([__name__])
     return context.Pool(workers, initializer=_init_worker, initargs=(settings,))
 
 
 class MatchWorkers:
-    """Matching processes started ahead, in a thread, so that their start-up (the fork
-    server's imports, about half a second of CPU) overlaps whatever the caller does next
-    (reading the log); ``match_all`` uses them from the first pair on."""
+    """Matching processes started ahead; ``match_all`` uses them from the first pair on.
+
+    A caller running no other thread (the command line, before it reads the log) forks
+    them from itself, there and then: a few milliseconds, and they inherit the modules it
+    has imported (NumPy, SciPy, KISS-ICP). Otherwise they come from a fork server, started
+    in a thread so that its start-up (its own imports, about half a second of CPU, which
+    on a busy 2-core machine cost the read as much) overlaps what the caller does next."""
 
     def __init__(self, settings: MatchSettings) -> None:
         self.settings = settings
         self._pool: Pool | None = None
         self._error: BaseException | None = None
+        self.method = "fork" if threading.active_count() == 1 else "forkserver"
         self._thread = threading.Thread(target=self._start, name="match-workers", daemon=True)
-        self._thread.start()
+        if self.method == "fork":
+            self._start()  # from this (the only) thread: no lock held elsewhere to inherit
+        else:
+            self._thread.start()
 
     def _start(self) -> None:
         try:
-            self._pool = _pool(self.settings, self.settings.workers)
+            self._pool = _pool(self.settings, self.settings.workers, self.method)
         except Exception as exc:  # matching falls back to this process
             self._error = exc
 
     def pool(self) -> Pool | None:
         """The started pool (waits for the start-up if it is still under way); None if it
         could not start (``error`` says why): the pairs are then matched in this process."""
-        self._thread.join()
+        if self._thread.ident is not None:  # started in the thread
+            self._thread.join()
         return self._pool
 
     @property
@@ -184,7 +198,8 @@ class MatchWorkers:
         return self._error
 
     def close(self) -> None:
-        self._thread.join()
+        if self._thread.ident is not None:
+            self._thread.join()
         if self._pool is not None:
             self._pool.terminate()
             self._pool.join()

@@ -213,3 +213,108 @@ def test_calibrate_without_report_imports_no_matplotlib(sample_data, tmp_path):
     assert plots.returncode == 0, plots.stderr
     assert plots.stdout.strip().splitlines()[-1] == "True"
     assert any((tmp_path / "plots").iterdir())
+
+
+def _room_tasks(warm: bool) -> list:
+    t = np.linspace(0.0, 1.0, 200, endpoint=False)
+    room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
+                     + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
+    near = np.array([0.004, -0.003, 0.002]) if warm else np.zeros(3)  # a warm start: near
+    return [(room, room - [dx, 0.0], near + [dx * warm, 0.0, 0.0], warm)
+            for dx in (0.05, 0.1, 0.15)]
+
+
+_FORK_PROBE = """
+import threading, numpy as np
+from dataclasses import replace
+from calib import motions
+from calib.matching import MatchSettings
+t = np.linspace(0.0, 1.0, 200, endpoint=False)
+room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
+                 + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
+tasks = [(room, room - [dx, 0.0], np.zeros(3), False) for dx in (0.05, 0.1, 0.15)]
+settings = replace(MatchSettings(), workers=2)
+with motions.match_workers(settings) as ahead:
+    poses = [m.pose.tolist() for m in motions.match_all(tasks, settings)]
+    print(ahead.method, ahead.error, len(ahead.pool()._pool), motions._matcher is None)
+print(poses)
+"""
+
+
+def test_workers_ahead_fork_from_a_caller_without_threads(tmp_path):
+    """A caller with no other thread (the command line before it reads the log) forks its
+    workers from itself: no fork server to start, no second import of the engine; the
+    matches are those of this process."""
+    import ast
+    import subprocess
+    import sys
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings
+
+    out = subprocess.run(
+        [sys.executable, "-c", _FORK_PROBE], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    status, poses = out.stdout.strip().splitlines()[-2:]
+    assert status == "fork None 2 True"  # forked, started, 2 workers, nothing matched here
+    alone = motions.match_all(_room_tasks(False), replace(MatchSettings(), workers=1))
+    for a, b in zip(alone, ast.literal_eval(poses), strict=True):
+        np.testing.assert_array_equal(a.pose, b)
+
+
+def test_workers_ahead_from_the_fork_server_while_another_thread_runs():
+    """With another thread running (one that might hold a lock), the workers come from
+    the fork server instead, never forked from this process; same matches."""
+    import threading
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings
+
+    settings = replace(MatchSettings(), workers=2)
+    alone = list(motions.match_all(_room_tasks(False), replace(settings, workers=1)))
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, args=(120,), daemon=True)
+    other.start()
+    try:
+        with motions.match_workers(settings) as ahead:
+            assert ahead is not None and ahead.method == "forkserver"
+            ahead_poses = [m.pose for m in motions.match_all(_room_tasks(False), settings)]
+            assert ahead.error is None
+    finally:
+        stop.set()
+        other.join()
+    for a, b in zip(alone, ahead_poses, strict=True):
+        np.testing.assert_array_equal(a.pose, b)
+
+
+def test_warm_refine_polishes_with_refine_iterations():
+    """The refining pass's warm re-polish runs ``refine_iterations`` point-to-line
+    iterations (0: ``line_iterations``), in workers as in this process."""
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings, PairMatcher, Target
+
+    base = replace(MatchSettings(), line_iterations=10, workers=1)
+    tasks = _room_tasks(True)
+
+    def polished(iterations: int) -> np.ndarray:
+        m = PairMatcher(replace(base, line_iterations=iterations))
+        return np.array([m.polish(Target(t, m.settings.line_neighbours), s, p).pose
+                         for t, s, p, _ in tasks])
+
+    def refined(settings: MatchSettings) -> np.ndarray:
+        return np.array([m.pose for m in motions.match_all(tasks, settings)])
+
+    one = refined(replace(base, refine_iterations=1))
+    np.testing.assert_array_equal(one, polished(1))
+    np.testing.assert_array_equal(refined(replace(base, refine_iterations=0)), polished(10))
+    assert np.abs(one - polished(10)).max() > 1e-9  # one iteration is not ten
+    in_workers = replace(base, refine_iterations=1, workers=2)
+    with motions.match_workers(in_workers) as ahead:
+        assert ahead is not None and ahead.pool() is not None
+        np.testing.assert_array_equal(refined(in_workers), one)
+    np.testing.assert_allclose(polished(10)[:, 0], [0.05, 0.1, 0.15], atol=1e-3)
