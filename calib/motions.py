@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from multiprocessing.pool import Pool
@@ -97,12 +97,15 @@ def scan_motions(
     extrinsic = np.array(laser_pose(p))
     samples = odometry.sample_poses(p)  # once, not once a scan (cost linear in log length)
     robot = odometry.poses_at(joint_clock(key_times, p), p, samples)
-    points = [
-        deskewed_points(
-            scans, int(k), odometry, t0, p, extrinsic, robot[n], deskew, samples
-        )
-        for n, k in enumerate(keys)
-    ]
+    points: dict[int, np.ndarray] = {}
+
+    def key_points(n: int) -> np.ndarray:  # deskewed when first needed, then kept
+        if n not in points:
+            points[n] = deskewed_points(
+                scans, int(keys[n]), odometry, t0, p, extrinsic, robot[n], deskew, samples
+            )
+        return points[n]
+
     if previous is not None:
         starts, warm = previous.motion, True
     else:
@@ -110,12 +113,16 @@ def scan_motions(
             [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
         ).reshape(-1, 3)
         warm = False
-    tasks = [(points[i], points[j], starts[n], warm) for n, (i, j) in enumerate(pairs)]
+    # A generator: workers match the first pairs while the later scans are deskewed.
+    tasks = (
+        (key_points(int(i)), key_points(int(j)), starts[n], warm)
+        for n, (i, j) in enumerate(pairs)
+    )
     motion = np.zeros((len(pairs), 3))
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
     rejections: list[DropReason] = []
-    for n, m in enumerate(match_all(tasks, settings)):
+    for n, m in enumerate(match_all(tasks, settings, len(pairs))):
         i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
         if not m.ok:
@@ -228,21 +235,30 @@ def match_workers(settings: MatchSettings) -> Iterator[MatchWorkers | None]:
         ahead.close()
 
 
-def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
-    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1
-    (from the first pair on with workers started ahead, else from MIN_PARALLEL_TASKS).
+def match_all(
+    tasks: Iterable[Task], settings: MatchSettings, count: int | None = None
+) -> Iterator[Match]:
+    """The matches of ``tasks`` (``count`` of them, if it is an iterator) in order; in
+    ``settings.workers`` processes when above 1 (from the first pair on with workers
+    started ahead, else from MIN_PARALLEL_TASKS).
 
-    The processes come from a fork server (a clean, single-threaded process that has
-    imported this module once), never forked from the caller: a caller with threads
-    (progress bars, a Zenoh session, drivers) would hand a child a lock some thread held.
-    Each task carries its two scans' points (tens of kB), so nothing is read again."""
-    workers = min(settings.workers, len(tasks))
+    Without workers started ahead, the processes come from a fork server (a clean,
+    single-threaded process that has imported this module once), never forked from the
+    caller: a caller with threads (progress bars, a Zenoh session, drivers) would hand a
+    child a lock some thread held; ``MatchWorkers`` forks only a caller with no other
+    thread. Each task carries its two scans' points (tens of kB), so nothing is read
+    again; an iterator of tasks is consumed as the workers take them."""
+    if count is None:
+        tasks = list(tasks)
+        count = len(tasks)
+    workers = min(settings.workers, count)
     ahead = _ahead.pool() if _ahead is not None and _ahead.settings == settings else None
-    if workers <= 1 or (ahead is None and len(tasks) < MIN_PARALLEL_TASKS):
+    if workers <= 1 or (ahead is None and count < MIN_PARALLEL_TASKS):
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
-    chunk = max(1, min(8, len(tasks) // (4 * workers)))
+    # Chunks of a few pairs: few messages, and no worker idle long at the end.
+    chunk = max(1, min(8, count // (8 * workers)))
     if ahead is not None:
         yield from ahead.imap(_match_one, tasks, chunksize=chunk)
         return
