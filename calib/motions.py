@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing.pool import Pool
 
 import numpy as np
@@ -97,12 +97,15 @@ def scan_motions(
     extrinsic = np.array(laser_pose(params))
     samples = odometry.sample_poses(params)  # once, not once a scan (cost linear in log length)
     robot = odometry.poses_at(joint_clock(key_times, params), params, samples)
-    points = [
-        deskewed_points(
-            scans, int(k), odometry, t0, params, extrinsic, robot[n], deskew, samples
-        )
-        for n, k in enumerate(keys)
-    ]
+    points: dict[int, np.ndarray] = {}
+
+    def key_points(n: int) -> np.ndarray:  # deskewed when first needed, then kept
+        if n not in points:
+            points[n] = deskewed_points(
+                scans, int(keys[n]), odometry, t0, params, extrinsic, robot[n], deskew, samples
+            )
+        return points[n]
+
     if previous is not None:
         starts, warm = previous.motion, True
     else:
@@ -110,12 +113,16 @@ def scan_motions(
             [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
         ).reshape(-1, 3)
         warm = False
-    tasks = [(points[i], points[j], starts[n], warm) for n, (i, j) in enumerate(pairs)]
+    # A generator: workers match the first pairs while the later scans are deskewed.
+    tasks = (
+        (key_points(int(i)), key_points(int(j)), starts[n], warm)
+        for n, (i, j) in enumerate(pairs)
+    )
     motion = np.zeros((len(pairs), 3))
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
     rejections: list[DropReason] = []
-    for n, m in enumerate(match_all(tasks, settings)):
+    for n, m in enumerate(match_all(tasks, settings, len(pairs))):
         i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
         if not m.ok:
@@ -133,50 +140,64 @@ Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start,
 # costs more than it saves (a 2.5-minute log has ~75 pairs).
 MIN_PARALLEL_TASKS = 150
 _matcher: PairMatcher | None = None
+_refiner: PairMatcher | None = None  # the warm re-polish: refine_iterations
 
 
 def _match_one(task: Task) -> Match:
     target, source, start, warm = task
-    assert _matcher is not None
+    assert _matcher is not None and _refiner is not None
     if warm:
-        return _matcher.polish(_matcher.target(target), source, start)
+        return _refiner.polish(_refiner.target(target), source, start)
     return _matcher.match(target, source, start)
 
 
 def _init_worker(settings: MatchSettings) -> None:
-    global _matcher
+    global _matcher, _refiner
     _matcher = PairMatcher(settings)
+    iterations = settings.refine_iterations or settings.line_iterations
+    _refiner = PairMatcher(replace(settings, line_iterations=iterations))
 
 
-def _pool(settings: MatchSettings, workers: int) -> Pool:
-    """``workers`` matching processes from a fork server (see ``match_all``)."""
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload([__name__])
+def _pool(settings: MatchSettings, workers: int, method: str = "forkserver") -> Pool:
+    """``workers`` matching processes from a fork server (see ``match_all``), or forked
+    from this process (``method="fork"``: only while it runs no other thread)."""
+    context = multiprocessing.get_context(method)
+    if method == "forkserver":
+        context.set_forkserver_preload([__name__])
     return context.Pool(workers, initializer=_init_worker, initargs=(settings,))
 
 
 class MatchWorkers:
-    """Matching processes started ahead, in a thread, so that their start-up (the fork
-    server's imports, about half a second of CPU) overlaps whatever the caller does next
-    (reading the log); ``match_all`` uses them from the first pair on."""
+    """Matching processes started ahead; ``match_all`` uses them from the first pair on.
+
+    A caller running no other thread (the command line, before it reads the log) forks
+    them from itself, there and then: a few milliseconds, and they inherit the modules it
+    has imported (NumPy, SciPy, KISS-ICP). Otherwise they come from a fork server, started
+    in a thread so that its start-up (its own imports, about half a second of CPU, which
+    on a busy 2-core machine cost the read as much) overlaps what the caller does next."""
 
     def __init__(self, settings: MatchSettings) -> None:
         self.settings = settings
         self._pool: Pool | None = None
         self._error: BaseException | None = None
+        self.method = "fork" if threading.active_count() == 1 else "forkserver"
         self._thread = threading.Thread(target=self._start, name="match-workers", daemon=True)
-        self._thread.start()
+        if self.method == "fork":
+            self._start()  # from this (the only) thread: no lock held elsewhere to inherit
+        else:
+            self._thread.start()
 
     def _start(self) -> None:
         try:
-            self._pool = _pool(self.settings, self.settings.workers)
+            self._pool = _pool(self.settings, self.settings.workers, self.method)
         except Exception as exc:  # matching falls back to this process
             self._error = exc
 
     def pool(self) -> Pool | None:
         """The started pool (waits for the start-up if it is still under way); None if it
         could not start (``error`` says why): the pairs are then matched in this process."""
-        self._thread.join()
+        if self._thread.ident is not None:  # started in the thread
+            self._thread.join()
         return self._pool
 
     @property
@@ -184,7 +205,8 @@ class MatchWorkers:
         return self._error
 
     def close(self) -> None:
-        self._thread.join()
+        if self._thread.ident is not None:
+            self._thread.join()
         if self._pool is not None:
             self._pool.terminate()
             self._pool.join()
@@ -213,21 +235,30 @@ def match_workers(settings: MatchSettings) -> Iterator[MatchWorkers | None]:
         ahead.close()
 
 
-def match_all(tasks: list[Task], settings: MatchSettings) -> Iterator[Match]:
-    """The matches of ``tasks`` in order; in ``settings.workers`` processes when above 1
-    (from the first pair on with workers started ahead, else from MIN_PARALLEL_TASKS).
+def match_all(
+    tasks: Iterable[Task], settings: MatchSettings, count: int | None = None
+) -> Iterator[Match]:
+    """The matches of ``tasks`` (``count`` of them, if it is an iterator) in order; in
+    ``settings.workers`` processes when above 1 (from the first pair on with workers
+    started ahead, else from MIN_PARALLEL_TASKS).
 
-    The processes come from a fork server (a clean, single-threaded process that has
-    imported this module once), never forked from the caller: a caller with threads
-    (progress bars, a Zenoh session, drivers) would hand a child a lock some thread held.
-    Each task carries its two scans' points (tens of kB), so nothing is read again."""
-    workers = min(settings.workers, len(tasks))
+    Without workers started ahead, the processes come from a fork server (a clean,
+    single-threaded process that has imported this module once), never forked from the
+    caller: a caller with threads (progress bars, a Zenoh session, drivers) would hand a
+    child a lock some thread held; ``MatchWorkers`` forks only a caller with no other
+    thread. Each task carries its two scans' points (tens of kB), so nothing is read
+    again; an iterator of tasks is consumed as the workers take them."""
+    if count is None:
+        tasks = list(tasks)
+        count = len(tasks)
+    workers = min(settings.workers, count)
     ahead = _ahead.pool() if _ahead is not None and _ahead.settings == settings else None
-    if workers <= 1 or (ahead is None and len(tasks) < MIN_PARALLEL_TASKS):
+    if workers <= 1 or (ahead is None and count < MIN_PARALLEL_TASKS):
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
-    chunk = max(1, min(8, len(tasks) // (4 * workers)))
+    # Chunks of a few pairs: few messages, and no worker idle long at the end.
+    chunk = max(1, min(8, count // (8 * workers)))
     if ahead is not None:
         yield from ahead.imap(_match_one, tasks, chunksize=chunk)
         return
