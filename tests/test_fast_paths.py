@@ -296,14 +296,14 @@ def test_warm_refine_polishes_with_refine_iterations():
     from dataclasses import replace
 
     from calib import motions
-    from calib.matching import MatchSettings, PairMatcher, Target
+    from calib.matching import MatchSettings, PairMatcher
 
     base = replace(MatchSettings(), line_iterations=10, workers=1)
     tasks = _room_tasks(True)
 
     def polished(iterations: int) -> np.ndarray:
         m = PairMatcher(replace(base, line_iterations=iterations))
-        return np.array([m.polish(Target(t, m.settings.line_neighbours), s, p).pose
+        return np.array([m.polish(m.target(t), s, p).pose
                          for t, s, p, _ in tasks])
 
     def refined(settings: MatchSettings) -> np.ndarray:
