@@ -17,6 +17,15 @@ from contract.params import joint_clock, laser_pose
 from contract.se2 import conjugate, relative, wrap
 
 
+def whiten(err: np.ndarray, sigma_position: float, sigma_heading: float,
+           use_heading: bool) -> np.ndarray:
+    """Raw errors (N, 3) as whitened residuals (N, 2), or (N, 3) with the heading."""
+    pos = err[:, :2] / sigma_position
+    if not use_heading:
+        return pos
+    return np.column_stack((pos, err[:, 2] / sigma_heading))
+
+
 @dataclass
 class PairCost:
     """The calibration cost over fixed pairs; laser motions are matched once, beforehand.
@@ -49,11 +58,8 @@ class PairCost:
 
     def residuals(self, params: Mapping[str, float]) -> np.ndarray:
         """Whitened residuals (P, 2 or 3)."""
-        err = self.pair_errors(params)
-        pos = err[:, :2] / self.sigma_position
-        if not self.use_heading:
-            return pos
-        return np.column_stack((pos, err[:, 2] / self.sigma_heading))
+        return whiten(self.pair_errors(params), self.sigma_position, self.sigma_heading,
+                      self.use_heading)
 
     def position_cost(self, params: Mapping[str, float]) -> float:
         """The reference's cost: sum of squared position errors (m^2)."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from calib.cost import whiten
 from calib.odometry import Odometry
 from contract.params import joint_clock, laser_pose, laser_view
 from contract.se2 import compose, inverse, relative, wrap
@@ -56,8 +57,5 @@ class CrossCost:
 
     def residuals(self, params: Mapping[str, float]) -> np.ndarray:
         """Whitened residuals (C, 2 or 3), as the pairs' (heading when they use it)."""
-        err = self.pair_errors(params)
-        pos = err[:, :2] / self.sigma_position
-        if not self.use_heading:
-            return pos
-        return np.column_stack((pos, err[:, 2] / self.sigma_heading))
+        return whiten(self.pair_errors(params), self.sigma_position, self.sigma_heading,
+                      self.use_heading)

@@ -34,6 +34,12 @@ def _load(paths):
     return spec, load_log(paths["log"], spec), json.loads(paths["truth"].read_text())["true"]
 
 
+def _calibrated(paths):
+    """The robot file, the truth and the calibration of a simulated log."""
+    spec, log, truth = _load(paths)
+    return spec, truth, calibrate(log, spec)
+
+
 def _true_relative(truth, a, b):
     pose = {n: np.array([truth[f"{n}.laser_{k}"] for k in ("x", "y", "yaw")]) for n in (a, b)}
     return relative(pose[a], pose[b])
@@ -130,8 +136,7 @@ def apart(sim_logs):
         LaserMount("front", 0.45, 0.0, 0.0, scanner=fov_scanner(150.0, 601)),
         LaserMount("rear", -0.45, 0.0, math.pi, scanner=fov_scanner(150.0, 601), phase=0.04),
     )
-    spec, log, truth = _load(sim_logs(model="differential", seed=7, lasers=mounts))
-    return spec, truth, calibrate(log, spec)
+    return _calibrated(sim_logs(model="differential", seed=7, lasers=mounts))
 
 
 def test_views_that_do_not_overlap_are_not_matched_and_say_why(apart):
@@ -195,8 +200,7 @@ def three(sim_logs):
         LaserMount("nose", 0.5, 0.0, 0.0, scanner=fov_scanner(120.0, 481), phase=0.03),
         LaserMount("tail", -0.5, 0.0, math.pi, scanner=fov_scanner(120.0, 481), phase=0.06),
     )
-    spec, log, truth = _load(sim_logs(model="tricycle", seed=8, lasers=mounts))
-    return spec, truth, calibrate(log, spec)
+    return _calibrated(sim_logs(model="tricycle", seed=8, lasers=mounts))
 
 
 def test_three_lasers_each_pair_judged_on_its_own(three):
