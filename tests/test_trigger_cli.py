@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -99,11 +100,17 @@ def test_zenoh_acl_command():
 
 
 def test_commands_import_nothing_heavy():
-    code = ("import sys, time; t = time.perf_counter(); "
+    """What the command modules import at load time: none of the heavy packages (their
+    time is ``bench/``'s, and ``tests/test_cli_startup.py``'s for ``selfcal --help``)."""
+    code = ("import sys; "
+            "before = set(sys.modules); "
             "import agent.commands.trigger, agent.commands.watch, agent.commands.zenoh_acl; "
-            "dt = time.perf_counter() - t; "
-            "heavy = [m for m in ('zenoh', 'numpy', 'agent.api') if m in sys.modules]; "
-            "print(dt, heavy)")
+            "print(sorted(set(sys.modules) - before))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env(),
-                         cwd=ROOT, timeout=30, check=True).stdout.split(maxsplit=1)
-    assert float(out[0]) < 0.1 and out[1].strip() == "[]", out
+                         cwd=ROOT, timeout=30, check=True).stdout
+    loaded = set(ast.literal_eval(out.strip()))
+    assert {"agent.commands.trigger", "agent.commands.watch"} <= loaded, loaded
+    heavy = {"zenoh", "numpy", "scipy", "pydantic", "mcap", "can", "calib"}
+    found = sorted(m for m in loaded if m.split(".")[0] in heavy
+                   or m == "agent.api" or m.startswith("agent.api."))
+    assert found == [], found
