@@ -8,6 +8,7 @@ import math
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agent.daemon import Agent
@@ -37,14 +38,14 @@ class Fleet:
         pass
 
 
-def _agent(tmp_path: Path, mode: str) -> tuple[Agent, Fleet]:
+def _agent(tmp_path: Path, mode: str, clock_ns=None) -> tuple[Agent, Fleet]:
     text = reference_robot_toml("tricycle", "r") + f'[agent.watch]\nmode = "{mode}"\n'
     robot = tmp_path / "robot.toml"
     robot.write_text(text)
     spec = load_robot(robot)
     fleet = Fleet()
     agent = Agent(spec, robot, agent_settings(spec, tmp_path / "state"), [],
-                  fleet=lambda a: fleet)
+                  fleet=lambda a: fleet, **({"clock_ns": clock_ns} if clock_ns else {}))
     return agent, fleet
 
 
@@ -140,3 +141,48 @@ def test_the_robot_file_section_is_in_the_settings(tmp_path: Path) -> None:
     spec = parse_robot(tomllib.loads(reference_robot_toml("tricycle", "r")
                                      + "[agent.watch]\nwindow_s = 30\n"))
     assert agent_settings(spec, tmp_path).watch.window_s == pytest.approx(30.0)
+
+
+def _circle(agent: Agent, from_s: float, to_s: float) -> None:
+    """Joint samples at 25 Hz stamped from ``from_s`` to ``to_s``: 0.5 m/s on a 2 m circle."""
+    initial = agent.store.initial()
+    radius_wheel = initial["wheel_diameter"] / 2
+    steer = math.atan(initial["wheelbase"] / 2.0) - initial["steering_offset"]
+    for k in range(round(from_s * 25), round(to_s * 25) + 1):
+        agent.watch.feed(k * 40_000_000, np.array([k * 0.04 * 0.5 / radius_wheel, steer]))
+
+
+def test_a_window_whose_samples_come_late_is_judged_on_them(tmp_path: Path) -> None:
+    """A busy computer delivers joint samples late, with their own stamps: the window due
+    by the agent's clock waits for them instead of being judged on what has come so far."""
+    now = [0]
+    agent, _ = _agent(tmp_path, "propose", clock_ns=lambda: now[0])
+    s = 1_000_000_000
+    _circle(agent, 0.0, 12.0)  # 6 m, 0.48 turns: too little to calibrate on its own
+    now[0] = 60 * s  # the window [0, 60 s] is due; most of its samples are on their way
+    agent.watch.step()
+    assert agent.watch.store.recent() == [] and agent.watch.queued is None
+    assert list(agent.watch.due) == [(0, 60 * s)]
+    now[0] = 62 * s
+    _circle(agent, 12.04, 62.0)  # the rest arrives: enough motion, it is queued to calibrate
+    agent.watch.step()
+    assert agent.watch.store.recent() == [] and agent.watch.queued == (0, 60 * s)
+    assert not agent.watch.due
+
+
+def test_a_window_whose_samples_never_come_is_judged_on_what_came(tmp_path: Path) -> None:
+    from agent.watch.runner import LATE_S
+
+    now = [0]
+    agent, _ = _agent(tmp_path, "propose", clock_ns=lambda: now[0])
+    s = 1_000_000_000
+    _circle(agent, 0.0, 12.0)
+    now[0] = 60 * s
+    agent.watch.step()
+    assert agent.watch.store.recent() == []
+    now[0] = round((60 + LATE_S) * s)  # the joints went silent: judged with what came
+    agent.watch.step()
+    verdicts = agent.watch.store.recent()
+    assert [w["verdict"] for w in verdicts] == ["insufficient"], verdicts
+    assert verdicts[0]["window"] == {"start_ns": 0, "end_ns": 60 * s}
+    assert agent.watch.queued is None and list(agent.watch.due) == [(30 * s, 90 * s)]  # next

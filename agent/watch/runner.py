@@ -1,9 +1,13 @@
 """The drift watch on the daemon's loop: windows -> watch worker -> verdict -> confirmation.
 
 ``WatchRunner(agent)`` is fed every joint sample (``feed``) and stepped every loop turn
-(``step``). When a window is due it checks the motion in it (too little: an
-``insufficient`` verdict at once), waits until its data is on disk, then calibrates it in
-a low-priority worker of its own, starting from the calibration in force. A manoeuvre or
+(``step``). When a window is due (by the agent's clock) it waits for the window's joint
+samples, which a busy computer delivers late but with their own stamps: until a sample
+stamped at or after the window's end has been fed, at most ``LATE_S``. Then it checks the
+motion in it (too little: an ``insufficient`` verdict), waits until its data is on disk,
+and calibrates it in a low-priority worker of its own, starting from the calibration in
+force; a window that passes while the worker is busy waits for it (the newest one only).
+A manoeuvre or
 requested calibration always goes first: while one is pending or running no watch worker
 runs (a running one is cancelled; its window is dropped). Each judged window is stored,
 written to the event stream, and fed to the confirmer; a confirmed drift is announced
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import shutil
+from collections import deque
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -34,6 +39,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("selfcal.agent.watch")
 TRIGGER = Trigger.DRIFT  # the history trigger of an applied drift
+LATE_S = 30.0  # s a window's joint samples may come late and still count (a busy computer)
 
 
 class WatchRunner:
@@ -49,7 +55,9 @@ class WatchRunner:
         self.motion = Motion(agent.spec.model, agent.store.initial(), keep)
         self.planner = Planner(self.spec, agent.clock_ns())
         self.confirmer = Confirmer(self.spec)
+        self.due: deque[tuple[int, int]] = deque()  # windows waiting for their samples
         self.queued: tuple[int, int] | None = None  # a window waiting for its data on disk
+        self.queued_at = 0  # agent clock (ns) at which the queued window's samples were in
         self.worker: WorkerProcess | None = None
         self.pin: int | None = None
         self.last: dict[str, Any] | None = None
@@ -74,17 +82,22 @@ class WatchRunner:
             if self.worker is not None:
                 self._cancel("a manoeuvre or requested calibration goes first")
             self.queued = None
+            self.due.clear()
         self._poll()
         now = agent.clock_ns()
         window = self.planner.due(now)
         if window is not None and not first:
+            self.due.append(window)
+        while self.due and (self.motion.arrived(self.due[0][1])
+                            or now >= self.due[0][1] + int(LATE_S * 1e9)):
+            window = self.due.popleft()
             travel, turn = self.motion.between(*window)
             short = self.planner.shortfall(travel, turn)
             if short:
                 self._judged(window, {}, INSUFFICIENT, reasons=short)
-            elif self.worker is None:
-                self.queued = window
-        flushed = self.queued is not None and now >= self.queued[1] + int(
+            else:
+                self.queued, self.queued_at = window, max(now, window[1])
+        flushed = self.queued is not None and now >= self.queued_at + int(
             agent.settings.flush_s * 2e9
         )
         if flushed and self.worker is None and not first:
@@ -96,6 +109,7 @@ class WatchRunner:
         """A new calibration is in force: judge against it from now on, from fresh data."""
         self._cancel("a new calibration is in force")
         self.queued = None
+        self.due.clear()
         self.confirmer.reset()
         self.drift = None
         self.motion.params.update(self.agent.store.initial())

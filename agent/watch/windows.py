@@ -29,9 +29,12 @@ class Motion:
         self.keep_ns = int(keep_s * 1e9)
         self._last: np.ndarray | None = None
         self._steps: deque[tuple[int, float, float]] = deque()
+        self.latest_ns: int | None = None  # the newest stamp fed
 
     def feed(self, stamp_ns: int, positions: np.ndarray) -> None:
         q = np.asarray(positions, dtype=float)
+        self.latest_ns = int(stamp_ns) if self.latest_ns is None else max(
+            self.latest_ns, int(stamp_ns))
         if self._last is not None:
             dx, dy, dth = self.model.increments(self._last[None], q[None], self.params)
             travel = float(np.hypot(dx[0], dy[0]))
@@ -39,6 +42,11 @@ class Motion:
         self._last = q
         while self._steps and self._steps[0][0] < stamp_ns - self.keep_ns:
             self._steps.popleft()
+
+    def arrived(self, end_ns: int) -> bool:
+        """Whether a sample stamped at or after ``end_ns`` has been fed: a window ending
+        then has all its samples (they come in stamp order, however late)."""
+        return self.latest_ns is not None and self.latest_ns >= end_ns
 
     def between(self, start_ns: int, end_ns: int) -> tuple[float, float]:
         """Travel (m) and |turn| (rad) of the samples stamped in [start_ns, end_ns]."""
