@@ -1,11 +1,19 @@
 """Shared fixtures: the sample data folder and simulated calibration logs (made once).
 
-Under CI (environment variable ``CI`` set, not "0"/"false") a skipped test is a failed one.
+Simulated files are made once per test session, also under pytest-xdist: the workers share
+one cache folder beside their own temporary folders, each entry made under a file lock by
+the first worker that needs it. Under CI (environment variable ``CI`` set, not
+"0"/"false") a skipped test is a failed one.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import hashlib
+import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -18,6 +26,28 @@ def in_ci() -> bool:
 
 
 REAL_DATA = REPO / "tests" / "data"  # real logs carried by the project (tests/data/README.md)
+DONE = ".complete"  # written last into a cache entry: the entry is whole
+
+
+def session_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The folder this test session's processes share: under xdist the workers' temporary
+    folders lie side by side in the session's, so the cache goes there; else in our own."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    cache = root / "session-cache"
+    cache.mkdir(exist_ok=True)
+    return cache
+
+
+@contextlib.contextmanager
+def locked(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``path`` (a lock file; other processes wait for it)."""
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 @pytest.fixture(scope="session")
@@ -26,11 +56,17 @@ def sample_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
     samples (``drivers.sim.samples``, fixed seeds), simulated once per test session."""
     from drivers.sim.samples import ensure_samples
 
-    folder = tmp_path_factory.mktemp("sample_data")
-    for path in sorted(REAL_DATA.iterdir()):
-        if path.is_file() and path.name != "README.md":
-            (folder / path.name).symlink_to(path)
-    ensure_samples(folder)
+    cache = session_cache(tmp_path_factory)
+    folder = cache / "sample_data"
+    with locked(cache / "sample_data.lock"):
+        if not (folder / DONE).exists():
+            folder.mkdir(exist_ok=True)
+            for path in sorted(REAL_DATA.iterdir()):
+                link = folder / path.name
+                if path.is_file() and path.name != "README.md" and not link.is_symlink():
+                    link.symlink_to(path)
+            ensure_samples(folder)
+            (folder / DONE).touch()
     return folder
 
 
@@ -67,14 +103,27 @@ def sim_logs(tmp_path_factory: pytest.TempPathFactory):
     """Factory: simulated log paths for a configuration, generated once per session."""
     from drivers.sim.simulate import SimConfig, simulate, write
 
-    cache: dict[tuple, dict[str, Path]] = {}
-    root = tmp_path_factory.mktemp("sim")
+    cache: dict[str, dict[str, Path]] = {}
+    shared = session_cache(tmp_path_factory) / "sim"
+    shared.mkdir(exist_ok=True)
+    own = tmp_path_factory.mktemp("sim")
 
     def make(**kwargs) -> dict[str, Path]:
-        key = tuple(sorted(kwargs.items()))
-        if key not in cache:
-            name = f"sim{len(cache)}"
-            cache[key] = write(simulate(SimConfig(**kwargs)), root, name)
+        config = SimConfig(**kwargs)
+        text = repr(config)  # dataclasses all the way down: the same text in every worker
+        key = hashlib.sha256(text.encode()).hexdigest()[:16]
+        if key in cache:
+            return cache[key]
+        if " at 0x" in text:  # an object without a value repr: this process only
+            cache[key] = write(simulate(config), own, f"sim{len(cache)}")
+            return cache[key]
+        folder = shared / key
+        with locked(shared / f"{key}.lock"):
+            index = folder / DONE
+            if not index.exists():
+                paths = write(simulate(config), folder, "sim")
+                index.write_text(json.dumps({k: str(v) for k, v in paths.items()}))
+            cache[key] = {k: Path(v) for k, v in json.loads(index.read_text()).items()}
         return cache[key]
 
     return make
