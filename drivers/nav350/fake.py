@@ -161,6 +161,7 @@ class FakeNav350:
         self.served: deque[tuple[int, int, int]] = deque(maxlen=100_000)  # k, ms, wall ns
         self.sent: deque[tuple[int, int]] = deque(maxlen=100_000)  # ms, wall ns of the sAN
         self._t0 = time.monotonic()
+        self._wall_minus_mono_ns = _wall_minus_mono_ns()  # one clock for the served stamps
         self.schedule: Schedule = schedule or PeriodicSchedule(
             self._t0, self.period, clock_start_ms, clock_drift_ppm
         )
@@ -377,7 +378,7 @@ class FakeNav350:
         if kind == "sfa":
             self._refuse(conn, int(params.get("code", 5)))
             return
-        wall_start = time.time_ns() - round((time.monotonic() - self.scan_start(k)) * 1e9)
+        wall_start = self._wall_minus_mono_ns + round(self.scan_start(k) * 1e9)
         self.served.append((k, self.scan_ms(k), wall_start))
         self.sent.append((self.scan_ms(k), time.time_ns()))  # when the answer went to TCP
         self.stats["answers"] += 1
@@ -443,6 +444,20 @@ class FakeNav350:
                     "RSSI1", src.start_angle_mdeg, src.angle_res_mdeg, ms, fs.remission
                 )
         return d
+
+
+def _wall_minus_mono_ns(tries: int = 5) -> int:
+    """Epoch ns minus monotonic ns, read once: the tightest of a few paired readings (a
+    thread switched out between the two reads would shift every stamp mapped with it)."""
+    best: tuple[int, int] | None = None
+    for _ in range(tries):
+        before = time.monotonic_ns()
+        wall = time.time_ns()
+        after = time.monotonic_ns()
+        if best is None or after - before < best[0]:
+            best = (after - before, wall - (before + after) // 2)
+    assert best is not None
+    return best[1]
 
 
 def _garbage(framing: str, size: int = 200) -> bytes:
