@@ -76,6 +76,26 @@ def sample_tricycle(sample_data: Path) -> str:
     return str(sample_data / "sample_tricycle.mcap")
 
 
+# The longest tests, most of their time spent driving in real time: run first, so that on
+# several xdist workers (.ci/run) they wait alongside the rest instead of after it.
+LONG_FIRST = (
+    "test_watch_e2e.py",
+    "test_new_user.py",
+    "test_lasers_agent_e2e.py",
+    "test_agent_e2e.py",
+    "test_agent_daemon.py",
+    "test_doctor.py",
+    "test_virtual_robot.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files of ``LONG_FIRST`` first, in its order; the rest as collected (a stable
+    sort: pytest-randomly's shuffle, which runs before this hook, stays as it was)."""
+    rank = {name: k for k, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):  # noqa: ANN201
     """Under CI, a skip is a failure: a test that cannot run has not passed."""
