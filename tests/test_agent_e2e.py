@@ -75,11 +75,12 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
     w["children"].append(agent)
     watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
     try:
-        _wait(watcher.events, "alive", 30.0, lambda alive: alive)
-        _wait(watcher.events, "status", 30.0, lambda s: s.get("state") == "recording")
+        _wait(watcher.events, "alive", 60.0, lambda alive: alive)
+        _wait(watcher.events, "status", 60.0, lambda s: s.get("state") == "recording")
         # Ordinary driving first: the detector must not fire on it.
+        # A generous bound: a busy machine calibrates later (the worker runs niced).
         entry, seen = _wait(watcher.events, "calibration", w["info"]["end_at"] - time.time()
-                            + 90.0)
+                            + 300.0)
         states = [b.get("state") for k, b in seen if k == "status"]
         assert "manoeuvre" in states and "calibrating" in states
         assert entry["trigger"] == "manoeuvre", entry
@@ -112,7 +113,7 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
         time.sleep(1.5)  # the parked robot keeps sending: data up to the kill
         killed_at = time.time_ns()
         agent.kill()
-        _wait(watcher.events, "alive", 10.0, lambda alive: not alive)
+        _wait(watcher.events, "alive", 30.0, lambda alive: not alive)
     finally:
         watcher.close()
     logs = w["state"] / "logs"

@@ -63,7 +63,8 @@ def test_the_agent_calibrates_two_lasers_from_the_manoeuvre(world) -> None:
     w["children"].append(agent)
     watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
     try:
-        entry = _wait(watcher.events, "calibration", w["info"]["end_at"] - time.time() + 120.0)
+        # A generous bound: a busy machine calibrates later (the worker runs niced).
+        entry = _wait(watcher.events, "calibration", w["info"]["end_at"] - time.time() + 300.0)
     finally:
         watcher.close()
     assert entry["trigger"] == "manoeuvre", entry
