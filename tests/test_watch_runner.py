@@ -186,3 +186,37 @@ def test_a_window_whose_samples_never_come_is_judged_on_what_came(tmp_path: Path
     assert [w["verdict"] for w in verdicts] == ["insufficient"], verdicts
     assert verdicts[0]["window"] == {"start_ns": 0, "end_ns": 60 * s}
     assert agent.watch.queued is None and list(agent.watch.due) == [(30 * s, 90 * s)]  # next
+
+
+class _Busy:
+    """A watch worker still calibrating (what ``WatchRunner._poll`` asks of it)."""
+
+    def poll(self) -> None:
+        return None
+
+
+def test_windows_passing_while_the_worker_is_busy_wait_for_it_in_order(tmp_path: Path) -> None:
+    from agent.watch.runner import BACKLOG
+
+    now = [0]
+    agent, _ = _agent(tmp_path, "propose", clock_ns=lambda: now[0])
+    s = 1_000_000_000
+    _circle(agent, 0.0, 45.0)
+    agent.watch.worker = _Busy()  # a busy computer: the last window is still calibrating
+    for end_s in range(60, 60 + 15 * (BACKLOG + 1), 15):
+        _circle(agent, end_s - 14.96, end_s)
+        now[0] = end_s * s
+        agent.watch.step()
+    ends = [60 + 15 * k for k in range(BACKLOG + 1)]
+    assert agent.watch.queued == ((ends[0] - 60) * s, ends[0] * s)
+    # The newest wait behind it; one window more than the backlog: the oldest after it went.
+    assert [w for w, _ in agent.watch.backlog] == [((e - 60) * s, e * s) for e in ends[2:]]
+    agent.watch.worker = None  # it finished: the waiting windows go to the worker in order
+    now[0] = (ends[-1] + 5) * s
+    judged = []
+    for _ in range(BACKLOG):
+        agent.watch.step()  # one launch a turn
+        last = agent.watch.store.entry(agent.watch.last["id"])
+        judged.append(last["window"]["end_ns"] // s)
+    assert judged == [ends[0], *ends[2:]], judged  # no data recorded here: each insufficient
+    assert agent.watch.queued is None and not agent.watch.backlog

@@ -6,7 +6,8 @@ samples, which a busy computer delivers late but with their own stamps: until a 
 stamped at or after the window's end has been fed, at most ``LATE_S``. Then it checks the
 motion in it (too little: an ``insufficient`` verdict), waits until its data is on disk,
 and calibrates it in a low-priority worker of its own, starting from the calibration in
-force; a window that passes while the worker is busy waits for it (the newest one only).
+force; windows that pass while the worker is busy wait for it in order (the newest
+``BACKLOG``: a computer too busy for long drops the oldest).
 A manoeuvre or
 requested calibration always goes first: while one is pending or running no watch worker
 runs (a running one is cancelled; its window is dropped). Each judged window is stored,
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("selfcal.agent.watch")
 TRIGGER = Trigger.DRIFT  # the history trigger of an applied drift
 LATE_S = 30.0  # s a window's joint samples may come late and still count (a busy computer)
+BACKLOG = 4  # windows waiting for the worker at most: one window length at the default spacing
 
 
 class WatchRunner:
@@ -56,8 +58,9 @@ class WatchRunner:
         self.planner = Planner(self.spec, agent.clock_ns())
         self.confirmer = Confirmer(self.spec)
         self.due: deque[tuple[int, int]] = deque()  # windows waiting for their samples
-        self.queued: tuple[int, int] | None = None  # a window waiting for its data on disk
-        self.queued_at = 0  # agent clock (ns) at which the queued window's samples were in
+        self.queued: tuple[int, int] | None = None  # the next window to calibrate
+        self.queued_at = 0  # agent clock (ns) at which its samples were in (then: flush)
+        self.backlog: deque[tuple[tuple[int, int], int]] = deque(maxlen=BACKLOG - 1)  # after it
         self.worker: WorkerProcess | None = None
         self.pin: int | None = None
         self.last: dict[str, Any] | None = None
@@ -82,6 +85,7 @@ class WatchRunner:
             if self.worker is not None:
                 self._cancel("a manoeuvre or requested calibration goes first")
             self.queued = None
+            self.backlog.clear()
             self.due.clear()
         self._poll()
         now = agent.clock_ns()
@@ -95,8 +99,10 @@ class WatchRunner:
             short = self.planner.shortfall(travel, turn)
             if short:
                 self._judged(window, {}, INSUFFICIENT, reasons=short)
-            else:
+            elif self.queued is None:
                 self.queued, self.queued_at = window, max(now, window[1])
+            else:
+                self.backlog.append((window, max(now, window[1])))
         flushed = self.queued is not None and now >= self.queued_at + int(
             agent.settings.flush_s * 2e9
         )
@@ -104,11 +110,14 @@ class WatchRunner:
             assert self.queued is not None
             self._launch(self.queued)
             self.queued = None
+            if self.backlog:
+                self.queued, self.queued_at = self.backlog.popleft()
 
     def reset(self) -> None:
         """A new calibration is in force: judge against it from now on, from fresh data."""
         self._cancel("a new calibration is in force")
         self.queued = None
+        self.backlog.clear()
         self.due.clear()
         self.confirmer.reset()
         self.drift = None
