@@ -76,24 +76,65 @@ def sample_tricycle(sample_data: Path) -> str:
     return str(sample_data / "sample_tricycle.mcap")
 
 
-# The longest tests, most of their time spent driving in real time: run first, so that on
-# several xdist workers (.ci/run) they wait alongside the rest instead of after it.
-LONG_FIRST = (
-    "test_watch_e2e.py",
-    "test_new_user.py",
-    "test_lasers_agent_e2e.py",
-    "test_agent_e2e.py",
-    "test_agent_daemon.py",
-    "test_doctor.py",
-    "test_virtual_robot.py",
-)
+# The longest tests (s, roughly, on four workers on two busy cores; a node id, or the start
+# of one: all its parameters), most of it driving in real time or calibrating. Under xdist
+# (.ci/run: ``-n 4 --maxschedchunk 1``) each worker holds the test it runs and the next one.
+# The modules with the longest tests go first, longest first, so that the short ones fill
+# the workers around them at the end; a module's tests stay together (its module-scoped
+# fixtures are set up once a worker); after a very long test comes a short one from the end,
+# so that nothing waits behind it.
+LONG = {
+    "tests/test_watch_e2e.py::test_a_knocked_laser_is_confirmed_applied_and_a_healthy": 540,
+    "tests/test_new_user.py::test_readme_first_hour_from_init_to_a_calibration": 180,
+    "tests/test_agent_e2e.py::test_the_robot_calibrates_itself_and_survives_kill_9": 110,
+    "tests/test_lasers_agent_e2e.py::test_the_agent_calibrates_two_lasers": 100,
+    "tests/test_watch.py::test_the_knocked_laser_drifts_and_the_engine_finds": 56,
+    "tests/test_new_user.py::test_far_off_guess_says_so_and_keeps_its_result": 52,
+    "tests/test_calibrate_window.py::test_calibrate_start_end_seconds_and_iso": 48,
+    "tests/test_virtual_robot.py::test_scans_and_joints_on_one_clock_and_held": 48,
+    "tests/test_calibrate.py::test_simulated_manoeuvre_accuracy": 35,
+    "tests/test_geometries.py::test_simulated_manoeuvre_calibrates_within_tolerance": 30,
+    "tests/test_calibrate.py::test_clocks_that_disagree_beyond_the_box_are_named": 39,
+    "tests/test_watch.py::test_healthy_robots_raise_no_drift": 20,
+    "tests/test_fast_paths.py::test_parallel_matching_equals_matching_in_process": 33,
+    "tests/test_fleet_agent.py::test_the_service_follows_the_real_agent": 33,
+    "tests/test_fast_paths.py::test_workers_started_ahead_match_from_the_first_pair": 32,
+    "tests/test_cli.py::test_calibrate_sample_writes_result_and_report": 30,
+    "tests/test_real_scans.py::test_simulated_240_degree_lagging_scanner": 22,
+    "tests/test_nav350_fuzz.py::test_mutated_answers_raise_only_telegram_error": 26,
+    "tests/test_lasers_record.py::test_record_two_nav350s_each_on_its_topic": 26,
+    "tests/test_virtual_robot.py::test_without_hold_both_stop_together": 26,
+    "tests/test_calibrate_window.py::test_calibrate_the_detected_manoeuvre": 24,
+    "tests/test_new_user.py::test_bag_directory_calibrates_with_every_output": 22,
+    "tests/test_lasers_virtual_robot.py::test_fake_robot_serves_each_laser": 21,
+    "tests/test_fleet_e2e.py::test_two_services_share_one_postgresql_database": 21,
+    "tests/test_fleet_browser.py::test_the_dashboard_lists_robots": 20,
+    "tests/test_agent_daemon.py::test_a_wrong_initial_guess_at_the_edge_is_rejected": 19,
+    "tests/test_calibrate.py::test_simulated_samples_within_tolerance": 17,
+}
+
+
+FILL_AFTER_S = 60.0  # a test at least this long is followed by a short one
+
+
+def _expected_s(item: pytest.Item) -> float:
+    return next((s for key, s in LONG.items() if item.nodeid.startswith(key)), 0.0)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The files of ``LONG_FIRST`` first, in its order; the rest as collected (a stable
-    sort: pytest-randomly's shuffle, which runs before this hook, stays as it was)."""
-    rank = {name: k for k, name in enumerate(LONG_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+    """Modules by their longest ``LONG`` test, longest first, each module's long tests first
+    (sorts are stable: otherwise pytest-randomly's shuffle, which runs before, stays)."""
+    modules: dict[Path, list[pytest.Item]] = {}
+    for item in items:
+        modules.setdefault(item.path, []).append(item)
+    order = sorted(modules.values(), key=lambda group: -max(map(_expected_s, group)))
+    queue = [item for group in order for item in sorted(group, key=lambda i: -_expected_s(i))]
+    out: list[pytest.Item] = []
+    while queue:
+        out.append(queue.pop(0))
+        if _expected_s(out[-1]) >= FILL_AFTER_S and queue and not _expected_s(queue[-1]):
+            out.append(queue.pop())
+    items[:] = out
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -27,7 +27,9 @@ from drivers.sim.simulate import SimConfig, simulate, write
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("front_wheel", "steering")
-LEAD_S = 4.0  # from launching the robot to its log's start: the recorder connects meanwhile
+# From launching the robot to its log's start: the robot gets ready and the recorder starts
+# and connects meanwhile, both slower on a busy machine (a late recorder misses the drive).
+LEAD_S = 15.0
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
@@ -52,7 +54,7 @@ def _play_and_record(
     cmd += ["--robot", str(sim["robot"]), "--nav350-port", "0", "--can-port", "0"]
     cmd += ["--start-at", f"{time.time() + LEAD_S:.3f}", "--ready-file", str(ready), *extra]
     robot = subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 15.0
+    deadline = time.monotonic() + 60.0  # generous: a busy machine only takes longer
     while not ready.exists():
         assert robot.poll() is None, robot.communicate()
         assert time.monotonic() < deadline, "no ready file"
