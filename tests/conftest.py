@@ -78,7 +78,8 @@ def sample_tricycle(sample_data: Path) -> str:
 
 # The longest tests (s, roughly, on four workers on two busy cores; a node id, or the start
 # of one: all its parameters), most of it driving in real time or calibrating. Under xdist
-# (.ci/run: ``-n 4 --maxschedchunk 1``) each worker holds the test it runs and the next one.
+# (.ci/run: ``-n 4 --dist loadgroup --no-loadscope-reorder``) each worker holds the test (or
+# ``xdist_group``: a module whose module-scoped fixtures are expensive) it runs and the next.
 # The modules with the longest tests go first, longest first, so that the short ones fill
 # the workers around them at the end; a module's tests stay together (its module-scoped
 # fixtures are set up once a worker); after a very long test comes a short one from the end,
@@ -109,7 +110,12 @@ LONG = {
     "tests/test_lasers_virtual_robot.py::test_fake_robot_serves_each_laser": 21,
     "tests/test_fleet_e2e.py::test_two_services_share_one_postgresql_database": 21,
     "tests/test_fleet_browser.py::test_the_dashboard_lists_robots": 20,
-    "tests/test_agent_daemon.py::test_a_wrong_initial_guess_at_the_edge_is_rejected": 19,
+    "tests/test_agent_daemon.py::test_a_wrong_initial_guess_at_the_edge_is_rejected": 120,
+    "tests/test_agent_daemon.py::test_a_manoeuvre_gives_one_accepted_calibration": 77,
+    "tests/test_agent_daemon.py::test_requests_arm_cancel_apply": 76,
+    "tests/test_lasers_calibrate.py::": 150,  # one xdist group: three module fixtures
+    "tests/test_real_scans.py::": 90,  # one xdist group
+    "tests/test_lasers_cli.py::": 60,  # one xdist group
     "tests/test_calibrate.py::test_simulated_samples_within_tolerance": 17,
 }
 

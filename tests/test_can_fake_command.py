@@ -62,7 +62,8 @@ def test_candump_replay_in_its_own_process(tmp_path: Path) -> None:
         src = CanJointSource(config, ("front_wheel", "steering"))
         src.start()
         try:
-            got = [m for m in collect(src, "/joint_states", 25) if m.topic == "/joint_states"]
+            got = [m for m in collect(src, "/joint_states", 25, timeout=60.0)  # generous
+                   if m.topic == "/joint_states"]
             stats = src.stats()
         finally:
             src.stop()

@@ -14,6 +14,9 @@ from contract.log import load_log
 from drivers.sim.lasers import LaserMount, corner_pair, fov_scanner
 from drivers.sim.truth import errors, tolerance, within_tolerance
 
+# Module-scoped fixtures that calibrate or simulate: on one xdist worker, made once
+pytestmark = pytest.mark.xdist_group("test_lasers_calibrate")
+
 
 def _run(paths):
     spec = load_robot(paths["robot"])

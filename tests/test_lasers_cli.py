@@ -12,6 +12,9 @@ import yaml
 
 from agent.cli import main
 
+# Module-scoped fixtures that calibrate or simulate: on one xdist worker, made once
+pytestmark = pytest.mark.xdist_group("test_lasers_cli")
+
 
 @pytest.fixture(scope="module")
 def corners(tmp_path_factory):

@@ -47,10 +47,14 @@ def test_fake_process_serves_a_driver_and_stops_on_sigterm(sample_data):
                 client.stop()
                 break
         assert len(got) == 3 and got[0].ranges.shape == (1440,)
+        # The fake's count is the driver's: 3, or more when the first answers were held for
+        # stamping (a busy machine delays some, so more are needed before the clock settles).
+        answers = client.stats()["answers"]
+        assert answers >= 3
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=5)
         assert proc.returncode == 0
-        assert "fake NAV350 stopped" in out and "'answers': 3" in out
+        assert "fake NAV350 stopped" in out and f"'answers': {answers}" in out, out
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -17,6 +17,9 @@ from contract.log import load_log
 from drivers.sim.scanner import ScannerModel
 from drivers.sim.truth import TOLERANCE, errors, load_truth
 
+# Module-scoped fixtures that calibrate or simulate: on one xdist worker, made once
+pytestmark = pytest.mark.xdist_group("test_real_scans")
+
 
 def test_split_at_gaps_and_no_pair_across():
     t = np.concatenate((np.arange(0, 5, 0.1), 60 + np.arange(0, 5, 0.1)))

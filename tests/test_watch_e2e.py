@@ -102,6 +102,9 @@ def test_a_knocked_laser_is_confirmed_applied_and_a_healthy_robot_raises_nothing
         drift_at = max(ends[i] for i in drift["watch"])
         print(f"drift confirmed by a window ending {drift_at - knock_at:.1f} s after the knock: "
               f"{drift}")
+        for w in reversed(_windows(watchers[0], "knocked")):  # shown if an assertion fails
+            print(f"window ending {w['window']['end_ns'] / 1e9 - knock_at:+7.1f} s from the "
+                  f"knock, judged {w['created']}: {w['verdict']} {'; '.join(w['reasons'])}")
         assert drift_at - knock_at < 120.0, drift_at - knock_at
         assert "laser_yaw" in drift["drifted"], drift
         assert drift["schema"] == 1 and drift["robot"] == "knocked" and drift["mode"] == "auto"
