@@ -99,12 +99,18 @@ def test_the_api_returns_the_agents_entries_and_bad_payloads_are_counted(tmp_pat
                 answer = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply(
                     "selfcal/w1/watch", json.dumps({"windows": windows, "schema": 1,
                                                      "robot": "w1"}).encode()))
-                assert svc.api("/api/robots/w1/watch?limit=3") == {"robot": "w1",
-                                                                    "windows": windows}
+                # Until the queryable's declaration has reached the service (a busy machine
+                # takes longer) the service answers 504, no answer: ask until it is there.
+                got = wait_for("w1's watch answered", lambda: svc.maybe(
+                    "/api/robots/w1/watch?limit=3"), timeout=60.0)
+                assert got == {"robot": "w1", "windows": windows}
                 answer.undeclare()
                 refuse = client.declare_queryable("selfcal/w1/watch", lambda q: q.reply_err(
                     json.dumps({"reason": "no drift watch on this robot"}).encode()))
-                assert svc.api("/api/robots/w1/watch") == {
+                got = wait_for("w1's watch refused", lambda: (
+                    b := svc.maybe("/api/robots/w1/watch")) and "reason" in b and b,
+                    timeout=60.0)
+                assert got == {
                     "robot": "w1", "windows": [], "reason": "no drift watch on this robot"}
                 refuse.undeclare()
                 assert request("GET", svc.url + "/api/robots/nobody/watch")[0] == 404
