@@ -47,10 +47,11 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
     agent = w["agent"]
     watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
     try:
-        watcher.wait("alive", 30.0, lambda alive: alive)
-        watcher.wait("status", 30.0, lambda s: s.get("state") == "recording")
+        watcher.wait("alive", 60.0, lambda alive: alive)
+        watcher.wait("status", 60.0, lambda s: s.get("state") == "recording")
         # Ordinary driving first: the detector must not fire on it.
-        entry, seen = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 90.0)
+        # A generous bound: a busy machine calibrates later (the worker runs niced).
+        entry, seen = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 300.0)
         states = [b.get("state") for k, b in seen if k == "status"]
         assert "manoeuvre" in states and "calibrating" in states
         assert entry["trigger"] == "manoeuvre", entry
@@ -83,7 +84,7 @@ def test_the_robot_calibrates_itself_and_survives_kill_9(robot_world) -> None:
         time.sleep(1.5)  # the parked robot keeps sending: data up to the kill
         killed_at = time.time_ns()
         agent.kill()
-        watcher.wait("alive", 10.0, lambda alive: not alive)
+        watcher.wait("alive", 30.0, lambda alive: not alive)
     finally:
         watcher.close()
     logs = w["state"] / "logs"

@@ -24,7 +24,8 @@ def test_the_agent_calibrates_two_lasers_from_the_manoeuvre(tmp_path: Path) -> N
     with processes.robot_world(sim, tmp_path) as w:
         watcher = rig.Watcher(ROBOT, w["endpoint"], timeout=30.0)
         try:
-            entry, _ = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 120.0)
+            # A generous bound: a busy machine calibrates later (the worker runs niced).
+            entry, _ = watcher.wait("calibration", w["info"]["end_at"] - time.time() + 300.0)
         finally:
             watcher.close()
         agent_output = w["agent"].tail()
