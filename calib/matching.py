@@ -8,6 +8,7 @@ import numpy as np
 from kiss_icp.pybind import kiss_icp_pybind as kiss  # without kiss_icp's config (pydantic)
 from scipy.spatial import cKDTree
 
+from calib.nearest import MovingNearest
 from contract.result import DropReason
 from contract.se2 import from_matrix, to_matrix, transform_points
 
@@ -153,12 +154,18 @@ class Target:
         self.normals = np.column_stack((-np.sin(major), np.cos(major)))
 
 
+# Scans prepared as targets, kept by a matcher: consecutive pairs share a scan (the source
+# of one is the target of the next), and a worker's chunk of tasks is consecutive pairs.
+PREPARED_KEPT = 4
+
+
 class PairMatcher:
     """Register a source scan to a target scan with KISS-ICP (point-to-point, robust)."""
 
     def __init__(self, settings: MatchSettings | None = None) -> None:
         self.settings = settings or MatchSettings()
         s = self.settings
+        self._prepared: dict[tuple[int, int], Target] = {}
         self._registration = kiss._Registration(
             max_num_iterations=s.max_iterations,
             convergence_criterion=s.convergence,
@@ -251,15 +258,15 @@ class PairMatcher:
         if not isinstance(target, Target):
             target = self.target(target)
         tree, normals, points = target.tree, target.normals, target.points
-        src = Target(source, s.line_neighbours, s.line_end_beams) if (
-            s.line_symmetric or s.line_end_beams > 0) else None
+        src = self.target(source) if (s.line_symmetric or s.line_end_beams > 0) else None
         use = src.inner if src is not None else np.ones(len(source), dtype=bool)
         source = source[use]
         src_normals = src.normals[use] if src is not None and s.line_symmetric else None
         pose = np.asarray(pose, dtype=float).copy()
+        nearest = MovingNearest(tree, s.line_max_distance)
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
-            d, idx = tree.query(moved, distance_upper_bound=s.line_max_distance)
+            d, idx = nearest.query(moved)
             ok = np.isfinite(d)
             ok[ok] = target.inner[idx[ok]]
             if ok.sum() < 10:
@@ -288,8 +295,17 @@ class PairMatcher:
         return pose
 
     def target(self, points: np.ndarray) -> Target:
-        """``points`` prepared as a target with these settings."""
-        return Target(points, self.settings.line_neighbours, self.settings.line_end_beams)
+        """``points`` prepared as a target with these settings (the last few kept: a scan
+        that was a pair's source is the next pair's target)."""
+        key = (len(points), hash(points.tobytes()))
+        kept = self._prepared.get(key)
+        if kept is not None and np.array_equal(kept.points, points):
+            return kept
+        prepared = Target(points, self.settings.line_neighbours, self.settings.line_end_beams)
+        if len(self._prepared) >= PREPARED_KEPT:
+            del self._prepared[next(iter(self._prepared))]
+        self._prepared[key] = prepared
+        return prepared
 
     def quality(
         self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
