@@ -135,6 +135,24 @@ def inner_points(points: np.ndarray, end_beams: int) -> np.ndarray:
     return inner if inner.sum() >= n // 2 else np.ones(n, dtype=bool)
 
 
+def _median(values: np.ndarray) -> float:
+    """np.median of a 1-D array, without its wrapper's overhead (the polish's hot loop)."""
+    m = len(values) // 2
+    if len(values) % 2:
+        return float(np.partition(values, m)[m])
+    part = np.partition(values, (m - 1, m))
+    return 0.5 * float(part[m - 1] + part[m])
+
+
+_TINY = 1e-9 * np.eye(3)
+
+
+def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The 3x3 normal equations a x = b, a damped by 1e-9 (a pose that nothing constrains
+    in some direction stays put in it)."""
+    return np.linalg.solve(a + _TINY, b)
+
+
 class Target:
     """A scan prepared once: its points, k-d tree, local line normals and which points
     are away from line ends (``inner``)."""
@@ -271,26 +289,27 @@ class PairMatcher:
             ok[ok] = target.inner[idx[ok]]
             if ok.sum() < 10:
                 break
-            n = normals[idx[ok]]
+            pair = idx[ok]
+            n = normals[pair]
             if src_normals is not None:
                 c, sn = np.cos(pose[2]), np.sin(pose[2])
-                ns = src_normals[ok] @ np.array([[c, sn], [-sn, c]])  # rotated into target
+                sx, sy = src_normals[ok].T
+                ns = np.column_stack((c * sx - sn * sy, sn * sx + c * sy))  # into target
                 ns *= np.where(np.einsum("ij,ij->i", ns, n) < 0, -1.0, 1.0)[:, None]
                 n = n + ns
-                n /= np.linalg.norm(n, axis=1, keepdims=True)
+                n /= np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
             p = moved[ok]
-            r = np.einsum("ij,ij->i", n, p - points[idx[ok]])
+            r = np.einsum("ij,ij->i", n, p - points[pair])
             # d(moved)/d(theta) = perpendicular of (moved - translation)
             rel = p - pose[:2]
-            jac = np.column_stack((n[:, 0], n[:, 1], n[:, 0] * -rel[:, 1] + n[:, 1] * rel[:, 0]))
+            jac = np.column_stack((n, n[:, 1] * rel[:, 0] - n[:, 0] * rel[:, 1]))
             kernel = s.line_kernel
             if s.line_kernel_sigmas > 0:
-                kernel = max(kernel, s.line_kernel_sigmas * 1.4826 * float(np.median(np.abs(r))))
+                kernel = max(kernel, s.line_kernel_sigmas * 1.4826 * _median(np.abs(r)))
             w = 1.0 / (1.0 + (r / kernel) ** 2)  # Cauchy weights
-            a = jac.T @ (jac * w[:, None])
-            step = np.linalg.solve(a + 1e-9 * np.eye(3), -(jac.T @ (w * r)))
+            step = _solve3(jac.T @ (jac * w[:, None]), -(jac.T @ (w * r)))
             pose += step
-            if np.abs(step[:2]).max() < 1e-7 and abs(step[2]) < 1e-8:
+            if abs(step[0]) < 1e-7 and abs(step[1]) < 1e-7 and abs(step[2]) < 1e-8:
                 break
         return pose
 
