@@ -74,13 +74,15 @@ class _Passes:
         params: dict[str, float],
         start: np.ndarray | None,
         previous: LaserMotions | None = None,
+        polished_again: bool = False,
     ) -> tuple[LaserMotions, PairCost, Solution]:
         """Match the pairs of ``ks`` (deskewed with ``params``) and solve; refuse a pass whose
-        matches mostly disagree with odometry."""
+        matches mostly disagree with odometry. ``polished_again``: a warm refining pass
+        follows (calib.motions.FIRST)."""
         settings, box = self.settings, self.box
         motions = self.timed(
             "match_s", laser_motions, self.log, self.odometry, self.t0, ks.keys, ks.times,
-            params, settings, self.progress, ks.groups, previous,
+            params, settings, self.progress, ks.groups, previous, polished_again,
         )
         cost, solution = self.timed(
             "optimise_s", solve_pairs, motions, self.odometry, box, settings, self.progress,
@@ -150,7 +152,9 @@ def calibrate(
     keys_info: dict[str, Any] = {
         "chosen_by": "fixed" if settings.key_selection == "fixed" else "default"
     }
-    motions, cost, solution = passes.run(ks, dict(spec.initial), None)
+    motions, cost, solution = passes.run(
+        ks, dict(spec.initial), None, None, refine and settings.match.warm_refine
+    )
     if refine:
         first_keys = ks.keys
         if settings.key_selection == "information":

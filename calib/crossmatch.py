@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from calib.keys import candidates
 from calib.matching import MatchSettings
-from calib.motions import Task, deskewed_points, match_all
+from calib.motions import FULL, WARM, Task, deskewed_points, match_all
 from calib.odometry import Odometry
 from contract.arrays import LogData, Scans
 from contract.params import joint_clock, laser_pose, laser_view
@@ -121,7 +121,7 @@ def cross_matches(
         seen = _seen(target, transform_points(guesses[n], source), settings.overlap_distance)
         shares[n] = float(seen.mean()) if len(seen) else 0.0
         if shares[n] >= settings.min_overlap:
-            tasks.append((target, source[seen], guesses[n], previous is not None))
+            tasks.append((target, source[seen], guesses[n], FULL if previous is None else WARM))
     overlapping = shares >= settings.min_overlap
     motion = guesses.copy()
     ok = np.zeros(len(pairs), dtype=bool)

@@ -73,6 +73,11 @@ class MatchSettings:
     # every parameter within 2 % of its sigma of 10 iterations' on the speed log, for half
     # the refining pass's matching time (docs/benchmarks.md).
     refine_iterations: int = 5
+    # Point-to-line iterations of a pass whose matches a warm refining pass polishes again
+    # (0: line_iterations): its matches give only the first solution and the refining
+    # pass's starts, so they need not converge to the micrometre; 10 -> 6 saves a quarter of
+    # the matching's CPU and leaves the accuracy as it was (docs/benchmarks.md).
+    first_iterations: int = 6
 
 
 @dataclass(frozen=True)
@@ -153,6 +158,11 @@ def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.solve(a + _TINY, b)
 
 
+# k-d tree leaves smaller than SciPy's 16: the same answers, about 5 % faster to build and
+# ask for 1,440-point scans (measured).
+LEAF_SIZE = 8
+
+
 class Target:
     """A scan prepared once: its points, k-d tree, local line normals and which points
     are away from line ends (``inner``)."""
@@ -160,10 +170,11 @@ class Target:
     def __init__(self, points: np.ndarray, neighbours: int, end_beams: int = 0) -> None:
         self.points = points
         self.inner = inner_points(points, end_beams)
-        self.tree = cKDTree(points)
+        self.tree = cKDTree(points, leafsize=LEAF_SIZE)
         k = min(neighbours, len(points))
         _, nbr = self.tree.query(points, k=k)
-        local = points[nbr] - points[nbr].mean(axis=1, keepdims=True)
+        near = points[nbr]
+        local = near - near.mean(axis=1, keepdims=True)
         sxx = np.einsum("nk,nk->n", local[..., 0], local[..., 0])
         syy = np.einsum("nk,nk->n", local[..., 1], local[..., 1])
         sxy = np.einsum("nk,nk->n", local[..., 0], local[..., 1])

@@ -87,12 +87,15 @@ def scan_motions(
     deskew: bool,
     progress: Callable[[str, int, int], None] | None = None,
     previous: LaserMotions | None = None,
+    polished_again: bool = False,
 ) -> LaserMotions:
     """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p).
 
     With ``previous`` (the same pairs matched with scans deskewed by other parameters),
     each pair is only polished again from its previous pose: deskewing with a nearby
     solution moves the points by millimetres, well inside the point-to-line basin.
+    ``polished_again``: a warm refining pass will polish these matches again, so they
+    take ``first_iterations`` point-to-line iterations.
     """
     extrinsic = np.array(laser_pose(params))
     samples = odometry.sample_poses(params)  # once, not once a scan (cost linear in log length)
@@ -107,15 +110,15 @@ def scan_motions(
         return points[n]
 
     if previous is not None:
-        starts, warm = previous.motion, True
+        starts, how = previous.motion, WARM
     else:
         starts = np.array(
             [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
         ).reshape(-1, 3)
-        warm = False
+        how = FIRST if polished_again else FULL
     # A generator: workers match the first pairs while the later scans are deskewed.
     tasks = (
-        (key_points(int(i)), key_points(int(j)), starts[n], warm)
+        (key_points(int(i)), key_points(int(j)), starts[n], how)
         for n, (i, j) in enumerate(pairs)
     )
     motion = np.zeros((len(pairs), 3))
@@ -134,26 +137,32 @@ def scan_motions(
     return LaserMotions(key_times, pairs, motion, ok, reasons, rejections)
 
 
-Task = tuple[np.ndarray, np.ndarray, np.ndarray, bool]  # target, source, start, warm
+# How a pair is matched: in full; in full with first_iterations (a warm re-polish will
+# follow); or only polished again from a previous match (refine_iterations).
+FULL, FIRST, WARM = "full", "first", "warm"
+Task = tuple[np.ndarray, np.ndarray, np.ndarray, str]  # target, source, start, how
 # Fewer pairs than this are matched in this process unless workers were started ahead
 # (``match_workers``): starting the fork server and its workers (about half a second)
 # costs more than it saves (a 2.5-minute log has ~75 pairs).
 MIN_PARALLEL_TASKS = 150
 _matcher: PairMatcher | None = None
+_first: PairMatcher | None = None  # first_iterations
 _refiner: PairMatcher | None = None  # the warm re-polish: refine_iterations
 
 
 def _match_one(task: Task) -> Match:
-    target, source, start, warm = task
-    assert _matcher is not None and _refiner is not None
-    if warm:
+    target, source, start, how = task
+    assert _matcher is not None and _first is not None and _refiner is not None
+    if how == WARM:
         return _refiner.polish(_refiner.target(target), source, start)
-    return _matcher.match(target, source, start)
+    return (_first if how == FIRST else _matcher).match(target, source, start)
 
 
 def _init_worker(settings: MatchSettings) -> None:
-    global _matcher, _refiner
+    global _matcher, _first, _refiner
     _matcher = PairMatcher(settings)
+    first = settings.first_iterations or settings.line_iterations
+    _first = PairMatcher(replace(settings, line_iterations=first))
     iterations = settings.refine_iterations or settings.line_iterations
     _refiner = PairMatcher(replace(settings, line_iterations=iterations))
 

@@ -27,10 +27,12 @@ def laser_motions(
     progress: Progress | None = None,
     groups: np.ndarray | None = None,
     previous: LaserMotions | None = None,
+    polished_again: bool = False,
 ) -> LaserMotions:
     """The laser's motion for each pair of key instants (scans deskewed with p); with
     ``groups`` (the log segment of each key), no pair spans two segments; with
-    ``previous`` (the same pairs' earlier matches), each pair is polished again from it."""
+    ``previous`` (the same pairs' earlier matches), each pair is polished again from it;
+    ``polished_again``: a later pass will polish these matches again (fewer iterations)."""
     pairs = make_pairs(len(keys), settings.pairing, groups)
     if log.scans is not None:
         return scan_motions(
@@ -45,6 +47,7 @@ def laser_motions(
             settings.deskew,
             progress,
             previous,
+            polished_again,
         )
     if log.poses is None:
         raise InsufficientData("the log has neither scans nor laser poses")

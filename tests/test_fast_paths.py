@@ -171,7 +171,7 @@ def test_workers_that_cannot_start_leave_the_matching_to_this_process(monkeypatc
     t = np.linspace(0.0, 1.0, 200, endpoint=False)
     room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
                      + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
-    tasks = [(room, room - [dx, 0.0], np.zeros(3), False) for dx in (0.05, 0.1, 0.15)]
+    tasks = [(room, room - [dx, 0.0], np.zeros(3), motions.FULL) for dx in (0.05, 0.1, 0.15)]
     settings = replace(MatchSettings(), workers=2)
     alone = list(motions.match_all(tasks, replace(settings, workers=1)))
 
@@ -216,11 +216,14 @@ def test_calibrate_without_report_imports_no_matplotlib(sample_data, tmp_path):
 
 
 def _room_tasks(warm: bool) -> list:
+    from calib import motions
+
     t = np.linspace(0.0, 1.0, 200, endpoint=False)
     room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
                      + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
     near = np.array([0.004, -0.003, 0.002]) if warm else np.zeros(3)  # a warm start: near
-    return [(room, room - [dx, 0.0], near + [dx * warm, 0.0, 0.0], warm)
+    how = motions.WARM if warm else motions.FULL
+    return [(room, room - [dx, 0.0], near + [dx * warm, 0.0, 0.0], how)
             for dx in (0.05, 0.1, 0.15)]
 
 
@@ -232,7 +235,7 @@ from calib.matching import MatchSettings
 t = np.linspace(0.0, 1.0, 200, endpoint=False)
 room = np.vstack([np.column_stack((4 * t - 2, np.full_like(t, y))) for y in (-1.5, 2.0)]
                  + [np.column_stack((np.full_like(t, x), 3.5 * t - 1.5)) for x in (-2, 2)])
-tasks = [(room, room - [dx, 0.0], np.zeros(3), False) for dx in (0.05, 0.1, 0.15)]
+tasks = [(room, room - [dx, 0.0], np.zeros(3), motions.FULL) for dx in (0.05, 0.1, 0.15)]
 settings = replace(MatchSettings(), workers=2)
 with motions.match_workers(settings) as ahead:
     poses = [m.pose.tolist() for m in motions.match_all(tasks, settings)]
@@ -318,3 +321,33 @@ def test_warm_refine_polishes_with_refine_iterations():
         assert ahead is not None and ahead.pool() is not None
         np.testing.assert_array_equal(refined(in_workers), one)
     np.testing.assert_allclose(polished(10)[:, 0], [0.05, 0.1, 0.15], atol=1e-3)
+
+
+def test_a_pass_polished_again_later_matches_with_first_iterations():
+    """Matches a warm refining pass will polish again (``FIRST``) take
+    ``first_iterations`` point-to-line iterations, the final ones (``FULL``) take
+    ``line_iterations``: in workers as in this process."""
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings, PairMatcher
+
+    base = replace(MatchSettings(), line_iterations=10, first_iterations=1, workers=1)
+    noise = np.random.default_rng(3).normal(0.0, 0.005, (800, 2))  # so that it iterates
+    full = [(t, s + noise, p, how) for t, s, p, how in _room_tasks(False)]
+    first = [(t, s, p, motions.FIRST) for t, s, p, _ in full]
+
+    def matched(tasks: list, settings: MatchSettings) -> np.ndarray:
+        return np.array([m.pose for m in motions.match_all(tasks, settings)])
+
+    def alone(iterations: int) -> np.ndarray:
+        m = PairMatcher(replace(base, line_iterations=iterations))
+        return np.array([m.match(t, s, p).pose for t, s, p, _ in full])
+
+    np.testing.assert_array_equal(matched(first, base), alone(1))
+    np.testing.assert_array_equal(matched(full, base), alone(10))
+    assert np.abs(alone(1) - alone(10)).max() > 1e-9  # one iteration is not ten
+    in_workers = replace(base, workers=2)
+    with motions.match_workers(in_workers) as ahead:
+        assert ahead is not None and ahead.pool() is not None
+        np.testing.assert_array_equal(matched(first, in_workers), alone(1))
