@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,10 +31,22 @@ class Odometry:
     model: KinematicModel
     times: np.ndarray
     positions: np.ndarray
+    # The last integration, by the model's parameters: an optimiser's finite differences in
+    # the laser's pose or the time offset leave the odometry as it was (half its evaluations).
+    _last: list[tuple[tuple[float, ...], np.ndarray]] = field(
+        default_factory=list, compare=False, repr=False
+    )
 
     def sample_poses(self, params: Mapping[str, float]) -> np.ndarray:
-        """Robot poses (N, 3) at the joint samples, the first at the origin."""
-        return integrate(*self.model.increments(self.positions[:-1], self.positions[1:], params))
+        """Robot poses (N, 3) at the joint samples, the first at the origin (read-only: the
+        last one is kept, and given again while the model's parameters stay the same)."""
+        key = tuple(float(params[info.name]) for info in self.model.parameters)
+        if self._last and self._last[0][0] == key:
+            return self._last[0][1]
+        poses = integrate(*self.model.increments(self.positions[:-1], self.positions[1:], params))
+        poses.flags.writeable = False
+        self._last[:] = [(key, poses)]
+        return poses
 
     def locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Sample index k and joint positions at times t (clipped into the samples)."""

@@ -150,3 +150,23 @@ def test_parameter_units_come_from_the_models():
     assert is_angle("laser_yaw") and is_angle("steering_offset") and not is_angle("wheelbase")
     assert human_unit("laser_yaw")[1] == "deg" and human_unit("wheel_separation") == (1e3, "mm")
     assert human_unit("time_offset") == (1e3, "ms")
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_every_model_sample_poses_kept_only_while_its_parameters_stay(name):
+    """The last integration is given again for the same model parameters (a laser or clock
+    parameter changed), and never once any of the model's own parameters moves."""
+    m = get_model(name)
+    p, q = model_inputs(name)
+    odo = Odometry(m, np.arange(0, 10, 0.04), q)
+    first = odo.sample_poses(p)
+    assert not first.flags.writeable  # kept: callers cannot change it
+    others = {**p, "laser_x": p.get("laser_x", 0.0) + 0.1, "time_offset": 0.01}
+    assert odo.sample_poses(others) is first
+    for info in m.parameters:
+        moved = {**p, info.name: p[info.name] * 1.01 + 1e-3}
+        fresh = Odometry(m, odo.times, q).sample_poses(moved)
+        again = odo.sample_poses(moved)
+        np.testing.assert_array_equal(again, fresh)
+        assert again is not first, info.name  # integrated again, not the kept one
+        odo.sample_poses(p)
