@@ -52,7 +52,9 @@ class MatchSettings:
     # a polish that converges slowly, so that 10 iterations leave part of the KISS-ICP
     # stages' offset (about 0.4 mm along the motion, from the coarse stages) in the match.
     line_kernel_sigmas: float = 2.0
-    max_iterations: int = 10  # per KISS-ICP stage
+    # Per KISS-ICP stage: the stages need only land in the polish's basin; 5 (10 before) cut
+    # a first-pass match's CPU by a seventh, the accuracy as it was (docs/benchmarks.md).
+    max_iterations: int = 5
     # A match that fails its checks is tried once more the thorough way (every point, this
     # many iterations a stage): a far-off guess (a laser mounted backwards, a wheel 10x too
     # big) needs it, good guesses never pay for it. 0: no second try.
