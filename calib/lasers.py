@@ -85,7 +85,7 @@ def _cross_matched(
     """The cross matches of a pair of lasers under ``params`` (a pass after the first, its
     matches kept in the solve: polished again), or why the pair has none."""
     if not settings.cross_laser_matching:
-        cross.left_out = "off (the engine's cross_laser_matching setting)"
+        cross.left_out = "off ([calibration] cross_laser_matching = false)"
         return
     state = {laser.name: laser for laser in lasers}
     out = [n for n in (cross.a, cross.b) if state[n].left_out]

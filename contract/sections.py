@@ -53,6 +53,7 @@ class CalibrationSection(Section):
     use_heading: bool = True
     deskew: bool = True
     refine_matches: bool = True  # deskew + match again with the first solution
+    cross_laser_matching: bool = True  # several lasers: match their scans against each other
 
 
 class DetectorSection(Section):

@@ -98,6 +98,8 @@ def test_driver_sections_are_kept_for_their_owners(tmp_path):
         ({"segment_length": "far"}, "[calibration] segment_length must be a number, got 'far'"),
         ({"pairing": "random"}, "pairing must be one of"),
         ({"deskew": "yes"}, "[calibration] deskew must be true or false, got 'yes'"),
+        ({"cross_laser_matching": 0},
+         "[calibration] cross_laser_matching must be true or false, got 0"),
     ],
 )
 def test_calibration_table_errors_name_the_key(table, message):
@@ -112,3 +114,13 @@ def test_calibration_table_overrides_defaults():
 
     s = settings_from_table({"segment_length": 1, "pairing": "mixed", "use_heading": False})
     assert s.segment_length == 1.0 and s.pairing == "mixed" and not s.use_heading
+    assert s.cross_laser_matching  # the default: several lasers matched against each other
+    assert not settings_from_table({"cross_laser_matching": False}).cross_laser_matching
+
+
+def test_a_robot_file_can_turn_cross_laser_matching_off(tmp_path):
+    from calib.calibrate import settings_from_spec
+
+    spec = load_robot(write(tmp_path, GOOD + "[calibration]\ncross_laser_matching = false\n"))
+    assert settings_from_spec(spec).cross_laser_matching is False
+    assert settings_from_spec(load_robot(write(tmp_path, GOOD))).cross_laser_matching is True

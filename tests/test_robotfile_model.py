@@ -99,8 +99,9 @@ BAD = [
         TRI,
         "[calibration]\nsegment_lenght = 1\n",
         [
-            "[calibration] unknown key 'segment_lenght'; known: ['deskew', 'pairing', "
-            "'refine_matches', 'segment_angle', 'segment_length', 'use_heading']"
+            "[calibration] unknown key 'segment_lenght'; known: ['cross_laser_matching', "
+            "'deskew', 'pairing', 'refine_matches', 'segment_angle', 'segment_length', "
+            "'use_heading']"
         ],
     ),
     (
