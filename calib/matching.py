@@ -77,8 +77,9 @@ class MatchSettings:
     refine_iterations: int = 5
     # Point-to-line iterations of a pass whose matches a warm refining pass polishes again
     # (0: line_iterations): its matches give only the first solution and the refining
-    # pass's starts, so they need not converge to the micrometre; 10 -> 6 saves a quarter of
-    # the matching's CPU and leaves the accuracy as it was (docs/benchmarks.md).
+    # pass's starts, so they need not converge to the micrometre; 10 -> 6: a quarter fewer
+    # polish iterations (8570 -> 6382 on the 20-minute log), the accuracy as it was
+    # (docs/benchmarks.md).
     first_iterations: int = 6
 
 
