@@ -72,6 +72,7 @@ def test_mines_rover_calibrates_observable_with_defaults(mines):
     assert abs(result.parameters["time_offset"] - 0.16) < 0.02  # the laser's data are older
     keys = result.to_json()["keys"]
     assert keys["chosen_by"] == "information" and keys["segment_length"] < 0.5
+    assert keys["sigma_ratio_to_first_pass"] < 1.0  # the shorter spacing delivered: kept
     assert keys["log_segments"] == 2
     dropped = result.to_json()["dropped_pairs"]
     assert dropped["across_gap"] == 1  # the pair across the gap was never made
@@ -117,3 +118,24 @@ def test_simulated_240_degree_lagging_scanner(sim_logs, case):
         assert abs(errs[name]) < 5 * result.uncertainty[name], name
     noise = json.loads(paths["truth"].read_text())["scanner"]
     assert noise["beams"] == 682 and noise["period_jitter"] > 0
+
+
+def test_a_shorter_spacing_that_does_not_deliver_gives_way_to_the_first(sim_logs):
+    """A 240-degree scanner's seed whose pilot overrates 0.25 m pairs: the refining pass at
+    0.25 m pins the parameters down no better than the first pass at 0.5 m did, so the
+    calibration is refined at 0.5 m and says why (measured: seeds 2005 and 2009 of 2000-2009
+    here chose 0.25 m, x1.18 and x1.24; if an engine change stops this seed choosing 0.25 m,
+    pick another)."""
+    paths = sim_logs(
+        model="differential", seed=2009, scanner=ScannerModel.urg04lx(range_sigma=0.01),
+        time_offset=0.18, estimate_time_offset=True, time_offset_bound=0.3,
+    )
+    spec = load_robot(paths["robot"])
+    result = calibrate(load_log(paths["log"], spec), spec)
+    keys = result.to_json()["keys"]
+    assert keys["sigma_ratio_to_first_pass"] >= 1.0
+    assert keys["chosen_by"].startswith("default: 0.25 m gave no smaller sigma than the first")
+    assert keys["segment_length"] == 0.5 and keys["first_pass_segment_length"] == 0.5
+    truth = load_truth(paths["truth"])
+    errs = errors(result.parameters, truth, list(spec.estimated))
+    assert all(abs(e) <= TOLERANCE[n] for n, e in errs.items()), errs
