@@ -55,8 +55,10 @@ class _Laser:
 def _matched(
     log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
     odometry: Odometry, t0: int, laser: _Laser, params: dict[str, float], same_keys: bool,
+    polished_again: bool = False,
 ) -> None:
-    """The laser's key instants (unless kept) and matches under parameters ``params``."""
+    """The laser's key instants (unless kept) and matches under parameters ``params``;
+    ``polished_again``: a warm pass will polish these matches again (first_iterations)."""
     view, local = log.laser(laser.name), laser_view(params, laser.name)
     margin = float(spec.bounds.get(f"{laser.name}.time_offset", 0.0))
     previous = laser.motions if same_keys and settings.match.warm_refine else None
@@ -67,7 +69,8 @@ def _matched(
         )
     ks = laser.keys
     laser.motions = laser_motions(
-        view, odometry, t0, ks.keys, ks.times, local, settings, progress, ks.groups, previous
+        view, odometry, t0, ks.keys, ks.times, local, settings, progress, ks.groups, previous,
+        polished_again,
     )
     usable = int(laser.motions.ok.sum())
     if usable < settings.min_pairs:
@@ -200,7 +203,8 @@ def calibrate_lasers(
         t = time.perf_counter()
         for laser in lasers:
             if n_pass == 0 or not laser.left_out:  # one left out stays out
-                _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0)
+                _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0,
+                         n_pass + 1 < passes and settings.match.warm_refine)
         for cross in crosses:
             _cross_matched(log, settings, progress, odometry, t0, lasers, cross, p,
                            n_pass > 0)
