@@ -1,4 +1,18 @@
-"""Uncertainty and observability at the optimum: Gauss-Newton covariance from the Jacobian."""
+"""Uncertainty and observability at the optimum: a sandwich covariance from the Jacobian.
+
+Why not sigma^2 (J^T J)^-1 (docs/benchmarks.md, "Coverage of the reported sigma"): the
+pairs' errors are not independent and alike. Consecutive pairs share a key scan, so their
+errors correlate (at lag 1 about -0.2 on a 240-degree scanner, -0.3 on a 360-degree one,
+little beyond); and a few pairs carry most of what the data say about some parameters (the
+time offset: the pairs where the robot speeds up or turns), their residuals shrunk by the
+fit towards them. The covariance is therefore the sandwich (J^T J)^-1 M (J^T J)^-1 with
+
+- per pair, the score J_p^T (I - H_pp)^-1 r_p: the residual a pair would have were it left
+  out of the fit (HC3, the jackknife's leverage correction; H_pp the pair's block of the hat
+  matrix J (J^T J)^-1 J^T);
+- M the Newey-West (Bartlett) estimate of those scores' long-run covariance, its bandwidth
+  chosen from the data by Andrews' (1991) AR(1) plug-in rule.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +25,15 @@ from calib.solve import Box, Solution
 # A parameter the data constrain no better than this fraction of its box is unobservable.
 OBSERVABLE_FRACTION = 0.25
 EDGE = 0.98
+# (I - H_pp)'s eigenvalues are floored here: a pair that alone fixes a direction (leverage
+# 1) would divide by zero; it then counts at most 1 / MIN_SLACK times its residual.
+MIN_SLACK = 0.01
+MAX_RHO = 0.97  # the AR(1) coefficients of Andrews' rule are clipped to +-MAX_RHO
+# A parameter whose information rests on fewer effective pairs than this: its sandwich
+# variance is the square of a handful of residuals (on a 240-degree scanner the time
+# offset's can sit 86 % on the first pair, where the robot starts), too noisy to trust;
+# it is reported no smaller than the Gauss-Newton one, whose noise is pooled over all pairs.
+MIN_EFFECTIVE_PAIRS = 10.0
 
 
 @dataclass(frozen=True)
@@ -26,7 +49,7 @@ class Uncertainty:
         return not self.unobservable
 
 
-def _pair_scores(solution: Solution) -> np.ndarray:
+def pair_scores(solution: Solution) -> np.ndarray:
     """Per-pair gradient contributions g_p = J_p^T r_p (P, n), pairs in time order."""
     residuals = solution.residuals
     rows = residuals.shape[1]
@@ -34,37 +57,106 @@ def _pair_scores(solution: Solution) -> np.ndarray:
     return np.einsum("pkn,pk->pn", jac, residuals)
 
 
-def _meat(scores: np.ndarray, lags: int) -> np.ndarray:
-    """Newey-West estimate of the scores' covariance, with Bartlett weights up to ``lags``."""
+def left_out_scores(solution: Solution, b: np.ndarray) -> np.ndarray:
+    """Per-pair scores J_p^T (I - H_pp)^-1 r_p (P, n): each pair's residual as if it had been
+    left out of the fit (HC3); ``b`` is (J^T J)^-1."""
+    residuals = solution.residuals
+    n_pairs, rows = residuals.shape
+    jac = solution.jacobian.reshape(n_pairs, rows, -1)
+    hat = np.einsum("pkn,nm,plm->pkl", jac, b, jac)  # (P, rows, rows), symmetric
+    w, v = np.linalg.eigh(np.eye(rows) - hat)
+    inv = np.einsum("pkm,pm,plm->pkl", v, 1.0 / np.maximum(w, MIN_SLACK), v)
+    adjusted = np.einsum("pkl,pl->pk", inv, residuals)
+    return np.einsum("pkn,pk->pn", jac, adjusted)
+
+
+def andrews_bandwidth(scores: np.ndarray) -> float:
+    """Andrews' (1991) automatic bandwidth of the Bartlett kernel: each score component
+    fitted as AR(1), equally weighted after scaling to unit innovation variance."""
+    n = len(scores)
+    if n < 3:
+        return 0.0
+    x = scores - scores.mean(axis=0)
+    num = den = 0.0
+    for col in x.T:
+        lagged = float(col[:-1] @ col[:-1])
+        if lagged <= 0.0:
+            continue
+        rho = float(np.clip((col[1:] @ col[:-1]) / lagged, -MAX_RHO, MAX_RHO))
+        num += 4.0 * rho**2 / ((1.0 - rho) ** 6 * (1.0 + rho) ** 2)
+        den += 1.0 / (1.0 - rho) ** 4
+    if den <= 0.0:
+        return 0.0
+    return min(1.1447 * (num / den * n) ** (1.0 / 3.0), n - 1.0)
+
+
+def _meat(scores: np.ndarray, bandwidth: float) -> np.ndarray:
+    """Newey-West estimate of the scores' long-run covariance: Bartlett weights
+    1 - lag / bandwidth for the lags below the bandwidth (positive semi-definite)."""
     meat = scores.T @ scores
-    for lag in range(1, lags + 1):
-        w = 1.0 - lag / (lags + 1.0)
+    lag = 1
+    while lag < bandwidth and lag < len(scores):
+        w = 1.0 - lag / bandwidth
         cross = scores[lag:].T @ scores[:-lag]
         meat += w * (cross + cross.T)
+        lag += 1
     return meat
 
 
-def assess(solution: Solution, box: Box, lags: int = 2) -> Uncertainty:
-    """Covariance of the estimate in SI units, observability and edge-of-box checks.
-
-    The covariance is the sandwich (J^T J)^-1 M (J^T J)^-1, M the Newey-West estimate of
-    the per-pair scores' covariance: neighbouring pairs share a scan and a stretch of
-    odometry, so their errors correlate, which sigma^2 (J^T J)^-1 would ignore. It is never
-    reported smaller than the Gauss-Newton one.
-    """
-    jac = solution.jacobian
-    _, s, vt = np.linalg.svd(jac, full_matrices=False)
+def bread(solution: Solution) -> np.ndarray:
+    """(J^T J)^-1 by the SVD of J (tiny singular values floored), in scaled coordinates."""
+    _, s, vt = np.linalg.svd(solution.jacobian, full_matrices=False)
     s_max = float(s[0]) if s.size and s[0] > 0 else 1.0
     s_safe = np.maximum(s, 1e-9 * s_max)
-    bread = (vt.T / s_safe**2) @ vt
-    gauss_newton = bread * solution.sigma2
+    return (vt.T / s_safe**2) @ vt
+
+
+def gauss_newton(solution: Solution) -> np.ndarray:
+    """sigma^2 (J^T J)^-1: the covariance were the pairs' errors independent and alike."""
+    return bread(solution) * solution.sigma2
+
+
+def sandwich(solution: Solution, lags: float | None = None) -> np.ndarray:
+    """(J^T J)^-1 M (J^T J)^-1 (module docstring), times n/(n-k) for the k parameters
+    fitted to n pairs; ``lags``: Newey-West's lags (bandwidth lags + 1), None to choose the
+    bandwidth from the data."""
+    b = bread(solution)
     n_pairs = solution.residuals.shape[0]
-    sandwich = bread @ _meat(_pair_scores(solution), lags) @ bread
-    sandwich *= n_pairs / max(n_pairs - len(solution.x), 1)
-    scale = np.sqrt(np.maximum(np.diag(sandwich), np.diag(gauss_newton)) / np.diag(gauss_newton))
-    cov_x = gauss_newton * np.outer(scale, scale)
+    scores = left_out_scores(solution, b)
+    bandwidth = andrews_bandwidth(scores) if lags is None else lags + 1.0
+    out = b @ _meat(scores, bandwidth) @ b
+    return out * (n_pairs / max(n_pairs - len(solution.x), 1))
+
+
+def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
+    """Per parameter, the number of pairs its Gauss-Newton variance effectively rests on:
+    (sum c_p)^2 / sum c_p^2, c_p the pair's share (B J_p^T J_p B)_kk."""
+    rows = solution.residuals.shape[1]
+    jac = solution.jacobian.reshape(solution.residuals.shape[0], rows, -1)
+    c = np.einsum("pkn,pkm->pnm", jac @ b, jac @ b).diagonal(axis1=1, axis2=2)  # (P, n)
+    total = np.sum(c**2, axis=0)
+    return np.where(total > 0, np.sum(c, axis=0) ** 2 / np.where(total > 0, total, 1.0), 0.0)
+
+
+def assess(solution: Solution, box: Box, lags: float | None = None) -> Uncertainty:
+    """Covariance of the estimate in SI units (the sandwich, module docstring),
+    observability and edge-of-box checks. A parameter resting on fewer than
+    MIN_EFFECTIVE_PAIRS pairs is reported no smaller than its Gauss-Newton sigma.
+
+    A parameter is unobservable when either the sandwich or the Gauss-Newton covariance puts
+    its sigma beyond OBSERVABLE_FRACTION of its box: a direction the Jacobian barely sees has
+    near-zero scores too, so the sandwich alone could call it known.
+    """
+    _, s, _ = np.linalg.svd(solution.jacobian, full_matrices=False)
+    s_max = float(s[0]) if s.size and s[0] > 0 else 1.0
+    cov_x = sandwich(solution, lags)
+    gn = np.diag(gauss_newton(solution))
+    few = effective_pairs(solution, bread(solution)) < MIN_EFFECTIVE_PAIRS
+    sw = np.maximum(np.diag(cov_x), 1e-300)
+    scale = np.where(few, np.sqrt(np.maximum(gn, sw) / sw), 1.0)
+    cov_x = cov_x * np.outer(scale, scale)
     cov = cov_x * np.outer(box.half, box.half)
-    std_x = np.sqrt(np.diag(cov_x))
+    std_x = np.sqrt(np.maximum(np.diag(cov_x), gn))
     std = {n: float(v) for n, v in zip(box.names, np.sqrt(np.diag(cov)), strict=True)}
     unobservable = tuple(
         n for n, v in zip(box.names, std_x, strict=True) if v > OBSERVABLE_FRACTION
