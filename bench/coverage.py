@@ -1,6 +1,7 @@
 """Coverage of the reported sigma: how often the truth lies within 1, 2, 3 sigma, and the z-score.
 
-    python -m bench.coverage --runs N --model M --scanner nav350|urg04lx [--jobs J]
+    python -m bench.coverage --runs N --model M --scanner nav350|urg04lx [--jobs J] [--dump DIR]
+    python -m bench.coverage --combine RESULT.json [RESULT.json ...]
 
 N simulated runs of one model and scanner, each a distinct seed (so a distinct true robot,
 room and noise), the conditions in turn as in bench.accuracy: range noise 5/10/20 mm,
@@ -10,17 +11,37 @@ Per parameter: the share of runs with |error| <= k reported sigma for k = 1, 2, 
 68.3 / 95.4 / 99.7 %, each with the binomial standard error of N runs at the ideal), and the
 mean and std of z = error / sigma (ideal 0 and 1; the mean's standard error is 1/sqrt(N)).
 A run that fails is counted and named, not scored.
+
+Each run's record (in bench/results/coverage_MODEL_SCANNER.json) also says why its sigma is
+what it is: the Gauss-Newton and the sandwich sigma per parameter, the pairs used, the key
+spacing chosen, the pair noise and the residual variance factor, and the autocorrelation of
+each parameter's per-pair scores at lags 1-5. ``--dump DIR`` also writes each run's final
+Jacobian, residuals and true parameters (scaled) as DIR/SEED.npz, to compare estimators
+of the covariance offline. ``--combine`` prints the tables of the union of earlier result
+files (one model and scanner, each seed once), for a study run in parts.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from bench.common import Case, calibrate_case, parallel, save_json, sim_config, table, unit
+from bench.common import Case, describe, in_memory, parallel, save_json, sim_config, table, unit
+from calib.calibrate import InsufficientData, Result, calibrate
+from calib.solve import Solution
+from calib.uncertainty import (
+    andrews_bandwidth,
+    bread,
+    gauss_newton,
+    left_out_scores,
+    pair_scores,
+    sandwich,
+)
 
 NOISE = (0.005, 0.01, 0.02)
 SCANNERS = ("nav350", "urg04lx")
@@ -39,20 +60,95 @@ def cases(model: str, scanner: str, runs: int, first_seed: int) -> list[Case]:
     return out
 
 
+def sigma_before(solution: Solution) -> np.ndarray:
+    """The sigma (scaled) as reported before issue 22's fix (engine a053bc8): the larger of
+    the Gauss-Newton sigma and a sandwich of the plain scores, Newey-West with 2 lags."""
+    b = bread(solution)
+    scores = pair_scores(solution)
+    meat = scores.T @ scores
+    for lag in (1, 2):
+        cross = scores[lag:].T @ scores[:-lag]
+        meat += (1.0 - lag / 3.0) * (cross + cross.T)
+    n_pairs = len(scores)
+    sw = np.diag(b @ meat @ b) * n_pairs / max(n_pairs - len(solution.x), 1)
+    return np.sqrt(np.maximum(sw, np.diag(gauss_newton(solution))))
+
+
+def diagnosis(solution: Solution, names: list[str], half: np.ndarray) -> dict:
+    """Why the sigma is what it is: Gauss-Newton, sandwich (reported) and the sigma as
+    reported before (all SI), the bandwidth chosen, the scores' lag autocorrelation per
+    parameter, the residual variance factor."""
+    gn, sw = np.sqrt(np.diag(gauss_newton(solution))), np.sqrt(np.diag(sandwich(solution)))
+    scores = pair_scores(solution)
+    adjusted = left_out_scores(solution, bread(solution))
+    scores = scores - scores.mean(axis=0)
+    var = np.sum(scores**2, axis=0)
+    acf = [np.sum(scores[k:] * scores[:-k], axis=0) / var for k in range(1, 6)]
+    return {
+        "sigma_gn": dict(zip(names, (gn * half).tolist(), strict=True)),
+        "sigma_sandwich": dict(zip(names, (sw * half).tolist(), strict=True)),
+        "sigma_before": dict(zip(names, (sigma_before(solution) * half).tolist(), strict=True)),
+        "bandwidth": andrews_bandwidth(adjusted),
+        "leverage_inflation": dict(zip(names, (np.sqrt(
+            np.sum(adjusted**2, axis=0) / np.maximum(np.sum(scores**2, axis=0), 1e-300))
+        ).tolist(), strict=True)),
+        "score_acf": {n: [float(a[i]) for a in acf] for i, n in enumerate(names)},
+        "sigma2": solution.sigma2,
+        "sigma_position": solution.sigma_position,
+        "sigma_heading": solution.sigma_heading,
+    }
+
+
+def coverage_case(item: tuple[Case, str | None]) -> dict:
+    """Simulate and calibrate one case; its record with the diagnosis (picklable)."""
+    case, dump = item
+    log, spec, truth = in_memory(case)
+    result: Result | None
+    try:
+        result, failure = calibrate(log, spec), ""
+    except InsufficientData as exc:
+        result, failure = exc.result, str(exc)
+    record = describe(result, spec, truth)
+    record.update(failure=failure, case={"seed": case.config.seed, "name": case.name})
+    record["truth"] = {n: truth[n] for n in record["estimated"] if n in truth}
+    details = result.details if result is not None else None
+    if details is None or details.solution is None or details.box is None:
+        return record
+    box, solution = details.box, details.solution
+    if solution.jacobian.size == 0:
+        return record
+    record["keys"] = result.keys if result is not None else {}
+    record["diagnosis"] = diagnosis(solution, list(box.names), box.half)
+    if dump:
+        x_true = np.array([(truth[n] - c) / h for n, c, h in
+                           zip(box.names, box.center, box.half, strict=True)])
+        Path(dump).mkdir(parents=True, exist_ok=True)
+        np.savez(Path(dump) / f"{case.config.seed}.npz", jacobian=solution.jacobian,
+                 residuals=solution.residuals, x=solution.x, x_true=x_true, half=box.half,
+                 names=np.array(box.names))
+    return record
+
+
 def binomial_se(p: float, n: int) -> float:
     """Standard error of a share p observed over n runs."""
     return math.sqrt(p * (1.0 - p) / n) if n else math.nan
 
 
-def coverage(records: list[dict]) -> dict[str, dict[str, float]]:
-    """Per parameter over the scored runs: runs, share within 1/2/3 sigma, z mean and std."""
+def _sigma(record: dict, before: bool) -> dict:
+    return record.get("diagnosis", {}).get("sigma_before", {}) if before else record["sigma"]
+
+
+def coverage(records: list[dict], before: bool = False) -> dict[str, dict[str, float]]:
+    """Per parameter over the scored runs: runs, share within 1/2/3 sigma, z mean and std;
+    ``before``: of the sigma as reported before issue 22's fix (``sigma_before``)."""
     scored = [r for r in records if not r["failure"] and r.get("error")]
     names: list[str] = []
     for r in scored:
-        names += [n for n in r["error"] if n not in names and r["sigma"].get(n)]
+        names += [n for n in r["error"] if n not in names and _sigma(r, before).get(n)]
     out = {}
     for n in names:
-        z = np.array([r["error"][n] / r["sigma"][n] for r in scored if r["sigma"].get(n)])
+        z = np.array([r["error"][n] / _sigma(r, before)[n] for r in scored
+                      if _sigma(r, before).get(n)])
         row = {"runs": len(z), "z_mean": float(z.mean()),
                "z_std": float(z.std(ddof=1)) if len(z) > 1 else math.nan}
         for k in LEVELS:
@@ -61,7 +157,7 @@ def coverage(records: list[dict]) -> dict[str, dict[str, float]]:
     return out
 
 
-def report(model: str, scanner: str, records: list[dict], cov: dict) -> str:
+def report(model: str, scanner: str, records: list[dict], cov: dict, label: str = "") -> str:
     n = max((row["runs"] for row in cov.values()), default=0)
     heads = [f"in {k:.0f}σ (ideal {100 * p:.1f} ± {100 * binomial_se(p, n):.1f} %)"
              for k, p in zip(LEVELS, IDEAL, strict=True)]
@@ -72,13 +168,41 @@ def report(model: str, scanner: str, records: list[dict], cov: dict) -> str:
         rows.append([name, u, row["runs"], *cells, f"{row['z_mean']:+.2f}", f"{row['z_std']:.2f}"])
     failed = [f"seed {r['case']['seed']}: {r['failure'][:120]}" for r in records if r["failure"]]
     lines = [
-        f"**Coverage, {model}, {scanner}: {len(records)} runs, {len(failed)} failed** "
+        f"**Coverage{label}, {model}, {scanner}: {len(records)} runs, {len(failed)} failed** "
         f"(mean z ideal 0 ± {1 / math.sqrt(max(n, 1)):.2f}, std z ideal 1)",
         "",
         table(("parameter", "unit", "runs", *heads, "mean z", "std z"), rows),
     ]
     lines += [f"  failed: {f}" for f in failed]
     return "\n".join(lines)
+
+
+def combine(paths: list[str]) -> tuple[str, str, list[dict]]:
+    """Model, scanner and the records (each seed once) of earlier results files; ValueError
+    naming the file and what is wrong with it."""
+    model = scanner = ""
+    records: dict[int, dict] = {}
+    for path in paths:
+        try:
+            data = json.loads(Path(path).read_text("utf-8"))
+            m, sc, recs = data["model"], data["scanner"], data["records"]
+            seeds = [int(r["case"]["seed"]) for r in recs]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a bench.coverage result ({exc})") from None
+        if model and (m, sc) != (model, scanner):
+            raise ValueError(f"{path}: {m} {sc}, not {model} {scanner} as the files before it")
+        model, scanner = m, sc
+        records.update(zip(seeds, recs, strict=True))
+    return model, scanner, [records[k] for k in sorted(records)]
+
+
+def _print(model: str, scanner: str, records: list[dict]) -> tuple[dict, dict]:
+    cov, before = coverage(records), coverage(records, before=True)
+    print(report(model, scanner, records, cov))
+    print()
+    print(report(model, scanner, records, before,
+                 " (same runs, the sigma as reported before issue 22's fix)"))
+    return cov, before
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,16 +212,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scanner", choices=SCANNERS, default="nav350")
     ap.add_argument("--first-seed", type=int, default=2000)
     ap.add_argument("--jobs", type=int, default=2, help="runs in parallel (default: %(default)s)")
+    ap.add_argument("--tag", default="", help="suffix of the results file's name")
+    ap.add_argument("--dump", help="write each run's Jacobian and residuals to DIR/SEED.npz")
+    ap.add_argument("--combine", nargs="+", metavar="JSON",
+                    help="print the tables of these earlier results together; run nothing")
     args = ap.parse_args(argv)
+    if args.combine:
+        try:
+            model, scanner, records = combine(args.combine)
+        except ValueError as exc:
+            ap.error(str(exc))
+        seeds = [r["case"]["seed"] for r in records]
+        print(f"{len(records)} runs, seeds {min(seeds)}-{max(seeds)}\n")
+        _print(model, scanner, records)
+        return 0
     if args.runs < 2:
         ap.error("--runs must be at least 2")
-    items = [(c, None, None) for c in cases(args.model, args.scanner, args.runs, args.first_seed)]
-    records = parallel(calibrate_case, items, args.jobs)
-    cov = coverage(records)
-    save_json(f"coverage_{args.model}_{args.scanner}",
+    items = [(c, args.dump) for c in cases(args.model, args.scanner, args.runs, args.first_seed)]
+    records = parallel(coverage_case, items, args.jobs)
+    cov, before = _print(args.model, args.scanner, records)
+    save_json(f"coverage_{args.model}_{args.scanner}{args.tag}",
               {"model": args.model, "scanner": args.scanner, "runs": args.runs,
-               "coverage": cov, "records": records})
-    print(report(args.model, args.scanner, records, cov))
+               "first_seed": args.first_seed, "coverage": cov, "coverage_before": before,
+               "records": records})
     return 0
 
 

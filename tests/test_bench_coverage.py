@@ -1,11 +1,12 @@
 """bench.coverage's arithmetic (shares within k sigma, z-scores, binomial error) and its
 argument checks; the benchmark itself runs in bench/, not here."""
 
+import json
 import math
 
 import pytest
 
-from bench.coverage import IDEAL, binomial_se, cases, coverage, main
+from bench.coverage import IDEAL, binomial_se, cases, combine, coverage, main
 
 
 def _record(error: float, sigma: float, failure: str = "") -> dict:
@@ -41,3 +42,37 @@ def test_bad_arguments_exit_2(argv, capsys):
         main(argv)
     assert exc.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def _result_file(path, model: str, seeds: list[int], error: float) -> str:
+    records = [{"failure": "", "error": {"p": error}, "sigma": {"p": 1.0},
+                "diagnosis": {"sigma_before": {"p": 2.0}}, "case": {"seed": s}} for s in seeds]
+    path.write_text(json.dumps({"model": model, "scanner": "nav350", "records": records}))
+    return str(path)
+
+
+def test_combine_takes_each_seed_once_and_scores_both_sigmas(tmp_path, capsys):
+    a = _result_file(tmp_path / "a.json", "differential", [1, 2, 3], 0.5)
+    b = _result_file(tmp_path / "b.json", "differential", [3, 4], 1.5)
+    model, scanner, records = combine([a, b])
+    assert (model, scanner) == ("differential", "nav350")
+    assert [r["case"]["seed"] for r in records] == [1, 2, 3, 4]  # seed 3 once, the later one
+    assert coverage(records)["p"]["within_1sigma"] == pytest.approx(0.5)
+    assert coverage(records, before=True)["p"]["within_1sigma"] == pytest.approx(1.0)
+    assert main(["--combine", a, b]) == 0
+    assert "4 runs, seeds 1-4" in capsys.readouterr().out
+
+
+def test_combine_rejects_malformed_or_mixed_files_with_exit_2(tmp_path, capsys):
+    good = _result_file(tmp_path / "good.json", "differential", [1, 2], 0.5)
+    other = _result_file(tmp_path / "other.json", "tricycle", [3], 0.5)
+    (tmp_path / "bad.json").write_text("{not json")
+    (tmp_path / "nokey.json").write_text(json.dumps({"model": "differential"}))
+    for files, says in (([good, other], "not differential nav350"),
+                        ([str(tmp_path / "bad.json")], "bad.json: not a bench.coverage result"),
+                        ([str(tmp_path / "nokey.json")], "nokey.json: not a bench.coverage"),
+                        ([str(tmp_path / "missing.json")], "missing.json")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--combine", *files])
+        assert exc.value.code == 2
+        assert says in capsys.readouterr().err
