@@ -241,6 +241,7 @@ def _result(
         stages=passes.stages,
         inlier_cost=inlier_cost,
         box=box,
+        solution=solution,
     )
     return result
 

@@ -38,6 +38,7 @@ class Details:
     stages: list[tuple[str, int]] = field(default_factory=list)  # (stage, first evaluation)
     inlier_cost: PairCost | LasersCost | None = None  # the summary's cost: final inliers
     box: Box | None = None
+    solution: Solution | None = None  # the last pass's (the uncertainty's input)
 
 
 def solution_fields(

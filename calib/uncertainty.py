@@ -133,7 +133,7 @@ def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
     (sum c_p)^2 / sum c_p^2, c_p the pair's share (B J_p^T J_p B)_kk."""
     rows = solution.residuals.shape[1]
     jac = solution.jacobian.reshape(solution.residuals.shape[0], rows, -1)
-    c = np.einsum("pkn,pkm->pnm", jac @ b, jac @ b).diagonal(axis1=1, axis2=2)  # (P, n)
+    c = np.sum((jac @ b) ** 2, axis=1)  # (P, n)
     total = np.sum(c**2, axis=0)
     return np.where(total > 0, np.sum(c, axis=0) ** 2 / np.where(total > 0, total, 1.0), 0.0)
 

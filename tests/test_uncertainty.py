@@ -14,13 +14,16 @@ wide), with positively correlated pairs it misses part of the long-run variance 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from calib.solve import Box, Solution
 from calib.uncertainty import (
+    MIN_EFFECTIVE_PAIRS,
     _meat,
     andrews_bandwidth,
     assess,
     bread,
+    effective_pairs,
     gauss_newton,
     left_out_scores,
     pair_scores,
@@ -167,3 +170,19 @@ def test_a_parameter_the_pairs_do_not_see_is_unobservable():
     unc = assess(solution, BOX)
     assert unc.unobservable == ("c",)
     assert not unc.observable
+
+
+def test_a_parameter_on_few_pairs_keeps_the_gauss_newton_floor_the_rest_do_not():
+    rng = np.random.default_rng(8)
+    jac = _design(rng).reshape(PAIRS, ROWS, PARAMS)
+    jac[4:, :, 2] = 0.0  # c seen by 4 pairs
+    jac = jac.reshape(-1, PARAMS)
+    solution = _fit(jac, 0.2 * _shared_scan_errors(rng))
+    b = bread(solution)
+    n_eff = effective_pairs(solution, b)
+    assert n_eff[2] <= 4.0 + 1e-9 and np.all(n_eff[:2] > 3 * MIN_EFFECTIVE_PAIRS)
+    gn, sw = np.diag(gauss_newton(solution)), np.diag(sandwich(solution))
+    got = np.diag(assess(solution, BOX).covariance)
+    assert got[2] == pytest.approx(max(gn[2], sw[2]), rel=1e-12)
+    np.testing.assert_allclose(got[:2], sw[:2], rtol=1e-12)  # no floor: the sandwich
+    assert np.all(sw[:2] < gn[:2])  # ... here below Gauss-Newton (shared scans)
