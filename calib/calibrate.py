@@ -266,6 +266,7 @@ def _result(
         stages=passes.stages,
         inlier_cost=inlier_cost,
         box=box,
+        solution=solution,
     )
     return result
 
