@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Any
 
@@ -156,7 +157,7 @@ def calibrate(
         ks, dict(spec.initial), None, None, refine and settings.match.warm_refine
     )
     if refine:
-        first_keys, first = ks.keys, (ks, motions, solution)
+        first_ks, first_motions, first_solution = ks, motions, solution
         if settings.key_selection == "information":
             # The pilot is scan matching: its time counts in match_s (and in keys).
             chosen_at = time.perf_counter()
@@ -166,23 +167,24 @@ def calibrate(
             )
             keys_info["elapsed_s"] = time.perf_counter() - chosen_at
         # The same key instants: re-polish pass 1's matches (warm start); new ones: match.
-        same = np.array_equal(first_keys, ks.keys) and settings.match.warm_refine
+        same = np.array_equal(first_ks.keys, ks.keys)
+        warm = first_motions if settings.match.warm_refine else None
         deskewed_with = box.params(solution.x)
         motions, cost, solution = passes.run(
-            ks, deskewed_with, solution.x, motions if same else None
+            ks, deskewed_with, solution.x, warm if same else None
         )
-        if not np.array_equal(first_keys, ks.keys) and keys_info["chosen_by"] == "information":
-            ratio = sigma_ratio(first[2], solution, box)
-            keys_info["sigma_ratio_to_first_pass"] = ratio
-            if ratio >= 1.0:  # the shorter spacing did not deliver: refine at the first's
-                shorter, ks = ks.segment_length, first[0]
-                keys_info["chosen_by"] = (
-                    f"default: {shorter:g} m gave no smaller sigma than the first pass's "
-                    f"{ks.segment_length:g} m (x{ratio:.2f})"
-                )
-                warm = first[1] if settings.match.warm_refine else None
-                motions, cost, solution = passes.run(ks, deskewed_with, first[2].x, warm)
     unc = assess(solution, box)
+    if refine and not same and keys_info["chosen_by"] == "information":
+        ratio = sigma_ratio(assess(first_solution, box), unc, box.names)
+        keys_info["sigma_ratio_to_first_pass"] = ratio
+        if ratio >= 1.0:  # the shorter spacing did not deliver: refine at the first's
+            shorter, ks = ks.segment_length, first_ks
+            keys_info["chosen_by"] = (
+                f"default: {shorter:g} m gave no smaller sigma than the first pass's "
+                f"{ks.segment_length:g} m (x{ratio:.2f})"
+            )
+            motions, cost, solution = passes.run(ks, deskewed_with, first_solution.x, warm)
+            unc = assess(solution, box)
     result = _result(log, spec, passes, ks, keys_info, motions, cost, solution, unc, started)
     if disagree(cost, solution) and unc.at_edge:
         raise InsufficientData(
@@ -202,11 +204,11 @@ def calibrate(
     return result
 
 
-def sigma_ratio(before: Solution, after: Solution, box: Box) -> float:
-    """The geometric mean over the estimated parameters of after's sigma / before's: below 1,
-    ``after`` pins the parameters down better."""
-    a, b = assess(before, box).std, assess(after, box).std
-    logs = [math.log(b[n] / a[n]) for n in box.names
+def sigma_ratio(before: Uncertainty, after: Uncertainty, names: Sequence[str]) -> float:
+    """The geometric mean over the parameters ``names`` of after's sigma / before's: below
+    1, ``after`` pins the parameters down better."""
+    a, b = before.std, after.std
+    logs = [math.log(b[n] / a[n]) for n in names
             if 0.0 < a[n] < math.inf and 0.0 < b[n] < math.inf]
     return float(math.exp(sum(logs) / len(logs))) if logs else 1.0
 
