@@ -9,20 +9,25 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
+from mcap.data_stream import ReadDataStream
 from mcap.decoder import DecoderFactory as _Factory
-from mcap.exceptions import McapError
+from mcap.exceptions import DecoderNotFoundError, McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
+from zstandard import ZstdError
 
 MAGIC = b"\x89MCAP0\r\n"
-_DAMAGE = (McapError, EOFError, ValueError, OSError, struct.error, AssertionError)
+# What a damaged file raises inside the MCAP library (a corrupt zstd chunk: ZstdError).
+_DAMAGE = (McapError, EOFError, ValueError, OSError, struct.error, AssertionError, ZstdError)
 
 
 class LogError(ValueError):
@@ -80,14 +85,28 @@ def decode_laser_scan(data: bytes) -> SimpleNamespace | None:
     )
 
 
-def decode_joint_state(data: bytes) -> SimpleNamespace | None:
-    """A little-endian CDR ``sensor_msgs/msg/JointState`` (names, then position, velocity
-    and effort as float64 arrays); None when the bytes do not lay out as one exactly."""
+@dataclass(frozen=True)
+class _JointLayout:
+    """Where a JointState's parts lie in its bytes (offsets into the whole message)."""
+
+    size: int
+    frame_id: str
+    names: tuple[str, ...]
+    head_end: int  # data[12:head_end]: frame_id, names and the position count, as bytes
+    head: bytes
+    arrays: tuple[tuple[int, int], ...]  # (offset, count) of position, velocity, effort
+    counts: tuple[tuple[int, bytes], ...]  # offset and bytes of the velocity, effort counts
+
+
+def joint_layout(data: bytes) -> _JointLayout | None:
+    """The layout of a little-endian CDR ``sensor_msgs/msg/JointState`` (names, then
+    position, velocity and effort as float64 arrays); None when the bytes do not lay out as
+    one exactly."""
     if len(data) < 16 or data[1] != 1:
         return None
     body = memoryview(data)[4:]
     size = len(body)
-    sec, nanosec, n = _STAMP.unpack_from(body, 0)
+    n = _STAMP.unpack_from(body, 0)[2]
     pos = 12 + n
     if n < 1 or pos > size:
         return None
@@ -107,34 +126,81 @@ def decode_joint_state(data: bytes) -> SimpleNamespace | None:
             return None
         names.append(bytes(body[pos + 4 : pos + 3 + n]).decode("utf-8", errors="replace"))
         pos += 4 + n
-    arrays = []
+    arrays, count_at = [], []
     for _ in range(3):  # position, velocity, effort
         pos = _align4(pos)
         if pos + 4 > size:
             return None
+        count_at.append(pos + 4)
         (count,) = struct.unpack_from("<I", body, pos)
         pos += 4
         if count:
             pos = (pos + 7) & ~7
         if pos + 8 * count > size:
             return None
-        arrays.append(np.frombuffer(body, dtype="<f8", count=count, offset=pos))
+        arrays.append((pos + 4, count))
         pos += 8 * count
     if size - pos > 7:
         return None
-    stamp = SimpleNamespace(sec=sec, nanosec=nanosec)
-    return SimpleNamespace(
-        header=SimpleNamespace(stamp=stamp, frame_id=frame_id),
-        name=names,
-        position=arrays[0],
-        velocity=arrays[1],
-        effort=arrays[2],
+    head_end = count_at[0] + 4
+    return _JointLayout(
+        len(data), frame_id, tuple(names), head_end, bytes(data[12:head_end]), tuple(arrays),
+        tuple((at, bytes(data[at : at + 4])) for at in count_at[1:]),
     )
 
 
-_FAST = {
-    "sensor_msgs/msg/LaserScan": decode_laser_scan,
-    "sensor_msgs/msg/JointState": decode_joint_state,
+def _joint_message(data: bytes, layout: _JointLayout) -> SimpleNamespace:
+    sec, nanosec = struct.unpack_from("<iI", data, 4)
+    position, velocity, effort = (
+        np.frombuffer(data, dtype="<f8", count=count, offset=offset)
+        for offset, count in layout.arrays
+    )
+    stamp = SimpleNamespace(sec=sec, nanosec=nanosec)
+    return SimpleNamespace(
+        header=SimpleNamespace(stamp=stamp, frame_id=layout.frame_id),
+        name=list(layout.names),
+        position=position,
+        velocity=velocity,
+        effort=effort,
+    )
+
+
+def decode_joint_state(data: bytes) -> SimpleNamespace | None:
+    """A little-endian CDR ``sensor_msgs/msg/JointState`` (names, then position, velocity
+    and effort as float64 arrays); None when the bytes do not lay out as one exactly."""
+    layout = joint_layout(data)
+    return _joint_message(data, layout) if layout is not None else None
+
+
+class JointStateDecoder:
+    """:func:`decode_joint_state` that keeps the last message's layout: a topic's messages
+    share their names and lengths, so the next one's bytes are compared with the kept
+    head (names and counts) and its arrays read at the kept offsets, 2-3x faster; bytes
+    laid out otherwise are parsed in full."""
+
+    def __init__(self) -> None:
+        self._kept: _JointLayout | None = None
+
+    def __call__(self, data: bytes) -> SimpleNamespace | None:
+        kept = self._kept
+        if (
+            kept is not None
+            and len(data) == kept.size
+            and data[1] == 1
+            and data[12 : kept.head_end] == kept.head
+            and all(data[at : at + 4] == count for at, count in kept.counts)
+        ):
+            return _joint_message(data, kept)
+        layout = joint_layout(data)
+        if layout is None:
+            return None
+        self._kept = layout
+        return _joint_message(data, layout)
+
+
+_FAST: dict[str, Callable[[], Callable[[bytes], SimpleNamespace | None]]] = {
+    "sensor_msgs/msg/LaserScan": lambda: decode_laser_scan,
+    "sensor_msgs/msg/JointState": JointStateDecoder,
 }
 
 
@@ -150,9 +216,10 @@ class FastDecoderFactory(_Factory):
         self, message_encoding: str, schema: Schema | None
     ) -> Callable[[bytes], Any] | None:
         generic = self._generic.decoder_for(message_encoding, schema)
-        fast = _FAST.get(schema.name) if schema is not None else None
-        if generic is None or fast is None:
+        make_fast = _FAST.get(schema.name) if schema is not None else None
+        if generic is None or make_fast is None:
             return generic
+        fast = make_fast()
 
         def decode(data: bytes) -> Any:
             msg = fast(data)
@@ -203,11 +270,90 @@ def _check_header(path: Path) -> None:
 
 
 def _decoded(path: Path, topics: list[str]) -> Iterator[tuple[str, Any]]:
-    """Messages in log-time order through the file's index (needs a complete file)."""
+    """Messages in log-time order through the file's index (needs a complete file): chunk
+    after chunk when no two chunks overlap in time (every log this project writes), else
+    through the library's priority queue of every message."""
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[FastDecoderFactory()])
-        for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
-            yield channel.topic, msg
+        summary = reader.get_summary()
+        chunks = chunks_in_time_order(summary, topics) if summary is not None else None
+        if chunks is None or summary is None:
+            for _, channel, _, msg in reader.iter_decoded_messages(topics=topics):
+                yield channel.topic, msg
+            return
+        yield from _chunk_after_chunk(f, summary, chunks, topics)
+
+
+def chunks_in_time_order(summary: Summary, topics: list[str]) -> list[ChunkIndex] | None:
+    """The chunks that may hold ``topics``, in log-time order, when each one's messages all
+    come after the previous one's (in the order the library's queue gives: log time, then
+    position in the file); None when some overlap, or a chunk has no index of what it holds."""
+    wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    chunks = []
+    for index in summary.chunk_indexes:
+        if not index.message_index_offsets:
+            return None
+        if wanted.intersection(index.message_index_offsets):
+            chunks.append(index)
+    chunks.sort(key=lambda c: (c.message_start_time, c.chunk_start_offset))
+    for before, after in zip(chunks, chunks[1:], strict=False):
+        if (before.message_end_time, before.chunk_start_offset) > (
+            after.message_start_time, after.chunk_start_offset
+        ):
+            return None
+    return chunks
+
+
+def _chunk_after_chunk(
+    f: BinaryIO, summary: Summary, chunks: list[ChunkIndex], topics: list[str]
+) -> Iterator[tuple[str, Any]]:
+    """Each chunk read, its messages of ``topics`` sorted by log time (stably: ties keep
+    their order in the chunk) and decoded: the library's log-time order without a priority
+    queue of every message (0.3-0.5 s of a 20-minute log's read)."""
+    factory = FastDecoderFactory()
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    wanted = {cid: ch for cid, ch in summary.channels.items() if ch.topic in topics}
+    counts = dict.fromkeys(wanted, 0)
+    for index in chunks:
+        f.seek(index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
+        chunk = Chunk.read(ReadDataStream(f))
+        messages = [
+            r for r in breakup_chunk(chunk) if isinstance(r, Message) and r.channel_id in wanted
+        ]
+        times = [m.log_time for m in messages]
+        if any(a > b for a, b in zip(times, times[1:], strict=False)):
+            messages.sort(key=_log_time)
+        for message in messages:
+            channel = wanted[message.channel_id]
+            decoder = decoders.get(channel.id)
+            if decoder is None:
+                schema = summary.schemas.get(channel.schema_id)
+                decoder = factory.decoder_for(channel.message_encoding, schema)
+                if decoder is None:
+                    raise DecoderNotFoundError(
+                        f"no decoder for message encoding {channel.message_encoding}, "
+                        f"schema {schema.name if schema else None}"
+                    )
+                decoders[channel.id] = decoder
+            counts[channel.id] += 1
+            yield channel.topic, decoder(message.data)
+    _check_counts(summary, wanted, counts)
+
+
+def _check_counts(summary: Summary, wanted: dict[int, Channel], counts: dict[int, int]) -> None:
+    """Every message the file's statistics count was read: the library reads a record whose
+    length runs past its chunk's end as one message holding the rest, and loses the rest."""
+    expected = summary.statistics.channel_message_counts if summary.statistics else {}
+    for cid, channel in wanted.items():
+        if cid in expected and counts[cid] != expected[cid]:
+            raise McapError(
+                f"topic {channel.topic}: {counts[cid]} of the {expected[cid]} messages "
+                "that the file's statistics count could be read"
+            )
+
+
+def _log_time(message: Message) -> int:
+    return message.log_time
 
 
 def _salvaged(path: Path, topics: list[str], counter: list[int]) -> Iterator[tuple[str, Any]]:

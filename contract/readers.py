@@ -52,16 +52,20 @@ class JointReader(_Reader):
         super().__init__(topic)
         self.joint_names = tuple(joint_names)
         self.names_seen: set[str] = set()
+        self._names: list[str] | None = None  # the last message's names and their indices
+        self._idx: list[int] = []
 
     def add(self, msg: Any) -> None:
         self.seen += 1
         names = list(msg.name)
-        self.names_seen.update(names)
-        try:
-            idx = [names.index(n) for n in self.joint_names]
-            row = [float(msg.position[i]) for i in idx]
-        except (ValueError, IndexError):
-            return
+        if names != self._names:
+            self.names_seen.update(names)
+            self._names = names
+            self._idx = [names.index(n) if n in names else -1 for n in self.joint_names]
+        position = msg.position
+        if any(i < 0 or i >= len(position) for i in self._idx):
+            return  # a joint missing, or no position for it
+        row = [float(position[i]) for i in self._idx]
         self.rows.append(row)
         self.stamps.append(stamp_ns(msg.header))
 
