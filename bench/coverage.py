@@ -2,6 +2,7 @@
 
     python -m bench.coverage --runs N --model M --scanner nav350|urg04lx [--jobs J] [--dump DIR]
     python -m bench.coverage --combine RESULT.json [RESULT.json ...]
+    python -m bench.coverage --from-dumps DIR [DIR ...] --model M --scanner S
 
 N simulated runs of one model and scanner, each a distinct seed (so a distinct true robot,
 room and noise), the conditions in turn as in bench.accuracy: range noise 5/10/20 mm,
@@ -18,7 +19,9 @@ spacing chosen, the pair noise and the residual variance factor, and the autocor
 each parameter's per-pair scores at lags 1-5. ``--dump DIR`` also writes each run's final
 Jacobian, residuals and true parameters (scaled) as DIR/SEED.npz, to compare estimators
 of the covariance offline. ``--combine`` prints the tables of the union of earlier result
-files (one model and scanner, each seed once), for a study run in parts.
+files (one model and scanner, each seed once), for a study run in parts; ``--from-dumps``
+those of dumped runs, their sigma assessed again by today's estimator (the solutions are the
+dumped ones: an estimator change scored in seconds, without calibrating again).
 """
 
 from __future__ import annotations
@@ -33,9 +36,10 @@ import numpy as np
 
 from bench.common import Case, describe, in_memory, parallel, save_json, sim_config, table, unit
 from calib.calibrate import InsufficientData, Result, calibrate
-from calib.solve import Solution
+from calib.solve import Box, Solution
 from calib.uncertainty import (
     andrews_bandwidth,
+    assess,
     bread,
     gauss_newton,
     left_out_scores,
@@ -196,6 +200,37 @@ def combine(paths: list[str]) -> tuple[str, str, list[dict]]:
     return model, scanner, [records[k] for k in sorted(records)]
 
 
+def dumped_records(directories: list[str]) -> list[dict]:
+    """Records of the runs dumped by ``--dump`` (DIR/SEED.npz, each seed once), their sigma
+    assessed again by today's calib.uncertainty: a change of the estimator scored on the
+    same solutions without calibrating again. ValueError naming a file that is not a dump."""
+    by_seed: dict[int, dict] = {}
+    for directory in directories:
+        files = sorted(Path(directory).glob("*.npz"))
+        if not files:
+            raise ValueError(f"{directory}: no dumped runs (SEED.npz) in it")
+        for path in files:
+            try:
+                with np.load(path) as d:
+                    names = [str(n) for n in d["names"]]
+                    half, x, x_true = d["half"], d["x"], d["x_true"]
+                    solution = Solution(x, np.ones(len(d["residuals"]), dtype=bool),
+                                        d["jacobian"], d["residuals"], 0)
+                seed = int(path.stem)
+                box = Box(tuple(names), np.zeros(len(names)), half, {})
+                std = assess(solution, box).std
+            except (OSError, ValueError, KeyError, IndexError) as exc:
+                raise ValueError(f"{path}: not a bench.coverage dump ({exc})") from None
+            before = sigma_before(solution) * half
+            by_seed[seed] = {
+                "case": {"seed": seed}, "failure": "",
+                "error": dict(zip(names, ((x - x_true) * half).tolist(), strict=True)),
+                "sigma": std,
+                "diagnosis": {"sigma_before": dict(zip(names, before.tolist(), strict=True))},
+            }
+    return [by_seed[k] for k in sorted(by_seed)]
+
+
 def _print(model: str, scanner: str, records: list[dict]) -> tuple[dict, dict]:
     cov, before = coverage(records), coverage(records, before=True)
     print(report(model, scanner, records, cov))
@@ -216,10 +251,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dump", help="write each run's Jacobian and residuals to DIR/SEED.npz")
     ap.add_argument("--combine", nargs="+", metavar="JSON",
                     help="print the tables of these earlier results together; run nothing")
+    ap.add_argument("--from-dumps", nargs="+", metavar="DIR",
+                    help="print the tables of the runs dumped into DIR (--model and --scanner "
+                    "name them), their sigma assessed again; run nothing")
     args = ap.parse_args(argv)
-    if args.combine:
+    if args.combine or args.from_dumps:
         try:
-            model, scanner, records = combine(args.combine)
+            if args.combine:
+                model, scanner, records = combine(args.combine)
+            else:
+                model, scanner = args.model, args.scanner
+                records = dumped_records(args.from_dumps)
         except ValueError as exc:
             ap.error(str(exc))
         seeds = [r["case"]["seed"] for r in records]

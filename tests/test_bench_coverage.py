@@ -4,9 +4,12 @@ argument checks; the benchmark itself runs in bench/, not here."""
 import json
 import math
 
+import numpy as np
 import pytest
 
-from bench.coverage import IDEAL, binomial_se, cases, combine, coverage, main
+from bench.coverage import IDEAL, binomial_se, cases, combine, coverage, dumped_records, main
+from calib.solve import Box, Solution
+from calib.uncertainty import assess
 
 
 def _record(error: float, sigma: float, failure: str = "") -> dict:
@@ -74,5 +77,47 @@ def test_combine_rejects_malformed_or_mixed_files_with_exit_2(tmp_path, capsys):
                         ([str(tmp_path / "missing.json")], "missing.json")):
         with pytest.raises(SystemExit) as exc:
             main(["--combine", *files])
+        assert exc.value.code == 2
+        assert says in capsys.readouterr().err
+
+
+def _dump(directory, seed: int, rng, truth_offset: float = 0.0) -> None:
+    """A dump as ``--dump`` writes it: 40 pairs of 3 rows, 2 parameters, the fit's x, truth."""
+    jacobian = rng.normal(size=(120, 2))
+    residuals = rng.normal(size=(40, 3))
+    x = np.array([0.1, -0.2])
+    np.savez(directory / f"{seed}.npz", jacobian=jacobian, residuals=residuals, x=x,
+             x_true=x - truth_offset, half=np.array([0.01, 2.0]), names=np.array(["a", "b"]))
+
+
+def test_from_dumps_scores_the_dumped_solutions_with_todays_sigma(tmp_path, capsys):
+    rng = np.random.default_rng(4)
+    for seed in (7, 8, 9):
+        _dump(tmp_path, seed, rng, truth_offset=0.001 * seed)
+    records = dumped_records([str(tmp_path)])
+    assert [r["case"]["seed"] for r in records] == [7, 8, 9]
+    with np.load(tmp_path / "8.npz") as d:
+        solution = Solution(d["x"], np.ones(40, dtype=bool), d["jacobian"], d["residuals"], 0)
+        expected = assess(solution, Box(("a", "b"), np.zeros(2), d["half"], {})).std
+    assert records[1]["sigma"] == pytest.approx(expected)
+    assert records[1]["error"] == pytest.approx({"a": 0.008 * 0.01, "b": 0.008 * 2.0})
+    assert main(["--from-dumps", str(tmp_path), "--model", "tricycle"]) == 0
+    assert "Coverage, tricycle, nav350: 3 runs, 0 failed" in capsys.readouterr().out
+
+
+def test_from_dumps_rejects_an_empty_folder_or_a_file_not_a_dump_with_exit_2(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "5.npz").write_bytes(b"not an npz")
+    partial = tmp_path / "partial"
+    partial.mkdir()
+    np.savez(partial / "6.npz", x=np.zeros(2))
+    for folder, says in ((empty, "empty: no dumped runs"),
+                         (bad, "5.npz: not a bench.coverage dump"),
+                         (partial, "6.npz: not a bench.coverage dump")):
+        with pytest.raises(SystemExit) as exc:
+            main(["--from-dumps", str(folder)])
         assert exc.value.code == 2
         assert says in capsys.readouterr().err
