@@ -176,14 +176,20 @@ class Target:
         self.tree = cKDTree(points, leafsize=LEAF_SIZE)
         k = min(neighbours, len(points))
         _, nbr = self.tree.query(points, k=k)
-        near = points[nbr]
-        local = near - near.mean(axis=1, keepdims=True)
-        sxx = np.einsum("nk,nk->n", local[..., 0], local[..., 0])
-        syy = np.einsum("nk,nk->n", local[..., 1], local[..., 1])
-        sxy = np.einsum("nk,nk->n", local[..., 0], local[..., 1])
+        # Each point's neighbours' coordinates (N, k) about their mean: x and y apart, in
+        # rows a contiguous sum runs along (the same values as (N, k, 2) at 0.6 the time).
+        x, y = points[:, 0][nbr], points[:, 1][nbr]
+        x = x - x.mean(axis=1, keepdims=True)
+        y = y - y.mean(axis=1, keepdims=True)
+        sxx, syy, sxy = (x * x).sum(axis=1), (y * y).sum(axis=1), (x * y).sum(axis=1)
         # The direction of least spread of the 2x2 scatter, in closed form.
         major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        self.normals = np.column_stack((-np.sin(major), np.cos(major)))
+        self.normal_x, self.normal_y = -np.sin(major), np.cos(major)
+
+    @property
+    def normals(self) -> np.ndarray:
+        """The local line normals (N, 2)."""
+        return np.column_stack((self.normal_x, self.normal_y))
 
 
 # Scans prepared as targets, kept by a matcher: consecutive pairs share a scan (the source
@@ -289,13 +295,15 @@ class PairMatcher:
         s = self.settings
         if not isinstance(target, Target):
             target = self.target(target)
-        tree, normals, points = target.tree, target.normals, target.points
+        points = target.points
         src = self.target(source) if (s.line_symmetric or s.line_end_beams > 0) else None
         use = src.inner if src is not None else np.ones(len(source), dtype=bool)
         source = source[use]
-        src_normals = src.normals[use] if src is not None and s.line_symmetric else None
+        symmetric = src is not None and s.line_symmetric
+        src_x = src.normal_x[use] if src is not None and symmetric else None
+        src_y = src.normal_y[use] if src is not None and symmetric else None
         pose = np.asarray(pose, dtype=float).copy()
-        nearest = MovingNearest(tree, s.line_max_distance)
+        nearest = MovingNearest(target.tree, s.line_max_distance)
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
             d, idx = nearest.query(moved)
@@ -304,19 +312,24 @@ class PairMatcher:
             if ok.sum() < 10:
                 break
             pair = idx[ok]
-            n = normals[pair]
-            if src_normals is not None:
+            # The normals and points as x and y columns: fewer, cheaper array operations.
+            nx, ny = target.normal_x[pair], target.normal_y[pair]
+            if src_x is not None and src_y is not None:
                 c, sn = np.cos(pose[2]), np.sin(pose[2])
-                sx, sy = src_normals[ok].T
-                ns = np.column_stack((c * sx - sn * sy, sn * sx + c * sy))  # into target
-                ns *= np.where(np.einsum("ij,ij->i", ns, n) < 0, -1.0, 1.0)[:, None]
-                n = n + ns
-                n /= np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
+                sx, sy = src_x[ok], src_y[ok]
+                rx, ry = c * sx - sn * sy, sn * sx + c * sy  # into the target's frame
+                flip = np.where(rx * nx + ry * ny < 0, -1.0, 1.0)
+                nx = nx + rx * flip
+                ny = ny + ry * flip
+                length = np.sqrt(nx * nx + ny * ny)
+                nx /= length
+                ny /= length
             p = moved[ok]
-            r = np.einsum("ij,ij->i", n, p - points[pair])
+            q = points[pair]
+            px, py = p[:, 0], p[:, 1]
+            r = nx * (px - q[:, 0]) + ny * (py - q[:, 1])
             # d(moved)/d(theta) = perpendicular of (moved - translation)
-            rel = p - pose[:2]
-            jac = np.column_stack((n, n[:, 1] * rel[:, 0] - n[:, 0] * rel[:, 1]))
+            jac = np.column_stack((nx, ny, ny * (px - pose[0]) - nx * (py - pose[1])))
             kernel = s.line_kernel
             if s.line_kernel_sigmas > 0:
                 kernel = max(kernel, s.line_kernel_sigmas * 1.4826 * _median(np.abs(r)))

@@ -33,7 +33,7 @@ class MovingNearest:
         self._padded = np.vstack((tree.data, [[FAR, FAR]]))
         self._anchor: np.ndarray | None = None
         self._cand = np.zeros((0, candidates), dtype=np.intp)
-        self._cand_points = np.zeros((0, candidates, 2))
+        self._cand_x = self._cand_y = np.zeros((0, candidates))  # the candidates' coordinates
         self._reach = np.zeros(0)
 
     def _ask_tree(self, moved: np.ndarray) -> None:
@@ -42,7 +42,8 @@ class MovingNearest:
         )
         self._anchor = moved.copy()
         self._cand = idx.reshape(len(moved), self.candidates)
-        self._cand_points = self._padded[self._cand]
+        self._cand_x = self._padded[:, 0][self._cand]
+        self._cand_y = self._padded[:, 1][self._cand]
         # Every target point not listed lies at least this far from the anchor.
         self._reach = np.minimum(d.reshape(len(moved), self.candidates)[:, -1],
                                  self.bound + self.margin)
@@ -51,16 +52,17 @@ class MovingNearest:
         """Nearest target point of each row of ``moved`` (N, 2) within the bound."""
         if self._anchor is None or len(self._anchor) != len(moved):
             self._ask_tree(moved)
-        shift = np.hypot(*(moved - self._anchor).T)
+        delta = moved - self._anchor
+        shift = np.hypot(delta[:, 0], delta[:, 1])
         if shift.max(initial=0.0) > self.margin / 2:
             self._ask_tree(moved)
             shift = np.zeros(len(moved))
-        rows = np.arange(len(moved))
-        gap = self._cand_points - moved[:, None, :]
-        d2 = np.einsum("nkj,nkj->nk", gap, gap)
-        best = d2.argmin(axis=1)
-        d = np.sqrt(d2[rows, best])
-        idx = self._cand[rows, best]
+        gap_x = self._cand_x - moved[:, :1]
+        gap_y = self._cand_y - moved[:, 1:]
+        d2 = gap_x * gap_x + gap_y * gap_y
+        best = d2.argmin(axis=1)[:, None]
+        d = np.sqrt(np.take_along_axis(d2, best, axis=1)[:, 0])
+        idx = np.take_along_axis(self._cand, best, axis=1)[:, 0]
         # Unlisted points lie at least ``sure`` away: farther than the best candidate, or
         # (where no candidate is within the bound) beyond the bound.
         sure = self._reach - shift
