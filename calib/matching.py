@@ -299,9 +299,9 @@ class PairMatcher:
         src = self.target(source) if (s.line_symmetric or s.line_end_beams > 0) else None
         use = src.inner if src is not None else np.ones(len(source), dtype=bool)
         source = source[use]
-        symmetric = src is not None and s.line_symmetric
-        src_x = src.normal_x[use] if src is not None and symmetric else None
-        src_y = src.normal_y[use] if src is not None and symmetric else None
+        src_x = src_y = None  # the source's normals, for the symmetric polish
+        if src is not None and s.line_symmetric:
+            src_x, src_y = src.normal_x[use], src.normal_y[use]
         pose = np.asarray(pose, dtype=float).copy()
         nearest = MovingNearest(target.tree, s.line_max_distance)
         for _ in range(s.line_iterations):
