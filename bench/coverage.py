@@ -43,6 +43,7 @@ from calib.uncertainty import (
     bread,
     gauss_newton,
     left_out_scores,
+    newey_west,
     pair_scores,
     sandwich,
 )
@@ -69,10 +70,7 @@ def sigma_before(solution: Solution) -> np.ndarray:
     the Gauss-Newton sigma and a sandwich of the plain scores, Newey-West with 2 lags."""
     b = bread(solution)
     scores = pair_scores(solution)
-    meat = scores.T @ scores
-    for lag in (1, 2):
-        cross = scores[lag:].T @ scores[:-lag]
-        meat += (1.0 - lag / 3.0) * (cross + cross.T)
+    meat = newey_west(scores, 3.0)  # lags 1 and 2, weights 2/3 and 1/3
     n_pairs = len(scores)
     sw = np.diag(b @ meat @ b) * n_pairs / max(n_pairs - len(solution.x), 1)
     return np.sqrt(np.maximum(sw, np.diag(gauss_newton(solution))))

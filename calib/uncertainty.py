@@ -90,7 +90,7 @@ def andrews_bandwidth(scores: np.ndarray) -> float:
     return min(1.1447 * (num / den * n) ** (1.0 / 3.0), n - 1.0)
 
 
-def _meat(scores: np.ndarray, bandwidth: float) -> np.ndarray:
+def newey_west(scores: np.ndarray, bandwidth: float) -> np.ndarray:
     """Newey-West estimate of the scores' long-run covariance: Bartlett weights
     1 - lag / bandwidth for the lags below the bandwidth (positive semi-definite)."""
     meat = scores.T @ scores
@@ -106,6 +106,11 @@ def _meat(scores: np.ndarray, bandwidth: float) -> np.ndarray:
 def bread(solution: Solution) -> np.ndarray:
     """(J^T J)^-1 by the SVD of J (tiny singular values floored), in scaled coordinates."""
     _, s, vt = np.linalg.svd(solution.jacobian, full_matrices=False)
+    return _bread_of(s, vt)
+
+
+def _bread_of(s: np.ndarray, vt: np.ndarray) -> np.ndarray:
+    """(J^T J)^-1 from J's singular values ``s`` (largest first) and right vectors ``vt``."""
     s_max = float(s[0]) if s.size and s[0] > 0 else 1.0
     s_safe = np.maximum(s, 1e-9 * s_max)
     return (vt.T / s_safe**2) @ vt
@@ -116,15 +121,17 @@ def gauss_newton(solution: Solution) -> np.ndarray:
     return bread(solution) * solution.sigma2
 
 
-def sandwich(solution: Solution, lags: float | None = None) -> np.ndarray:
+def sandwich(
+    solution: Solution, lags: float | None = None, b: np.ndarray | None = None
+) -> np.ndarray:
     """(J^T J)^-1 M (J^T J)^-1 (module docstring), times n/(n-k) for the k parameters
     fitted to n pairs; ``lags``: Newey-West's lags (bandwidth lags + 1), None to choose the
-    bandwidth from the data."""
-    b = bread(solution)
+    bandwidth from the data; ``b``: :func:`bread`, if the caller has it."""
+    b = bread(solution) if b is None else b
     n_pairs = solution.residuals.shape[0]
     scores = left_out_scores(solution, b)
     bandwidth = andrews_bandwidth(scores) if lags is None else lags + 1.0
-    out = b @ _meat(scores, bandwidth) @ b
+    out = b @ newey_west(scores, bandwidth) @ b
     return out * (n_pairs / max(n_pairs - len(solution.x), 1))
 
 
@@ -147,11 +154,12 @@ def assess(solution: Solution, box: Box, lags: float | None = None) -> Uncertain
     its sigma beyond OBSERVABLE_FRACTION of its box: a direction the Jacobian barely sees has
     near-zero scores too, so the sandwich alone could call it known.
     """
-    _, s, _ = np.linalg.svd(solution.jacobian, full_matrices=False)
+    _, s, vt = np.linalg.svd(solution.jacobian, full_matrices=False)
     s_max = float(s[0]) if s.size and s[0] > 0 else 1.0
-    cov_x = sandwich(solution, lags)
-    gn = np.diag(gauss_newton(solution))
-    few = effective_pairs(solution, bread(solution)) < MIN_EFFECTIVE_PAIRS
+    b = _bread_of(s, vt)  # one SVD for the singular values, the sandwich and Gauss-Newton
+    cov_x = sandwich(solution, lags, b)
+    gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
+    few = effective_pairs(solution, b) < MIN_EFFECTIVE_PAIRS
     sw = np.maximum(np.diag(cov_x), 1e-300)
     scale = np.where(few, np.sqrt(np.maximum(gn, sw) / sw), 1.0)
     cov_x = cov_x * np.outer(scale, scale)

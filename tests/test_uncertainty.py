@@ -19,13 +19,13 @@ import pytest
 from calib.solve import Box, Solution
 from calib.uncertainty import (
     MIN_EFFECTIVE_PAIRS,
-    _meat,
     andrews_bandwidth,
     assess,
     bread,
     effective_pairs,
     gauss_newton,
     left_out_scores,
+    newey_west,
     pair_scores,
     sandwich,
 )
@@ -115,7 +115,7 @@ def test_few_noisy_high_leverage_pairs_covered_where_plain_scores_are_narrow():
     def hc0(solution: Solution) -> np.ndarray:
         b = bread(solution)
         s = pair_scores(solution)
-        return b @ _meat(s, andrews_bandwidth(s)) @ b
+        return b @ newey_west(s, andrews_bandwidth(s)) @ b
 
     z = _z(_shared_scan_errors, _reported, leverage=True)
     _assert_honest(z, (0.75, 1.15), 0.93)
