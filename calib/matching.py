@@ -184,12 +184,7 @@ class Target:
         sxx, syy, sxy = (x * x).sum(axis=1), (y * y).sum(axis=1), (x * y).sum(axis=1)
         # The direction of least spread of the 2x2 scatter, in closed form.
         major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        self.normal_x, self.normal_y = -np.sin(major), np.cos(major)
-
-    @property
-    def normals(self) -> np.ndarray:
-        """The local line normals (N, 2)."""
-        return np.column_stack((self.normal_x, self.normal_y))
+        self.normal_x, self.normal_y = -np.sin(major), np.cos(major)  # local line normals
 
 
 # Scans prepared as targets, kept by a matcher: consecutive pairs share a scan (the source
