@@ -30,6 +30,7 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -198,11 +199,21 @@ def combine(paths: list[str]) -> tuple[str, str, list[dict]]:
     return model, scanner, [records[k] for k in sorted(records)]
 
 
-def dumped_records(directories: list[str]) -> list[dict]:
-    """Records of the runs dumped by ``--dump`` (DIR/SEED.npz, each seed once), their sigma
-    assessed again by today's calib.uncertainty: a change of the estimator scored on the
-    same solutions without calibrating again. ValueError naming a file that is not a dump."""
-    by_seed: dict[int, dict] = {}
+@dataclass(frozen=True)
+class Dump:
+    """One run written by ``--dump``: its final solution, parameters and truth (scaled)."""
+
+    seed: int
+    names: list[str]
+    half: np.ndarray  # each parameter's scale (SI per scaled unit)
+    solution: Solution
+    x_true: np.ndarray
+
+
+def load_dumps(directories: list[str]) -> list[Dump]:
+    """The runs dumped into ``directories`` (DIR/SEED.npz), each seed once, in seed order.
+    ValueError naming an empty folder or a file that is not a dump."""
+    by_seed: dict[int, Dump] = {}
     for directory in directories:
         files = sorted(Path(directory).glob("*.npz"))
         if not files:
@@ -211,22 +222,34 @@ def dumped_records(directories: list[str]) -> list[dict]:
             try:
                 with np.load(path) as d:
                     names = [str(n) for n in d["names"]]
-                    half, x, x_true = d["half"], d["x"], d["x_true"]
-                    solution = Solution(x, np.ones(len(d["residuals"]), dtype=bool),
+                    solution = Solution(d["x"], np.ones(len(d["residuals"]), dtype=bool),
                                         d["jacobian"], d["residuals"], 0)
-                seed = int(path.stem)
-                box = Box(tuple(names), np.zeros(len(names)), half, {})
-                std = assess(solution, box).std
+                    dump = Dump(int(path.stem), names, d["half"], solution, d["x_true"])
+                if not (len(names) == len(dump.half) == len(solution.x) == len(dump.x_true)
+                        == solution.jacobian.shape[1]):
+                    raise ValueError("its names, scales, x, truth and Jacobian disagree")
             except (OSError, ValueError, KeyError, IndexError) as exc:
                 raise ValueError(f"{path}: not a bench.coverage dump ({exc})") from None
-            before = sigma_before(solution) * half
-            by_seed[seed] = {
-                "case": {"seed": seed}, "failure": "",
-                "error": dict(zip(names, ((x - x_true) * half).tolist(), strict=True)),
-                "sigma": std,
-                "diagnosis": {"sigma_before": dict(zip(names, before.tolist(), strict=True))},
-            }
+            by_seed[dump.seed] = dump
     return [by_seed[k] for k in sorted(by_seed)]
+
+
+def dumped_records(directories: list[str]) -> list[dict]:
+    """Records of the runs dumped by ``--dump`` (:func:`load_dumps`), their sigma
+    assessed again by today's calib.uncertainty: a change of the estimator scored on the
+    same solutions without calibrating again. ValueError naming a file that is not a dump."""
+    records = []
+    for d in load_dumps(directories):
+        box = Box(tuple(d.names), np.zeros(len(d.names)), d.half, {})
+        before = sigma_before(d.solution) * d.half
+        records.append({
+            "case": {"seed": d.seed}, "failure": "",
+            "error": dict(zip(d.names, ((d.solution.x - d.x_true) * d.half).tolist(),
+                              strict=True)),
+            "sigma": assess(d.solution, box).std,
+            "diagnosis": {"sigma_before": dict(zip(d.names, before.tolist(), strict=True))},
+        })
+    return records
 
 
 def _print(model: str, scanner: str, records: list[dict]) -> tuple[dict, dict]:
