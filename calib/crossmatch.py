@@ -14,7 +14,7 @@ checks), the guess from the current laser poses and odometry.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,11 +91,14 @@ def cross_matches(
     params: dict[str, float], match: MatchSettings, settings: CrossSettings, deskew: bool,
     previous: CrossMatches | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    points_a: Mapping[int, np.ndarray] | None = None,
 ) -> CrossMatches:
     """Laser ``b``'s scans matched against laser ``a``'s at A's key scans ``keys_a``,
     under parameters ``params`` (every laser's dotted names). With ``previous`` (the same
     scan pairs matched under other parameters), each usable one is only polished again;
-    ``progress("cross-match", done, total)`` after each match."""
+    ``progress("cross-match", done, total)`` after each match; ``points_a``: A's key scans
+    already deskewed under these parameters, by scan index (``LaserMotions.key_points``:
+    the same points, not deskewed twice)."""
     pa, pb = laser_view(params, a), laser_view(params, b)
     sa, sb = log.lasers[a], log.lasers[b]
     mid_a, mid_b = candidates(log.laser(a), t0), candidates(log.laser(b), t0)
@@ -116,7 +119,10 @@ def cross_matches(
     tasks: list[Task] = []
     shares = np.zeros(len(pairs))
     for n, (ka, kb) in enumerate(pairs):
-        target = deskewed_points(sa, int(ka), odometry, t0, pa, xa, robot_a[n], deskew, samples)
+        target = points_a.get(int(ka)) if points_a else None
+        if target is None:
+            target = deskewed_points(sa, int(ka), odometry, t0, pa, xa, robot_a[n], deskew,
+                                     samples)
         source = deskewed_points(sb, int(kb), odometry, t0, pb, xb, robot_b[n], deskew, samples)
         seen = _seen(target, transform_points(guesses[n], source), settings.overlap_distance)
         shares[n] = float(seen.mean()) if len(seen) else 0.0

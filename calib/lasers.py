@@ -55,7 +55,7 @@ class _Laser:
 def _matched(
     log: LogData, spec: RobotFile, settings: Settings, progress: Progress | None,
     odometry: Odometry, t0: int, laser: _Laser, params: dict[str, float], same_keys: bool,
-    polished_again: bool = False,
+    polished_again: bool = False, keep_points: bool = False,
 ) -> None:
     """The laser's key instants (unless kept) and matches under parameters ``params``;
     ``polished_again``: a warm pass will polish these matches again (first_iterations)."""
@@ -70,7 +70,7 @@ def _matched(
     ks = laser.keys
     laser.motions = laser_motions(
         view, odometry, t0, ks.keys, ks.times, local, settings, progress, ks.groups, previous,
-        polished_again,
+        polished_again, keep_points,
     )
     usable = int(laser.motions.ok.sum())
     if usable < settings.min_pairs:
@@ -98,9 +98,11 @@ def _cross_matched(
     keys = state[cross.a].keys
     assert keys is not None
     warm = same_keys and settings.match.warm_refine and not cross.left_out
+    motions_a = state[cross.a].motions  # matched in this pass, under ``params``
     cross.matches = cross_matches(
         log, odometry, t0, cross.a, cross.b, keys.keys, params, settings.match, settings.cross,
         settings.deskew, cross.matches if warm else None, progress,
+        motions_a.key_points if motions_a is not None else None,
     )
     cross.left_out = judge(cross.matches, settings.cross)
 
@@ -199,12 +201,15 @@ def calibrate_lasers(
     start: dict[str, float] | None = None
     evaluations = 0
     passes = 2 if settings.refine_matches and settings.deskew else 1
+    # A laser whose key scans a cross pair matches against keeps their deskewed points.
+    targets = {c.a for c in crosses} if settings.cross_laser_matching else set()
     for n_pass in range(passes):
         t = time.perf_counter()
         for laser in lasers:
             if n_pass == 0 or not laser.left_out:  # one left out stays out
                 _matched(log, spec, settings, progress, odometry, t0, laser, p, n_pass > 0,
-                         n_pass + 1 < passes and settings.match.warm_refine)
+                         n_pass + 1 < passes and settings.match.warm_refine,
+                         laser.name in targets)
         for cross in crosses:
             _cross_matched(log, settings, progress, odometry, t0, lasers, cross, p,
                            n_pass > 0)

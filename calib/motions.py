@@ -34,6 +34,9 @@ class LaserMotions:
     ok: np.ndarray
     reasons: list[str]  # for people: "pair i-j: why"
     rejections: list[DropReason] = field(default_factory=list)  # why, as values
+    # Each key scan's deskewed points by scan index, as matched (kept on request only:
+    # ``scan_motions(keep_points=True)``), for the cross-laser matches of the same pass.
+    key_points: dict[int, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
 
 def pose_stream_motions(
@@ -88,6 +91,7 @@ def scan_motions(
     progress: Callable[[str, int, int], None] | None = None,
     previous: LaserMotions | None = None,
     polished_again: bool = False,
+    keep_points: bool = False,
 ) -> LaserMotions:
     """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p).
 
@@ -95,7 +99,8 @@ def scan_motions(
     each pair is only polished again from its previous pose: deskewing with a nearby
     solution moves the points by millimetres, well inside the point-to-line basin.
     ``polished_again``: a warm refining pass will polish these matches again, so they
-    take ``first_iterations`` point-to-line iterations.
+    take ``first_iterations`` point-to-line iterations. ``keep_points``: the result keeps
+    each key scan's deskewed points (``LaserMotions.key_points``).
     """
     extrinsic = np.array(laser_pose(params))
     samples = odometry.sample_poses(params)  # once, not once a scan (cost linear in log length)
@@ -134,7 +139,8 @@ def scan_motions(
             rejections.append(m.rejected)
         if progress:
             progress("match", n + 1, len(pairs))
-    return LaserMotions(key_times, pairs, motion, ok, reasons, rejections)
+    kept = {int(keys[n]): p for n, p in points.items()} if keep_points else {}
+    return LaserMotions(key_times, pairs, motion, ok, reasons, rejections, kept)
 
 
 # How a pair is matched: in full; in full with first_iterations (a warm re-polish will

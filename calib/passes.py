@@ -28,11 +28,13 @@ def laser_motions(
     groups: np.ndarray | None = None,
     previous: LaserMotions | None = None,
     polished_again: bool = False,
+    keep_points: bool = False,
 ) -> LaserMotions:
     """The laser's motion for each pair of key instants (scans deskewed with p); with
     ``groups`` (the log segment of each key), no pair spans two segments; with
     ``previous`` (the same pairs' earlier matches), each pair is polished again from it;
-    ``polished_again``: a later pass will polish these matches again (fewer iterations)."""
+    ``polished_again``: a later pass will polish these matches again (fewer iterations);
+    ``keep_points``: keep the key scans' deskewed points (``LaserMotions.key_points``)."""
     pairs = make_pairs(len(keys), settings.pairing, groups)
     if log.scans is not None:
         return scan_motions(
@@ -48,6 +50,7 @@ def laser_motions(
             progress,
             previous,
             polished_again,
+            keep_points,
         )
     if log.poses is None:
         raise InsufficientData("the log has neither scans nor laser poses")

@@ -17,7 +17,9 @@ from calib.crossmatch import CrossMatches, CrossSettings, cross_matches, judge
 from calib.keys import key_set, seconds
 from calib.matching import MatchSettings
 from calib.models import get_model
+from calib.motions import scan_motions
 from calib.odometry import Odometry
+from calib.pairs import make_pairs
 from calib.settings import Settings
 from calib.summary import summary
 from contract.log import load_log
@@ -80,6 +82,34 @@ def test_the_cross_matches_measure_the_true_relative_pose(corners_log):
     assert np.abs(np.median(err[:, :2], axis=0)).max() < 0.5e-3
     assert abs(np.median(err[:, 2])) < math.radians(0.01)
     assert np.percentile(np.hypot(err[:, 0], err[:, 1]), 90) < 5e-3
+
+
+def test_the_key_scans_deskewed_for_a_lasers_own_pairs_serve_its_cross_matches(corners_log):
+    """scan_motions(keep_points=True) keeps front's key scans as deskewed for its pairs;
+    cross_matches given them matches exactly as when it deskews them itself, and uses
+    them (front's scans shifted 0.1 m ahead move every cross motion by as much)."""
+    spec, log, _ = corners_log
+    t0 = int(log.joints.stamps_ns[0])
+    odometry = Odometry(get_model(spec.model), seconds(log.joints.stamps_ns, t0),
+                        log.joints.positions)
+    p = dict(spec.initial)
+    front = laser_view(p, "front")
+    keys = key_set(log.laser("front"), odometry, t0, front, 0.5, 0.5)
+    own = scan_motions(log.lasers["front"], keys.keys, keys.times, make_pairs(len(keys.keys)),
+                       odometry, t0, front, MatchSettings(), True, keep_points=True)
+    assert sorted(own.key_points) == sorted(int(k) for k in keys.keys)
+
+    def crossed(points_a=None):
+        return cross_matches(log, odometry, t0, "front", "rear", keys.keys, p, MatchSettings(),
+                             CrossSettings(), deskew=True, points_a=points_a)
+
+    alone, given = crossed(), crossed(own.key_points)
+    assert np.array_equal(given.motion, alone.motion) and np.array_equal(given.ok, alone.ok)
+    assert np.array_equal(given.overlap, alone.overlap)
+    shifted = crossed({k: v + [0.1, 0.0] for k, v in own.key_points.items()})
+    both = shifted.ok & alone.ok
+    assert both.sum() >= 0.8 * alone.ok.sum()
+    assert np.allclose(shifted.motion[both, 0] - alone.motion[both, 0], 0.1, atol=0.01)
 
 
 def test_overlapping_views_are_matched_and_used(corners):
