@@ -175,6 +175,9 @@ class Target:
         self.inner = inner_points(points, end_beams)
         self.tree = cKDTree(points, leafsize=LEAF_SIZE)
         k = min(neighbours, len(points))
+        if k < 2:  # no scatter to fit a line to: no normals (never matched: too few points)
+            self.normal_x = self.normal_y = np.zeros(len(points))
+            return
         _, nbr = self.tree.query(points, k=k)
         # Each point's neighbours' coordinates (N, k) about their mean: x and y apart, in
         # rows a contiguous sum runs along (the same values as (N, k, 2) at 0.6 the time).

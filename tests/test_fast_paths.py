@@ -351,3 +351,26 @@ def test_a_pass_polished_again_later_matches_with_first_iterations():
     with motions.match_workers(in_workers) as ahead:
         assert ahead is not None and ahead.pool() is not None
         np.testing.assert_array_equal(matched(first, in_workers), alone(1))
+
+
+def test_a_warm_re_polish_of_a_scan_with_too_few_points_rejects_the_pair():
+    """A key scan that sees nothing in range (a 240-degree view facing open space) has no
+    points, or a handful: its pair was rejected in the first pass, and the refining
+    pass's warm re-polish rejects it again, as too few points, instead of failing to fit
+    normals to it (in this process and in workers)."""
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings
+    from contract.result import DropReason
+
+    base = replace(MatchSettings(), workers=1)
+    (target, source, start, _), *_ = _room_tasks(True)
+    tasks = [(few, source, start, motions.WARM) for few in (target[:0], target[:1], target[:5])]
+    tasks += [(source, few, start, motions.WARM) for few in (target[:0], target[:1])]
+    tasks.append((target, source, start, motions.WARM))  # a good pair beside them
+    for settings in (base, replace(base, workers=2)):
+        with motions.match_workers(settings):
+            matches = list(motions.match_all(tasks, settings))
+        assert [m.rejected for m in matches[:-1]] == [DropReason.TOO_FEW_POINTS] * 5
+        assert matches[-1].ok
