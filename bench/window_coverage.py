@@ -96,6 +96,15 @@ def window_records(item: tuple[str, str, int, int]) -> list[dict]:
     return records
 
 
+def failure_reasons(failed: list[dict]) -> dict[str, int]:
+    """How many windows failed for each reason (its first clause, most frequent first)."""
+    counts: dict[str, int] = {}
+    for r in failed:
+        reason = r["failure"].split(" (")[0]
+        counts[reason] = counts.get(reason, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=6, help="simulated drives (distinct seeds)")
@@ -116,8 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     failed = [r for r in scored if r["failure"]]
     print(f"{args.runs} drives, {len(records)} windows planned: {len(skipped)} skipped by the "
           f"watch's motion check, {len(failed)} failed, {len(scored) - len(failed)} scored\n")
-    cov = coverage(scored)
-    print(report(args.model, args.scanner, scored, cov, " on the watch's windows"))
+    calibrated = [r for r in scored if not r["failure"]]
+    cov = coverage(calibrated)
+    print(report(args.model, args.scanner, calibrated, cov, " on the watch's windows"))
+    for reason, count in failure_reasons(failed).items():
+        print(f"  failed: {count} windows: {reason}")
     worst = max((abs(r["error"][n] / r["sigma"][n]) for r in scored if not r["failure"]
                  for n in r["sigma"]), default=float("nan"))
     print(f"\nlargest |z| of any window: {worst:.1f} "

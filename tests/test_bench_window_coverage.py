@@ -55,3 +55,12 @@ def test_main_rejects_too_short_a_drive(capsys):
         main(["--loops", "1"])
     assert exc.value.code == 2
     assert "--loops" in capsys.readouterr().err
+
+
+def test_failures_are_counted_by_reason_most_frequent_first():
+    from bench.window_coverage import failure_reasons
+
+    lever = "not exciting enough: unobservable ['laser_x'] (laser_x: turn both ways)"
+    failed = [{"failure": "only 3 usable pairs"}, {"failure": lever}, {"failure": lever}]
+    assert list(failure_reasons(failed).items()) == [
+        ("not exciting enough: unobservable ['laser_x']", 2), ("only 3 usable pairs", 1)]
