@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -94,8 +95,19 @@ def pooled_lag1_std(solution: Solution) -> np.ndarray:
     return np.sqrt(np.where(few, np.maximum(var, gn), var))
 
 
-def structure(dumps: list[Dump], lags: int) -> dict[str, np.ndarray | float]:
-    """The pooled autocorrelations (truth and residual scores) and long-run ratio."""
+@dataclass(frozen=True)
+class Structure:
+    """Pooled over the parameters and runs of one folder: the autocorrelation of the pairs'
+    influence at lags 1..L (from the errors at the truth, and from the engine's residual
+    scores) and the long-run ratio E[(sum u)^2] / E[sum u^2] at the truth."""
+
+    truth_acf: np.ndarray
+    score_acf: np.ndarray
+    long_run_ratio: float
+
+
+def structure(dumps: list[Dump], lags: int) -> Structure:
+    """The error structure of the dumped runs ``dumps`` (:class:`Structure`)."""
     truth_acf, score_acf, ratio = [], [], []
     for d in dumps:
         s = d.solution
@@ -104,11 +116,8 @@ def structure(dumps: list[Dump], lags: int) -> dict[str, np.ndarray | float]:
         truth_acf.append(autocorrelation(u, lags))
         ratio.append(long_run_ratio(u))
         score_acf.append(autocorrelation(left_out_scores(s, b) @ b, lags))
-    return {
-        "truth_acf": np.mean(np.hstack(truth_acf), axis=1),
-        "score_acf": np.mean(np.hstack(score_acf), axis=1),
-        "long_run_ratio": float(np.mean(np.concatenate(ratio))),
-    }
+    return Structure(np.mean(np.hstack(truth_acf), axis=1),
+                     np.mean(np.hstack(score_acf), axis=1), float(np.mean(np.concatenate(ratio))))
 
 
 def cells_within(dumps: list[Dump], std_of: str) -> tuple[list[int], int]:
@@ -149,11 +158,9 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             ap.error(str(exc))
         st = structure(dumps, args.lags)
-        truth, score = st["truth_acf"], st["score_acf"]
-        assert isinstance(truth, np.ndarray) and isinstance(score, np.ndarray)
         rows.append([directory, len(dumps), *(f"{a:+.3f} / {s:+.3f}" for a, s in
-                                             zip(truth, score, strict=True)),
-                     f"{st['long_run_ratio']:.2f}", f"{1.0 + 2.0 * truth[0]:.2f}"])
+                                             zip(st.truth_acf, st.score_acf, strict=True)),
+                     f"{st.long_run_ratio:.2f}", f"{1.0 + 2.0 * st.truth_acf[0]:.2f}"])
         reported, n = cells_within(dumps, "reported")
         pooled, _ = cells_within(dumps, "pooled")
         cells.append([directory, n, "/".join(map(str, reported)), "/".join(map(str, pooled))])

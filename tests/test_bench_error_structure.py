@@ -49,15 +49,15 @@ def test_ma1_errors_read_as_ma1_and_a_slow_drift_as_more_than_lag_1(tmp_path):
     _dump_runs(drifting, 80, slow=0.6, seed=2)
 
     st = structure(load_dumps([str(ma1)]), lags=4)
-    assert st["truth_acf"][0] == pytest.approx(-1 / 3, abs=0.04)
-    assert np.all(np.abs(st["truth_acf"][1:]) < 0.04)
+    assert st.truth_acf[0] == pytest.approx(-1 / 3, abs=0.04)
+    assert np.all(np.abs(st.truth_acf[1:]) < 0.04)
     # The residual scores see lag 1 slightly more negative: the fit absorbs their sum.
-    assert st["score_acf"][0] < st["truth_acf"][0]
-    assert st["long_run_ratio"] == pytest.approx(1 + 2 * st["truth_acf"][0], abs=0.12)
+    assert st.score_acf[0] < st.truth_acf[0]
+    assert st.long_run_ratio == pytest.approx(1 + 2 * st.truth_acf[0], abs=0.12)
 
     st = structure(load_dumps([str(drifting)]), lags=4)
-    assert np.all(st["truth_acf"][1:] > 0.04)  # the drift correlates every lag
-    assert st["long_run_ratio"] > 1 + 2 * st["truth_acf"][0] + 0.3
+    assert np.all(st.truth_acf[1:] > 0.04)  # the drift correlates every lag
+    assert st.long_run_ratio > 1 + 2 * st.truth_acf[0] + 0.3
 
 
 def test_pooled_lag1_sigma_is_narrower_than_the_reported_one_on_ma1_errors(tmp_path):
