@@ -234,19 +234,27 @@ def load_dumps(directories: list[str]) -> list[Dump]:
     return [by_seed[k] for k in sorted(by_seed)]
 
 
+def dump_record(d: Dump, sigma_scaled: np.ndarray | None = None) -> dict:
+    """A dumped run's record as :func:`coverage` scores it: its error (SI) and sigma, today's
+    calib.uncertainty's, or ``sigma_scaled`` (another estimator's, in scaled units)."""
+    if sigma_scaled is None:
+        sigma = assess(d.solution, Box(tuple(d.names), np.zeros(len(d.names)), d.half, {})).std
+    else:
+        sigma = dict(zip(d.names, (sigma_scaled * d.half).tolist(), strict=True))
+    error = (d.solution.x - d.x_true) * d.half
+    return {"case": {"seed": d.seed}, "failure": "",
+            "error": dict(zip(d.names, error.tolist(), strict=True)), "sigma": sigma}
+
+
 def dumped_records(directories: list[str]) -> list[dict]:
     """Records of the runs dumped by ``--dump`` (:func:`load_dumps`), their sigma
     assessed again by today's calib.uncertainty: a change of the estimator scored on the
     same solutions without calibrating again. ValueError naming a file that is not a dump."""
     records = []
     for d in load_dumps(directories):
-        box = Box(tuple(d.names), np.zeros(len(d.names)), d.half, {})
         before = sigma_before(d.solution) * d.half
         records.append({
-            "case": {"seed": d.seed}, "failure": "",
-            "error": dict(zip(d.names, ((d.solution.x - d.x_true) * d.half).tolist(),
-                              strict=True)),
-            "sigma": assess(d.solution, box).std,
+            **dump_record(d),
             "diagnosis": {"sigma_before": dict(zip(d.names, before.tolist(), strict=True))},
         })
     return records

@@ -29,12 +29,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.common import table
-from bench.coverage import IDEAL, LEVELS, Dump, binomial_se, coverage, load_dumps
-from calib.solve import Box, Solution
+from bench.coverage import (
+    IDEAL,
+    LEVELS,
+    Dump,
+    binomial_se,
+    coverage,
+    dump_record,
+    load_dumps,
+)
+from calib.solve import Solution
 from calib.uncertainty import (
     MIN_EFFECTIVE_PAIRS,
     andrews_bandwidth,
-    assess,
     bread,
     effective_pairs,
     left_out_scores,
@@ -120,21 +127,10 @@ def structure(dumps: list[Dump], lags: int) -> Structure:
                      np.mean(np.hstack(score_acf), axis=1), float(np.mean(np.concatenate(ratio))))
 
 
-def cells_within(dumps: list[Dump], std_of: str) -> tuple[list[int], int]:
-    """Per level (1, 2, 3 sigma), the parameters whose coverage lies within 2 binomial
-    standard errors of the ideal, and the parameters scored; ``std_of``: "reported" or
-    "pooled" (:func:`pooled_lag1_std`)."""
-    records = []
-    for d in dumps:
-        if std_of == "reported":
-            box = Box(tuple(d.names), np.zeros(len(d.names)), d.half, {})
-            std = assess(d.solution, box).std
-        else:
-            std = dict(zip(d.names, (pooled_lag1_std(d.solution) * d.half).tolist(),
-                           strict=True))
-        error = (d.solution.x - d.x_true) * d.half
-        records.append({"failure": "", "error": dict(zip(d.names, error.tolist(), strict=True)),
-                        "sigma": std})
+def cells_within(records: list[dict]) -> tuple[list[int], int]:
+    """Per level (1, 2, 3 sigma), the parameters whose coverage over ``records``
+    (bench.coverage's :func:`dump_record`) lies within 2 binomial standard errors of the
+    ideal, and the parameters scored."""
     cov = coverage(records)
     ok = [0, 0, 0]
     for row in cov.values():
@@ -161,8 +157,8 @@ def main(argv: list[str] | None = None) -> int:
         rows.append([directory, len(dumps), *(f"{a:+.3f} / {s:+.3f}" for a, s in
                                              zip(st.truth_acf, st.score_acf, strict=True)),
                      f"{st.long_run_ratio:.2f}", f"{1.0 + 2.0 * st.truth_acf[0]:.2f}"])
-        reported, n = cells_within(dumps, "reported")
-        pooled, _ = cells_within(dumps, "pooled")
+        reported, n = cells_within([dump_record(d) for d in dumps])
+        pooled, _ = cells_within([dump_record(d, pooled_lag1_std(d.solution)) for d in dumps])
         cells.append([directory, n, "/".join(map(str, reported)), "/".join(map(str, pooled))])
     lag_heads = [f"lag {k}: truth / scores" for k in range(1, args.lags + 1)]
     print(table(("runs of", "runs", *lag_heads, "long-run ratio", "1 + 2 rho_1"), rows))
