@@ -48,6 +48,7 @@ from calib.uncertainty import (
     pair_scores,
     sandwich,
 )
+from drivers.sim.simulate import SimConfig
 
 NOISE = (0.005, 0.01, 0.02)
 SCANNERS = ("nav350", "urg04lx")
@@ -55,15 +56,17 @@ LEVELS = (1.0, 2.0, 3.0)
 IDEAL = tuple(math.erf(k / math.sqrt(2.0)) for k in LEVELS)  # 0.683, 0.954, 0.997
 
 
+def conditions(model: str, scanner: str, seed: int, k: int) -> SimConfig:
+    """The simulator config of run number ``k`` (module docstring): range noise 5/10/20 mm
+    in turn, clutter every other run, the clock offset on every other pair of runs (on every
+    240-degree run)."""
+    offset = True if scanner == "urg04lx" else (k // 2) % 2 == 1
+    return sim_config(model, seed, NOISE[k % 3], k % 2 == 1, offset, scanner=scanner)
+
+
 def cases(model: str, scanner: str, runs: int, first_seed: int) -> list[Case]:
     """``runs`` cases of one model and scanner, the conditions in turn (module docstring)."""
-    out = []
-    for k in range(runs):
-        offset = True if scanner == "urg04lx" else (k // 2) % 2 == 1
-        config = sim_config(model, first_seed + k, NOISE[k % 3], k % 2 == 1, offset,
-                            scanner=scanner)
-        out.append(Case(config))
-    return out
+    return [Case(conditions(model, scanner, first_seed + k, k)) for k in range(runs)]
 
 
 def sigma_before(solution: Solution) -> np.ndarray:

@@ -23,8 +23,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from agent.watch.windows import Motion, Planner
-from bench.common import Case, in_memory, parallel, save_json, sim_config
-from bench.coverage import NOISE, SCANNERS, coverage, report
+from bench.common import Case, in_memory, parallel, save_json
+from bench.coverage import SCANNERS, conditions, coverage, report
 from calib.calibrate import InsufficientData, calibrate
 from contract.arrays import LogData
 from contract.robotfile import RobotFile
@@ -65,8 +65,7 @@ def planned_windows(
 def drive_case(model: str, scanner: str, seed: int, loops: int) -> Case:
     """One ordinary drive, the conditions cycling with the seed as bench.coverage's with
     its run number: range noise, clutter every other drive, the clock offset estimated."""
-    offset = True if scanner == "urg04lx" else (seed // 2) % 2 == 1
-    config = sim_config(model, seed, NOISE[seed % 3], seed % 2 == 1, offset, scanner=scanner)
+    config = conditions(model, scanner, seed, seed)
     return Case(replace(config, drive=legs.ordinary_driving(loops)))
 
 
