@@ -74,6 +74,18 @@ def test_fires_on_a_smaller_slower_manoeuvre_with_a_pause_and_coarse_sensors():
     assert len(detect(drive, "differential", 2, ticks_per_rev=1024)[0]) == 1
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_fires_once_on_the_manoeuvre_with_short_stops(model):
+    drive = dv.model_manoeuvre(model, stops=2, pause=0.5)
+    assert sum(isinstance(leg, dv.Stop) for leg in drive.legs) == 4
+    found, stamps, _ = detect(drive, model)
+    assert len(found) == 1
+    legs = dv.commands(drive, 0.01).leg_times
+    d = found[0]
+    assert abs((d.start_ns - stamps[0]) * 1e-9 - legs[0][0]) < 2.0
+    assert abs((d.end_ns - stamps[0]) * 1e-9 - legs[-1][1]) < 2.0
+
+
 def test_fires_twice_on_two_manoeuvres():
     drive = dv.calibration_manoeuvre().then(dv.Straight(3.0), dv.calibration_manoeuvre())
     assert len(detect(drive)[0]) == 2

@@ -66,6 +66,21 @@ def test_plan_is_recognised_by_the_detector(sample_data, tmp_path, robot, option
     assert found[0].handedness == plan["manoeuvre"]["handedness"]
 
 
+def test_plan_with_stops_is_recognised_and_stops(sample_data, tmp_path):
+    rc, plan = _plan(tmp_path, sample_data / "sample_tricycle.robot.toml", "--stops", "2")
+    assert rc == 0 and plan["manoeuvre"]["stops"] == 2 and plan["manoeuvre"]["pause"] == 0.5
+    assert plan["detector_check"]["fires"]
+    speed = np.array(plan["speed"])
+    rest = speed == 0.0
+    # at rest before and after, and 4 times between: two stops in each half
+    assert np.count_nonzero(rest[1:] & ~rest[:-1]) == 5
+    stamps, positions = _joints_of(plan)
+    det = ManoeuvreDetector(plan["model"], plan["parameters"])
+    found = [d for s, q in zip(stamps, positions, strict=True) if (d := det.feed(int(s), q))]
+    found += [d for d in (det.finish(),) if d]
+    assert len(found) == 1
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [
@@ -76,6 +91,9 @@ def test_plan_is_recognised_by_the_detector(sample_data, tmp_path, robot, option
         (("--r-min", "2.0"), "[agent.detector] min_radius_ratio"),
         (("--r-max", "20"), "radii must lie within"),
         (("--dt", "nan"), "--dt must be a positive number"),
+        (("--stops", "-1"), "--stops must be 0 to 10"),
+        (("--stops", "2", "--pause", "1.8"), "[agent.detector] max_pause"),
+        (("--stops", "2", "--pause", "0"), "--pause must be positive"),
     ],
 )
 def test_bad_options_exit_2(sample_data, tmp_path, capsys, options, message):

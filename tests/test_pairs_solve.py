@@ -8,7 +8,7 @@ import pytest
 from calib.cost import PairCost
 from calib.models import get_model
 from calib.odometry import Odometry
-from calib.pairs import key_instants, make_pairs
+from calib.pairs import key_instants, make_pairs, standstill_edges
 from calib.solve import Box, Optimiser, SolveSettings, chi2_quantile
 from calib.uncertainty import assess
 from contract.se2 import conjugate, inverse, relative
@@ -26,6 +26,33 @@ def test_key_instants_also_by_rotation():
     rotation = np.linspace(0, 5, 501)  # turning in place
     keys = key_instants(np.zeros_like(rotation), rotation, 0.5, 0.5)
     assert len(keys) == 11
+
+
+def stop_and_go(rest: int = 10, moving: int = 101) -> np.ndarray:
+    """Cumulative travel: at rest, 0.05 m a step, at rest, moving again, at rest."""
+    still = np.zeros(rest)
+    step = np.full(moving, 0.05)
+    return np.cumsum(np.concatenate((still, step, still, step, still)))
+
+
+def test_key_instants_where_the_robot_moves_off_and_comes_to_rest():
+    travel = stop_and_go()
+    still = np.zeros_like(travel)
+    # the last instant at rest before each start, the first at rest after each stop
+    assert standstill_edges(travel, still).tolist() == [9, 110, 120, 221]
+    keys = key_instants(travel, still, 1.0, 1.0)
+    assert keys[0] == 9  # the first key is where the robot moves off, not the log's start
+    # one key a standstill, its last instant at rest (110 to 120: no motion between)
+    assert 120 in keys and 110 not in keys and keys[-1] == 221
+    moved = np.diff(travel[keys])
+    assert np.all(moved > 0)  # no pair lies wholly at rest
+    assert np.all(moved <= 1.05 + 1e-9)  # and none longer than a segment and a step
+
+
+def test_key_instants_without_standstill_as_before():
+    travel = np.linspace(0, 10, 1001)
+    keys = key_instants(travel, np.zeros_like(travel), 0.5, 1.0)
+    assert keys.tolist() == list(range(0, 1001, 50))
 
 
 @pytest.mark.parametrize(

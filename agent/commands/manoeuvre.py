@@ -12,6 +12,8 @@ from pathlib import Path
 from agent.states import ExitCode
 
 PATH_DT = 0.5  # s between the footprint's path samples
+MAX_STOPS = 10  # stops in each spiral
+PAUSE_MARGIN = 0.5  # s: braking and starting are slower than the detector's standing still
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turns", type=float, default=1.58, help="turns each way (default 1.58)")
     p.add_argument("--handedness", choices=("cw", "ccw"), default="cw", help="inward turn")
     p.add_argument("--dt", type=float, default=0.05, help="plan step, s (default 0.05)")
+    p.add_argument(
+        "--stops", type=int, default=0,
+        help="short stops in each spiral (default 0); each start and stop pins the laser's "
+        "clock offset (time_offset) down",
+    )
+    p.add_argument("--pause", type=float, default=0.5, help="s at rest at each stop (default 0.5)")
     p.set_defaults(func=run)
 
 
@@ -57,6 +65,14 @@ def _check_options(args: argparse.Namespace, th) -> str | None:
         )
     if args.dt > 1.0:
         return f"--dt must be at most 1 s, got {args.dt}"
+    if not 0 <= args.stops <= MAX_STOPS:
+        return f"--stops must be 0 to {MAX_STOPS}, got {args.stops}"
+    if not (math.isfinite(args.pause) and 0 < args.pause <= th.max_pause - PAUSE_MARGIN):
+        return (
+            f"--pause must be positive and at most {th.max_pause - PAUSE_MARGIN:g} s, got "
+            f"{args.pause}: the detector ends a manoeuvre at a stop of over {th.max_pause} s "
+            "([agent.detector] max_pause; braking and starting add to the time at rest)"
+        )
     return None
 
 
@@ -86,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
 
     needs = model_params(spec.model).manoeuvre
     drive = model_manoeuvre(
-        spec.model, args.r_max, args.r_min, args.turns, args.speed, args.handedness
+        spec.model, args.r_max, args.r_min, args.turns, args.speed, args.handedness,
+        stops=args.stops, pause=args.pause,
     )
     cmd = commands(drive, args.dt)
     moving = np.hypot(cmd.speed, cmd.sideways)
@@ -103,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
             "turns": args.turns,
             "speed": args.speed,
             "handedness": args.handedness,
+            "stops": args.stops,
+            "pause": args.pause,
             "description": needs.description,
             "sway": needs.sway,
             "sway_period": needs.sway_period,

@@ -242,6 +242,22 @@ def calibration_manoeuvre(
     return Drive(calibration_legs(r_max, r_min, turns, speed, handedness))
 
 
+def with_stops(leg: Spiral, stops: int, pause: float = 0.5) -> tuple[Spiral | Stop, ...]:
+    """A spiral leg cut into ``stops`` + 1 equal turns, with a ``pause`` s stop between
+    (no stops: the leg itself)."""
+    if stops <= 0:
+        return (leg,)
+    out: list[Spiral | Stop] = []
+    for i in range(stops + 1):
+        r0 = leg.r_start + (leg.r_end - leg.r_start) * i / (stops + 1)
+        r1 = leg.r_end if i == stops else leg.r_start + (leg.r_end - leg.r_start) * (i + 1) / (
+            stops + 1)
+        out.append(replace(leg, r_start=r0, r_end=r1, turns=leg.turns / (stops + 1)))
+        if i < stops:
+            out.append(Stop(pause))
+    return tuple(out)
+
+
 def model_manoeuvre(
     model: str,
     r_max: float = 3.0,
@@ -249,23 +265,34 @@ def model_manoeuvre(
     turns: float = 1.58,
     speed: float = 0.25,
     handedness: str = CW,
+    stops: int = 0,
+    pause: float = 0.5,
 ) -> Drive:
     """The manoeuvre that makes model ``model``'s parameters observable, from its table in
     ``contract.params``: the spiral pair, swaying sideways for a holonomic robot, and
     for a model that differs by direction, after a short stop, the pair retraced in
-    reverse gear (inwards again, then outwards: a second pair, on the same floor)."""
+    reverse gear (inwards again, then outwards: a second pair, on the same floor).
+
+    ``stops``: short stops of ``pause`` s in each spiral (:func:`with_stops`). Each start
+    and stop gives the clock offset between laser and encoders a pair of its own; at a
+    steady speed both ends of a pair move alike and say next to nothing about it
+    (bench/time_offset.py)."""
     plan = model_params(model).manoeuvre
     pair = tuple(
         replace(leg, sway=plan.sway, sway_period=plan.sway_period)
         for leg in calibration_legs(r_max, r_min, turns, speed, handedness)
     )
-    legs: tuple[Leg, ...] = pair
+
+    def cut(spirals: tuple[Spiral, ...]) -> tuple[Leg, ...]:
+        return tuple(part for leg in spirals for part in with_stops(leg, stops, pause))
+
+    legs: tuple[Leg, ...] = cut(pair)
     if plan.reverse:  # back along the same path: the pair retraced in reverse gear
         back = tuple(
             replace(leg, r_start=leg.r_end, r_end=leg.r_start, speed=-abs(speed))
             for leg in pair[::-1]
         )
-        legs += (Stop(1.0),) + back
+        legs += (Stop(1.0),) + cut(back)
     return Drive(legs)
 
 
