@@ -1,5 +1,5 @@
 """The clock offset's information: the calibration manoeuvre as driven today against the same
-manoeuvre with short stops, the same seeds side by side.
+manoeuvre with short stops (drivers.sim.drive.model_manoeuvre's), the same seeds side by side.
 
     python -m bench.time_offset [--runs N] [--model M] [--scanner nav350|urg04lx]
                                 [--stops S] [--pause P] [--noise SIGMA] [--first-seed K]
@@ -35,10 +35,13 @@ OFFSET = "time_offset"
 
 
 def manoeuvres(model: str, stops: int, pause: float) -> dict[str, dv.Drive]:
-    """Model ``model``'s calibration manoeuvre, plain and with ``stops`` stops a half."""
+    """Model ``model``'s calibration manoeuvre, plain and with ``stops`` stops in the
+    inward half and one where it turns outwards."""
     return {
         "plain": dv.model_manoeuvre(model),
-        f"{stops} stops a half": dv.model_manoeuvre(model, stops=stops, pause=pause),
+        f"{stops} stops inwards, 1 at the turn": dv.model_manoeuvre(
+            model, stops=stops, pause=pause
+        ),
     }
 
 
@@ -117,8 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=40)
     ap.add_argument("--model", default="tricycle")
     ap.add_argument("--scanner", default="urg04lx", choices=("nav350", "urg04lx"))
-    ap.add_argument("--stops", type=int, default=2, help="stops in each half")
-    ap.add_argument("--pause", type=float, default=0.5, help="s at rest at each stop")
+    ap.add_argument("--stops", type=int, default=2, help="stops in the inward half")
+    ap.add_argument("--pause", type=float, default=1.0, help="s at rest at each stop")
     ap.add_argument("--noise", type=float, default=0.01, help="range noise (m)")
     ap.add_argument("--first-seed", type=int, default=6000)
     ap.add_argument("--jobs", type=int, default=2)

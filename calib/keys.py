@@ -9,9 +9,13 @@ import numpy as np
 
 from calib.errors import InsufficientData
 from calib.odometry import Odometry
-from calib.pairs import key_instants, split_at_gaps
+from calib.pairs import STILL_ROTATION, STILL_TRAVEL, key_instants, split_at_gaps
 from contract.arrays import LogData
 from contract.params import joint_clock
+
+# A candidate is at rest when the odometry stays put over the time offset's box about it and
+# this many seconds either side: at rest whatever the offset within its bounds.
+STILL_S = 0.1
 
 
 def seconds(stamps_ns: np.ndarray, t0: int) -> np.ndarray:
@@ -54,9 +58,11 @@ def key_set(
     margin: float = 0.0,
 ) -> KeySet:
     """Key instants every ``segment_length`` m or ``segment_angle`` rad within each gap-free
-    segment of the log. A scan whose joint-clock time lies within ``margin`` s (the time
-    offset's search half-width) of a joint segment's ends, or in a gap, is no candidate:
-    its odometry would be interpolated across the gap."""
+    segment of the log, and where the robot moves off from rest or comes to rest
+    (calib.pairs.key_instants; at rest: still over the offset's box and STILL_S about it).
+    A scan whose joint-clock time lies within ``margin`` s (the time offset's search
+    half-width) of a joint segment's ends, or in a gap, is no candidate: its odometry
+    would be interpolated across the gap."""
     found = candidates(log, t0)
     t_joint = joint_clock(found, params)
     times = odometry.times
@@ -75,10 +81,16 @@ def key_set(
     dist, rot = odometry.travel(params)
     travel = np.interp(t_joint[idx], times, dist)
     rotation = np.interp(t_joint[idx], times, rot)
+    lo, hi = t_joint[idx] - margin - STILL_S, t_joint[idx] + margin + STILL_S
+    still = (np.interp(hi, times, dist) - np.interp(lo, times, dist) <= STILL_TRAVEL) & (
+        np.interp(hi, times, rot) - np.interp(lo, times, rot) <= STILL_ROTATION
+    )
     keys, groups = [], []
     for g in np.unique(group):
         sel = np.flatnonzero(group == g)
-        chosen = sel[key_instants(travel[sel], rotation[sel], segment_length, segment_angle)]
+        chosen = sel[key_instants(
+            travel[sel], rotation[sel], segment_length, segment_angle, still[sel]
+        )]
         keys.append(idx[chosen])
         groups.append(np.full(len(chosen), g))
     keys_a, groups_a = np.concatenate(keys), np.concatenate(groups)

@@ -6,37 +6,42 @@ import numpy as np
 
 from contract.choices import PAIRINGS
 
-# A step between candidates with less travel (m) and rotation (rad) than these is the robot
-# standing still (encoders at rest; the first step of a start from rest moves about 1 mm).
+# Less travel (m) and rotation (rad) than these is the robot standing still (encoders at
+# rest; a start from rest moves about 1 mm in its first 0.1 s).
 STILL_TRAVEL = 1e-4
 STILL_ROTATION = 1e-4
 
 
-def standstill_edges(travel: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """Indices of the candidates where the robot is at rest next to motion: the last one
-    at rest before it moves off, the first one at rest after it stops."""
-    moving = (np.diff(travel) > STILL_TRAVEL) | (np.diff(rotation) > STILL_ROTATION)
-    starts = np.flatnonzero(~moving[:-1] & moving[1:]) + 1
-    stops = np.flatnonzero(moving[:-1] & ~moving[1:]) + 1
+def standstill_edges(still: np.ndarray) -> np.ndarray:
+    """Indices of the candidates at rest next to motion (``still``: at rest, per
+    candidate): the last one before the robot moves off, the first one after it stops."""
+    still = np.asarray(still, dtype=bool)
+    starts = np.flatnonzero(still[:-1] & ~still[1:])
+    stops = np.flatnonzero(~still[:-1] & still[1:]) + 1
     return np.union1d(starts, stops)
 
 
 def key_instants(
-    travel: np.ndarray, rotation: np.ndarray, segment_length: float, segment_angle: float
+    travel: np.ndarray,
+    rotation: np.ndarray,
+    segment_length: float,
+    segment_angle: float,
+    still: np.ndarray | None = None,
 ) -> np.ndarray:
     """Indices of candidate instants where the motion since the last key instant first
-    reaches ``segment_length`` metres or ``segment_angle`` radians, and where the robot
-    moves off from rest or comes to rest (:func:`standstill_edges`); the first is index 0,
-    or the last candidate at rest before the robot first moves.
+    reaches ``segment_length`` metres or ``segment_angle`` radians; the first is index 0.
+    Given ``still`` (at rest, per candidate), also where the robot moves off from rest and
+    where it comes to rest (:func:`standstill_edges`), one key a standstill: its last
+    instant at rest, and no pair wholly at rest.
 
-    The keys at rest are the time offset's information: a pair from rest to speed sees the
-    odometry's whole change of speed, where pairs at a steady speed see next to none; a
-    stop mid-way, say, otherwise falls inside a pair that has the same speed at both ends.
-    No pair lies wholly at rest. ``travel`` and ``rotation`` are cumulative
-    (non-decreasing) at each candidate.
+    The keys at rest are the clock offset's information: a pair from rest to speed sees
+    the odometry's whole change of speed, where a pair at a steady speed, or one that
+    spans a stop, has the same speed at both ends and says next to nothing about it
+    (bench/time_offset.py). ``travel`` and ``rotation`` are cumulative (non-decreasing) at
+    each candidate.
     """
     n = len(travel)
-    edges = standstill_edges(travel, rotation)
+    edges = standstill_edges(still) if still is not None else np.zeros(0, dtype=int)
     keys = [0]
     last = 0
     while True:
@@ -44,14 +49,15 @@ def key_instants(
         r_next = np.searchsorted(rotation, rotation[last] + segment_angle, side="left")
         nxt = int(min(d_next, r_next))
         later = edges[np.searchsorted(edges, last, side="right"):]
-        if later.size and later[0] <= nxt:
+        at_edge = bool(later.size) and later[0] <= nxt
+        if at_edge:
             nxt = int(later[0])
         if nxt >= n:
             return np.asarray(keys, dtype=int)
         nxt = max(nxt, last + 1)
-        if (travel[nxt] - travel[last] <= STILL_TRAVEL
-                and rotation[nxt] - rotation[last] <= STILL_ROTATION):
-            keys[-1] = nxt  # still at rest since the last key: the later instant instead
+        if at_edge and (travel[nxt] - travel[last] <= STILL_TRAVEL
+                        and rotation[nxt] - rotation[last] <= STILL_ROTATION):
+            keys[-1] = nxt  # at rest since the last key: the later instant instead
         else:
             keys.append(nxt)
         last = nxt

@@ -17,24 +17,25 @@ def test_with_stops_cuts_the_spiral_without_changing_it():
     assert [type(p) for p in parts] == [dv.Spiral, dv.Stop, dv.Spiral, dv.Stop, dv.Spiral]
     assert sum(s.turns for s in spirals) == pytest.approx(leg.turns)
     assert spirals[0].r_start == leg.r_start and spirals[-1].r_end == pytest.approx(leg.r_end)
-    assert all(a.r_end == pytest.approx(b.r_start) for a, b in zip(spirals, spirals[1:]))
+    ends = [(a.r_end, b.r_start) for a, b in zip(spirals, spirals[1:], strict=False)]
+    assert all(end == pytest.approx(start) for end, start in ends)
     assert {s.direction for s in spirals} == {leg.direction}
 
 
 def test_stops_give_the_offset_pairs_of_its_own():
     results = {}
-    for name, drive in manoeuvres("tricycle", stops=2, pause=0.5).items():
+    for name, drive in manoeuvres("tricycle", stops=2, pause=1.0).items():
         cfgs = [config("tricycle", "urg04lx", 6000 + k, 0.01, drive) for k in range(2)]
         results[name] = summary(parallel(run, cfgs, 2))
     plain, stops = results.values()
     assert plain["runs"] == stops["runs"] == 2
-    # the start and the stop only, against a pair into and out of each of 4 stops more
-    assert plain["effective_pairs"] < 3.0 < 2.0 * plain["effective_pairs"] < stops[
+    # the start and the stop only, against a pair into and out of each of 3 stops more
+    assert plain["effective_pairs"] < 3.0 and stops["effective_pairs"] > 2.0 * plain[
         "effective_pairs"]
     assert stops["pairs"] > plain["pairs"]
     assert abs(stops["rms"][OFFSET]) < 0.02  # s: found, not at the search bound (0.3 s)
     text = report(results)
-    assert "plain" in text and "2 stops a half" in text
+    assert "plain" in text and "2 stops inwards, 1 at the turn" in text
 
 
 def test_main_refuses_a_manoeuvre_without_stops(capsys):

@@ -76,8 +76,8 @@ def test_fires_on_a_smaller_slower_manoeuvre_with_a_pause_and_coarse_sensors():
 
 @pytest.mark.parametrize("model", MODELS)
 def test_fires_once_on_the_manoeuvre_with_short_stops(model):
-    drive = dv.model_manoeuvre(model, stops=2, pause=0.5)
-    assert sum(isinstance(leg, dv.Stop) for leg in drive.legs) == 4
+    drive = dv.model_manoeuvre(model, stops=2, pause=1.0)
+    assert sum(isinstance(leg, dv.Stop) for leg in drive.legs) == 3
     found, stamps, _ = detect(drive, model)
     assert len(found) == 1
     legs = dv.commands(drive, 0.01).leg_times

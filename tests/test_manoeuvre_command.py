@@ -68,12 +68,12 @@ def test_plan_is_recognised_by_the_detector(sample_data, tmp_path, robot, option
 
 def test_plan_with_stops_is_recognised_and_stops(sample_data, tmp_path):
     rc, plan = _plan(tmp_path, sample_data / "sample_tricycle.robot.toml", "--stops", "2")
-    assert rc == 0 and plan["manoeuvre"]["stops"] == 2 and plan["manoeuvre"]["pause"] == 0.5
+    assert rc == 0 and plan["manoeuvre"]["stops"] == 2 and plan["manoeuvre"]["pause"] == 1.0
     assert plan["detector_check"]["fires"]
     speed = np.array(plan["speed"])
     rest = speed == 0.0
-    # at rest before and after, and 4 times between: two stops in each half
-    assert np.count_nonzero(rest[1:] & ~rest[:-1]) == 5
+    # comes to rest twice in the inward half, once where it turns outwards, and at the end
+    assert np.count_nonzero(rest[1:] & ~rest[:-1]) == 4
     stamps, positions = _joints_of(plan)
     det = ManoeuvreDetector(plan["model"], plan["parameters"])
     found = [d for s, q in zip(stamps, positions, strict=True) if (d := det.feed(int(s), q))]

@@ -28,31 +28,37 @@ def test_key_instants_also_by_rotation():
     assert len(keys) == 11
 
 
-def stop_and_go(rest: int = 10, moving: int = 101) -> np.ndarray:
-    """Cumulative travel: at rest, 0.05 m a step, at rest, moving again, at rest."""
-    still = np.zeros(rest)
-    step = np.full(moving, 0.05)
-    return np.cumsum(np.concatenate((still, step, still, step, still)))
+def stop_and_go(rest: int = 10, moving: int = 101) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative travel and which candidates are at rest: at rest, 0.05 m a step, at rest,
+    moving again, at rest."""
+    steps = np.concatenate([np.zeros(rest), np.full(moving, 0.05)] * 2 + [np.zeros(rest)])
+    still = np.concatenate([np.ones(rest), np.zeros(moving)] * 2 + [np.ones(rest)]) > 0
+    return np.cumsum(steps), still
 
 
 def test_key_instants_where_the_robot_moves_off_and_comes_to_rest():
-    travel = stop_and_go()
-    still = np.zeros_like(travel)
+    travel, still = stop_and_go()
+    turned = np.zeros_like(travel)
     # the last instant at rest before each start, the first at rest after each stop
-    assert standstill_edges(travel, still).tolist() == [9, 110, 120, 221]
-    keys = key_instants(travel, still, 1.0, 1.0)
+    assert standstill_edges(still).tolist() == [9, 111, 120, 222]
+    keys = key_instants(travel, turned, 1.0, 1.0, still)
     assert keys[0] == 9  # the first key is where the robot moves off, not the log's start
-    # one key a standstill, its last instant at rest (110 to 120: no motion between)
-    assert 120 in keys and 110 not in keys and keys[-1] == 221
+    # one key a standstill, its last instant at rest (111 to 120: no motion between)
+    assert 120 in keys and 111 not in keys and keys[-1] == 222
     moved = np.diff(travel[keys])
     assert np.all(moved > 0)  # no pair lies wholly at rest
     assert np.all(moved <= 1.05 + 1e-9)  # and none longer than a segment and a step
+    # without the flags, keys by travel only: the stops fall inside pairs
+    plain = key_instants(travel, turned, 1.0, 1.0)
+    assert plain[0] == 0 and 120 not in plain and 222 not in plain
 
 
 def test_key_instants_without_standstill_as_before():
     travel = np.linspace(0, 10, 1001)
-    keys = key_instants(travel, np.zeros_like(travel), 0.5, 1.0)
-    assert keys.tolist() == list(range(0, 1001, 50))
+    moving = np.zeros(len(travel), dtype=bool)
+    for still in (None, moving):
+        keys = key_instants(travel, np.zeros_like(travel), 0.5, 1.0, still)
+        assert keys.tolist() == list(range(0, 1001, 50))
 
 
 @pytest.mark.parametrize(

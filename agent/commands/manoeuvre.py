@@ -12,7 +12,7 @@ from pathlib import Path
 from agent.states import ExitCode
 
 PATH_DT = 0.5  # s between the footprint's path samples
-MAX_STOPS = 10  # stops in each spiral
+MAX_STOPS = 10  # stops in the inward spiral
 PAUSE_MARGIN = 0.5  # s: braking and starting are slower than the detector's standing still
 
 
@@ -28,10 +28,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=float, default=0.05, help="plan step, s (default 0.05)")
     p.add_argument(
         "--stops", type=int, default=0,
-        help="short stops in each spiral (default 0); each start and stop pins the laser's "
-        "clock offset (time_offset) down",
+        help="short stops in the inward spiral, and one where it turns outwards (default 0); "
+        "each start and stop pins the laser's clock offset (time_offset) down",
     )
-    p.add_argument("--pause", type=float, default=0.5, help="s at rest at each stop (default 0.5)")
+    p.add_argument(
+        "--pause", type=float, default=1.0,
+        help="s at rest at each stop (default 1.0; at rest longer than the time_offset box)",
+    )
     p.set_defaults(func=run)
 
 

@@ -266,16 +266,17 @@ def model_manoeuvre(
     speed: float = 0.25,
     handedness: str = CW,
     stops: int = 0,
-    pause: float = 0.5,
+    pause: float = 1.0,
 ) -> Drive:
     """The manoeuvre that makes model ``model``'s parameters observable, from its table in
     ``contract.params``: the spiral pair, swaying sideways for a holonomic robot, and
     for a model that differs by direction, after a short stop, the pair retraced in
     reverse gear (inwards again, then outwards: a second pair, on the same floor).
 
-    ``stops``: short stops of ``pause`` s in each spiral (:func:`with_stops`). Each start
-    and stop gives the clock offset between laser and encoders a pair of its own; at a
-    steady speed both ends of a pair move alike and say next to nothing about it
+    ``stops``: short stops of ``pause`` s in the inward spiral (:func:`with_stops`), and one
+    where it turns outwards (the detector takes a stop in the outward half for the end).
+    Each start and stop gives the clock offset between laser and encoders a pair of its
+    own; at a steady speed both ends of a pair move alike and say next to nothing about it
     (bench/time_offset.py)."""
     plan = model_params(model).manoeuvre
     pair = tuple(
@@ -284,7 +285,10 @@ def model_manoeuvre(
     )
 
     def cut(spirals: tuple[Spiral, ...]) -> tuple[Leg, ...]:
-        return tuple(part for leg in spirals for part in with_stops(leg, stops, pause))
+        inward, outward = spirals
+        if stops <= 0:
+            return spirals
+        return (*with_stops(inward, stops, pause), Stop(pause), outward)
 
     legs: tuple[Leg, ...] = cut(pair)
     if plan.reverse:  # back along the same path: the pair retraced in reverse gear
