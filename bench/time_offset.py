@@ -24,8 +24,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from bench.common import Case, in_memory, parallel, save_json, sim_config, table
-from bench.coverage import LEVELS, binomial_se
+from bench.common import Case, describe, in_memory, parallel, save_json, sim_config, table
+from bench.coverage import IDEAL, LEVELS, binomial_se, coverage
 from calib.calibrate import InsufficientData, calibrate
 from calib.uncertainty import bread, effective_pairs
 from drivers.sim import drive as dv
@@ -52,42 +52,37 @@ def config(model: str, scanner: str, seed: int, noise: float, drive: dv.Drive) -
 
 
 def run(cfg: SimConfig) -> dict:
-    """Calibrate one simulated run: each parameter's error and sigma, and the effective
-    pairs of each (picklable for ``parallel``)."""
+    """Calibrate one simulated run: bench.common's record (each parameter's error and
+    sigma) and the effective pairs of each (picklable for ``parallel``)."""
     log, spec, truth = in_memory(Case(cfg))
     try:
         result, failure = calibrate(log, spec), ""
     except InsufficientData as exc:
         result, failure = exc.result, str(exc)
-    out: dict = {"seed": cfg.seed, "failure": failure}
-    details = result.details if result is not None else None
-    if failure or result is None or details is None or details.solution is None:
-        return out
-    solution, box = details.solution, details.box
-    names = list(spec.estimated)
-    out["error"] = {n: result.parameters[n] - truth[n] for n in names}
-    out["sigma"] = {n: result.uncertainty.get(n) for n in names}
-    if box is not None:
-        pairs = effective_pairs(solution, bread(solution))
-        out["effective_pairs"] = dict(zip(box.names, pairs.tolist(), strict=True))
-    out["pairs"] = result.pairs
-    return out
+    record = describe(None if failure else result, spec, truth)
+    record.update(seed=cfg.seed, failure=failure)
+    details = result.details if result is not None and not failure else None
+    if details is not None and details.solution is not None and details.box is not None:
+        pairs = effective_pairs(details.solution, bread(details.solution))
+        record["effective_pairs"] = dict(zip(details.box.names, pairs.tolist(), strict=True))
+    return record
 
 
 def summary(records: list[dict]) -> dict:
-    """The offset's figures and every parameter's RMS error over the scored runs."""
+    """The offset's figures (bench.coverage's coverage) and every parameter's RMS error
+    over the scored runs."""
     scored = [r for r in records if not r["failure"] and r.get("error")]
     names = list(scored[0]["error"]) if scored else []
     rms = {n: math.sqrt(float(np.mean([r["error"][n] ** 2 for r in scored]))) for n in names}
     out: dict = {"runs": len(scored), "failed": len(records) - len(scored), "rms": rms}
-    if OFFSET not in names:
+    offset = coverage(scored).get(OFFSET)
+    if offset is None:
         return out
-    z = np.array([r["error"][OFFSET] / r["sigma"][OFFSET] for r in scored])
     out.update(
         effective_pairs=float(np.median([r["effective_pairs"][OFFSET] for r in scored])),
         pairs=float(np.median([r["pairs"] for r in scored])),
-        z_std=float(z.std(ddof=1)) if len(z) > 1 else math.nan,
-        **{f"within_{k:.0f}sigma": float(np.mean(np.abs(z) <= k)) for k in LEVELS},
+        z_std=offset["z_std"],
+        **{f"within_{k:.0f}sigma": offset[f"within_{k:.0f}sigma"] for k in LEVELS},
     )
     return out
 
@@ -110,7 +105,7 @@ def report(results: dict[str, dict]) -> str:
         ])
     n = base["runs"]
     heads = [f"in {k:.0f}σ (±{100 * binomial_se(p, n):.1f})"
-             for k, p in zip(LEVELS, (0.683, 0.954, 0.997), strict=True)]
+             for k, p in zip(LEVELS, IDEAL, strict=True)]
     return table(("manoeuvre", "runs", "pairs", "offset's eff. pairs", "offset RMS ms",
                   *heads, "std z", "others' RMS / plain"), rows)
 

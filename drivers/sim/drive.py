@@ -242,19 +242,18 @@ def calibration_manoeuvre(
     return Drive(calibration_legs(r_max, r_min, turns, speed, handedness))
 
 
-def with_stops(leg: Spiral, stops: int, pause: float = 0.5) -> tuple[Spiral | Stop, ...]:
+def with_stops(leg: Spiral, stops: int, pause: float) -> tuple[Spiral | Stop, ...]:
     """A spiral leg cut into ``stops`` + 1 equal turns, with a ``pause`` s stop between
     (no stops: the leg itself)."""
     if stops <= 0:
         return (leg,)
+    n = stops + 1
+    radii = [leg.r_start + (leg.r_end - leg.r_start) * i / n for i in range(n)] + [leg.r_end]
     out: list[Spiral | Stop] = []
-    for i in range(stops + 1):
-        r0 = leg.r_start + (leg.r_end - leg.r_start) * i / (stops + 1)
-        r1 = leg.r_end if i == stops else leg.r_start + (leg.r_end - leg.r_start) * (i + 1) / (
-            stops + 1)
-        out.append(replace(leg, r_start=r0, r_end=r1, turns=leg.turns / (stops + 1)))
-        if i < stops:
+    for i in range(n):
+        if i:
             out.append(Stop(pause))
+        out.append(replace(leg, r_start=radii[i], r_end=radii[i + 1], turns=leg.turns / n))
     return tuple(out)
 
 
@@ -286,9 +285,7 @@ def model_manoeuvre(
 
     def cut(spirals: tuple[Spiral, ...]) -> tuple[Leg, ...]:
         inward, outward = spirals
-        if stops <= 0:
-            return spirals
-        return (*with_stops(inward, stops, pause), Stop(pause), outward)
+        return spirals if stops <= 0 else (*with_stops(inward, stops, pause), Stop(pause), outward)
 
     legs: tuple[Leg, ...] = cut(pair)
     if plan.reverse:  # back along the same path: the pair retraced in reverse gear
