@@ -1,6 +1,7 @@
 """Coverage of the reported sigma: how often the truth lies within 1, 2, 3 sigma, and the z-score.
 
     python -m bench.coverage --runs N --model M --scanner nav350|urg04lx [--jobs J] [--dump DIR]
+                             [--stops S [--pause P]]
     python -m bench.coverage --combine RESULT.json [RESULT.json ...]
     python -m bench.coverage --from-dumps DIR [DIR ...] --model M --scanner S
 
@@ -11,7 +12,9 @@ on every other pair of runs (always on the 240-degree scanner, whose stamps lag 
 Per parameter: the share of runs with |error| <= k reported sigma for k = 1, 2, 3 (ideal
 68.3 / 95.4 / 99.7 %, each with the binomial standard error of N runs at the ideal), and the
 mean and std of z = error / sigma (ideal 0 and 1; the mean's standard error is 1/sqrt(N)).
-A run that fails is counted and named, not scored.
+A run that fails is counted and named, not scored. ``--stops S``: every run drives the
+stop-and-go manoeuvre instead (``selfcal manoeuvre --stops``: S stops of ``--pause`` s in
+the inward spiral and one at the turn), on which the clock offset rests on its own pairs.
 
 Each run's record (in bench/results/coverage_MODEL_SCANNER.json) also says why its sigma is
 what it is: the Gauss-Newton and the sandwich sigma per parameter, the pairs used, the key
@@ -30,7 +33,7 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +51,7 @@ from calib.uncertainty import (
     pair_scores,
     sandwich,
 )
+from drivers.sim import drive as dv
 from drivers.sim.simulate import SimConfig
 
 NOISE = (0.005, 0.01, 0.02)
@@ -56,17 +60,28 @@ LEVELS = (1.0, 2.0, 3.0)
 IDEAL = tuple(math.erf(k / math.sqrt(2.0)) for k in LEVELS)  # 0.683, 0.954, 0.997
 
 
-def conditions(model: str, scanner: str, seed: int, k: int) -> SimConfig:
+def conditions(
+    model: str, scanner: str, seed: int, k: int, stops: int = 0, pause: float = 1.0
+) -> SimConfig:
     """The simulator config of run number ``k`` (module docstring): range noise 5/10/20 mm
     in turn, clutter every other run, the clock offset on every other pair of runs (on every
-    240-degree run)."""
+    240-degree run); with ``stops``, the stop-and-go manoeuvre on the same spiral."""
     offset = True if scanner == "urg04lx" else (k // 2) % 2 == 1
-    return sim_config(model, seed, NOISE[k % 3], k % 2 == 1, offset, scanner=scanner)
+    config = sim_config(model, seed, NOISE[k % 3], k % 2 == 1, offset, scanner=scanner)
+    if stops <= 0:
+        return config
+    sp = config.spiral
+    drive = dv.model_manoeuvre(model, sp.r_max, sp.r_min, sp.turns, sp.speed,
+                               stops=stops, pause=pause)
+    return replace(config, drive=drive)
 
 
-def cases(model: str, scanner: str, runs: int, first_seed: int) -> list[Case]:
+def cases(
+    model: str, scanner: str, runs: int, first_seed: int, stops: int = 0, pause: float = 1.0
+) -> list[Case]:
     """``runs`` cases of one model and scanner, the conditions in turn (module docstring)."""
-    return [Case(conditions(model, scanner, first_seed + k, k)) for k in range(runs)]
+    return [Case(conditions(model, scanner, first_seed + k, k, stops, pause))
+            for k in range(runs)]
 
 
 def sigma_before(solution: Solution) -> np.ndarray:
@@ -280,6 +295,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=2000)
     ap.add_argument("--jobs", type=int, default=2, help="runs in parallel (default: %(default)s)")
     ap.add_argument("--tag", default="", help="suffix of the results file's name")
+    ap.add_argument("--stops", type=int, default=0,
+                    help="stops in the inward spiral, plus one at the turn (default: none)")
+    ap.add_argument("--pause", type=float, default=1.0,
+                    help="each stop's length in s (default: %(default)s)")
     ap.add_argument("--dump", help="write each run's Jacobian and residuals to DIR/SEED.npz")
     ap.add_argument("--combine", nargs="+", metavar="JSON",
                     help="print the tables of these earlier results together; run nothing")
@@ -302,12 +321,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.runs < 2:
         ap.error("--runs must be at least 2")
-    items = [(c, args.dump) for c in cases(args.model, args.scanner, args.runs, args.first_seed)]
+    if args.stops < 0 or (args.stops and args.pause <= 0):
+        ap.error("--stops must be 0 or more, and --pause positive")
+    items = [(c, args.dump) for c in cases(args.model, args.scanner, args.runs, args.first_seed,
+                                           args.stops, args.pause)]
     records = parallel(coverage_case, items, args.jobs)
     cov, before = _print(args.model, args.scanner, records)
     save_json(f"coverage_{args.model}_{args.scanner}{args.tag}",
               {"model": args.model, "scanner": args.scanner, "runs": args.runs,
-               "first_seed": args.first_seed, "coverage": cov, "coverage_before": before,
+               "first_seed": args.first_seed, "stops": args.stops, "pause": args.pause,
+               "coverage": cov, "coverage_before": before,
                "records": records})
     return 0
 

@@ -3,6 +3,7 @@ argument checks; the benchmark itself runs in bench/, not here."""
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from bench.coverage import IDEAL, binomial_se, cases, combine, coverage, dumped_records, main
 from calib.solve import Box, Solution
 from calib.uncertainty import assess
+from drivers.sim.drive import Stop
 
 
 def _record(error: float, sigma: float, failure: str = "") -> dict:
@@ -39,7 +41,17 @@ def test_cases_are_distinct_seeds_with_the_conditions_in_turn():
     assert [c.config.people > 0 for c in cs] == [False, True, False, True]
 
 
-@pytest.mark.parametrize("argv", [["--runs", "1"], ["--runs", "x"], ["--scanner", "lms"]])
+def test_cases_with_stops_drive_the_stop_and_go_manoeuvre_on_the_same_conditions():
+    plain, stopping = cases("tricycle", "urg04lx", 2, 10), cases("tricycle", "urg04lx", 2, 10, 4)
+    assert all(c.config.drive is None for c in plain)
+    for a, b in zip(plain, stopping, strict=True):
+        stops = [leg for leg in b.config.drive.legs if isinstance(leg, Stop)]
+        assert len(stops) == 5 and all(s.seconds == 1.0 for s in stops)  # 4 inwards, 1 turn
+        assert replace(b.config, drive=None) == a.config
+
+
+@pytest.mark.parametrize("argv", [["--runs", "1"], ["--runs", "x"], ["--scanner", "lms"],
+                                  ["--stops", "-1"], ["--stops", "2", "--pause", "0"]])
 def test_bad_arguments_exit_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
