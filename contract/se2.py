@@ -7,7 +7,8 @@ import numpy as np
 
 def wrap(angle: np.ndarray | float) -> np.ndarray:
     """Angle(s) wrapped to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    wrapped: np.ndarray = (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+    return wrapped
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
