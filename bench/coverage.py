@@ -51,8 +51,8 @@ from calib.uncertainty import (
     pair_scores,
     sandwich,
 )
-from drivers.sim import drive as dv
-from drivers.sim.simulate import SimConfig
+from contract.choices import STOP_PAUSE
+from drivers.sim.simulate import SimConfig, spiral_manoeuvre
 
 NOISE = (0.005, 0.01, 0.02)
 SCANNERS = ("nav350", "urg04lx")
@@ -61,7 +61,7 @@ IDEAL = tuple(math.erf(k / math.sqrt(2.0)) for k in LEVELS)  # 0.683, 0.954, 0.9
 
 
 def conditions(
-    model: str, scanner: str, seed: int, k: int, stops: int = 0, pause: float = 1.0
+    model: str, scanner: str, seed: int, k: int, stops: int = 0, pause: float = STOP_PAUSE
 ) -> SimConfig:
     """The simulator config of run number ``k`` (module docstring): range noise 5/10/20 mm
     in turn, clutter every other run, the clock offset on every other pair of runs (on every
@@ -70,14 +70,11 @@ def conditions(
     config = sim_config(model, seed, NOISE[k % 3], k % 2 == 1, offset, scanner=scanner)
     if stops <= 0:
         return config
-    sp = config.spiral
-    drive = dv.model_manoeuvre(model, sp.r_max, sp.r_min, sp.turns, sp.speed,
-                               stops=stops, pause=pause)
-    return replace(config, drive=drive)
+    return replace(config, drive=spiral_manoeuvre(model, config.spiral, stops, pause))
 
 
 def cases(
-    model: str, scanner: str, runs: int, first_seed: int, stops: int = 0, pause: float = 1.0
+    model: str, scanner: str, runs: int, first_seed: int, stops: int = 0, pause: float = STOP_PAUSE
 ) -> list[Case]:
     """``runs`` cases of one model and scanner, the conditions in turn (module docstring)."""
     return [Case(conditions(model, scanner, first_seed + k, k, stops, pause))
@@ -297,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default="", help="suffix of the results file's name")
     ap.add_argument("--stops", type=int, default=0,
                     help="stops in the inward spiral, plus one at the turn (default: none)")
-    ap.add_argument("--pause", type=float, default=1.0,
+    ap.add_argument("--pause", type=float, default=STOP_PAUSE,
                     help="each stop's length in s (default: %(default)s)")
     ap.add_argument("--dump", help="write each run's Jacobian and residuals to DIR/SEED.npz")
     ap.add_argument("--combine", nargs="+", metavar="JSON",

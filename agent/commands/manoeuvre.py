@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from agent.states import ExitCode
+from contract.choices import STOP_PAUSE
 
 PATH_DT = 0.5  # s between the footprint's path samples
 MAX_STOPS = 10  # stops in the inward spiral
@@ -32,8 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "each start and stop pins the laser's clock offset (time_offset) down",
     )
     p.add_argument(
-        "--pause", type=float, default=1.0,
-        help="s at rest at each stop (default 1.0; at rest longer than the time_offset box)",
+        "--pause", type=float, default=STOP_PAUSE,
+        help=f"s at rest at each stop (default {STOP_PAUSE}; at rest longer than the "
+        "time_offset box)",
     )
     p.set_defaults(func=run)
 

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from contract.choices import STOP_PAUSE
 from contract.params import model_params
 
 CW, CCW = "cw", "ccw"
@@ -265,7 +266,7 @@ def model_manoeuvre(
     speed: float = 0.25,
     handedness: str = CW,
     stops: int = 0,
-    pause: float = 1.0,
+    pause: float = STOP_PAUSE,
 ) -> Drive:
     """The manoeuvre that makes model ``model``'s parameters observable, from its table in
     ``contract.params``: the spiral pair, swaying sideways for a holonomic robot, and

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contract.choices import STOP_PAUSE
 from contract.params import is_angle, laser_pose, model_params
 from contract.se2 import compose
 from contract.writer import LogWriter
@@ -106,6 +107,15 @@ def _people(rng: np.random.Generator, segments: np.ndarray, count: int):
     return at
 
 
+def spiral_manoeuvre(
+    model: str, spiral: Spiral, stops: int = 0, pause: float = STOP_PAUSE
+) -> legs.Drive:
+    """Model ``model``'s manoeuvre (``drive.model_manoeuvre``) with ``spiral``'s radii,
+    turns and speed; ``stops`` of ``pause`` s in the inward spiral and at the turn."""
+    return legs.model_manoeuvre(model, spiral.r_max, spiral.r_min, spiral.turns, spiral.speed,
+                                stops=stops, pause=pause)
+
+
 def _commands(
     config: SimConfig, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -115,8 +125,7 @@ def _commands(
     drive_ = config.drive
     plan = model_params(config.model).manoeuvre
     if drive_ is None and (plan.sway or plan.reverse) and not config.spiral.straight:
-        sp = config.spiral
-        drive_ = legs.model_manoeuvre(config.model, sp.r_max, sp.r_min, sp.turns, sp.speed)
+        drive_ = spiral_manoeuvre(config.model, config.spiral)
     if drive_ is not None:
         c = legs.commands(drive_, dt)
         return c.t, c.speed, c.curvature, c.sideways
