@@ -51,6 +51,9 @@ class SimConfig:
     truth: dict[str, float] | None = None  # a given true robot instead of a random draw
     knock: Knock | None = None  # the laser knocked part-way (truth changes at knock.at_s)
     lasers: tuple[LaserMount, ...] = ()  # several scanners (drivers.sim.lasers) for /scan
+    # The sensors' noise (joints and scans) from this seed instead of ``seed``'s stream:
+    # the same world, truth and path with fresh noise (bench.noise_share). None: one stream.
+    noise_seed: int | None = None
 
 
 @dataclass
@@ -211,12 +214,13 @@ def simulate(config: SimConfig) -> SimLog:
         return compose(robot_at(t), on_robot)
 
     # Joints at the joint rate, as the sensors report them.
-    jt, measured = _measured_joints(config, true, rng, times, joints)
+    noise = rng if config.noise_seed is None else np.random.default_rng(config.noise_seed)
+    jt, measured = _measured_joints(config, true, noise, times, joints)
 
     start = START_NS + config.seed * 1_000_000_000
     if config.lasers:
         return _with_lasers(config, true, jt, measured, robot_at, segments, people, times, start,
-                            rng)
+                            rng, noise)
     # Scans: the first beam at t, every 1/rate; the stamp carries the time offset.
     sc = config.scanner
     st = np.arange(0.05, times[-1] - 1.0 / sc.rate_hz, 1.0 / sc.rate_hz)
@@ -227,7 +231,7 @@ def simulate(config: SimConfig) -> SimLog:
     ranges = np.empty((len(st), sc.beams), dtype=np.float32)
     for k, t in enumerate(st):
         world = segments if not config.people else np.vstack((segments, people(t)))
-        ranges[k] = scan(sc, t, laser_at, world, rng)
+        ranges[k] = scan(sc, t, laser_at, world, noise)
 
     bounds = dict(ref["bounds"])
     bounds["time_offset"] = config.time_offset_bound if config.estimate_time_offset else 0.0
@@ -252,8 +256,9 @@ def simulate(config: SimConfig) -> SimLog:
 
 def _with_lasers(config: SimConfig, true: dict[str, float], jt: np.ndarray,
                  measured: np.ndarray, robot_at, segments: np.ndarray, people, times: np.ndarray,
-                 start: int, rng: np.random.Generator) -> SimLog:
-    """The SimLog of a robot with several scanners (its /scan fields: the first's)."""
+                 start: int, rng: np.random.Generator, noise: np.random.Generator) -> SimLog:
+    """The SimLog of a robot with several scanners (its /scan fields: the first's); the
+    mounts drawn from ``rng``, the scans' noise from ``noise``."""
     ref = REFERENCE[config.model]
     kinematic = {n: v for n, v in true.items() if not n.startswith(("laser_", "time_offset"))}
     l_true, l_initial, l_bounds = draw_mounts(
@@ -265,7 +270,7 @@ def _with_lasers(config: SimConfig, true: dict[str, float], jt: np.ndarray,
     world_at = (lambda t: segments) if not config.people else (
         lambda t: np.vstack((segments, people(t)))
     )
-    scans = {m.name: render(m, l_true, robot_at, world_at, times[-1], start, rng)
+    scans = {m.name: render(m, l_true, robot_at, world_at, times[-1], start, noise)
              for m in config.lasers}
     first = scans[config.lasers[0].name]
     first_s = (first.stamps - start) * 1e-9 - l_true[f"{first.mount.name}.time_offset"]
