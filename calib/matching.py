@@ -93,6 +93,10 @@ class Match:
     ok: bool
     reason: str = ""  # for people
     rejected: DropReason | None = None  # why not ok, as a value
+    # The polish's information about the pose (3x3, the inverse of its covariance, in the
+    # target's frame): J^T W J of the last point-to-line iteration over its robust residual
+    # variance. None: no polish ran.
+    information: np.ndarray | None = None
 
 
 def scan_points(
@@ -174,6 +178,8 @@ class Target:
         self.points = points
         self.inner = inner_points(points, end_beams)
         self.tree = cKDTree(points, leafsize=LEAF_SIZE)
+        self._neighbours: np.ndarray | None = None
+        self._smooth: tuple[np.ndarray, np.ndarray] | None = None
         k = min(neighbours, len(points))
         if k < 2:  # no scatter to fit a line to: no normals (never matched: too few points)
             self.normal_x = self.normal_y = np.zeros(len(points))
@@ -188,6 +194,24 @@ class Target:
         # The direction of least spread of the 2x2 scatter, in closed form.
         major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
         self.normal_x, self.normal_y = -np.sin(major), np.cos(major)  # local line normals
+        self._neighbours = nbr
+
+    def smooth_normals(self) -> tuple[np.ndarray, np.ndarray]:
+        """The normals averaged over each point's neighbours (signs aligned), computed once.
+        A normal from a few noisy points tilts at random, and along a wall such tilts add
+        up to a constraint that is not there; the average tilts far less."""
+        if self._smooth is None:
+            if self._neighbours is None:  # too few points for normals
+                self._smooth = (self.normal_x, self.normal_y)
+                return self._smooth
+            nbr = self._neighbours
+            nx, ny = self.normal_x[nbr], self.normal_y[nbr]
+            own_x, own_y = self.normal_x[:, None], self.normal_y[:, None]
+            sign = np.where(nx * own_x + ny * own_y < 0, -1.0, 1.0)
+            sx, sy = (nx * sign).sum(axis=1), (ny * sign).sum(axis=1)
+            length = np.maximum(np.hypot(sx, sy), 1e-12)
+            self._smooth = (sx / length, sy / length)
+        return self._smooth
 
 
 # Scans prepared as targets, kept by a matcher: consecutive pairs share a scan (the source
@@ -270,19 +294,21 @@ class PairMatcher:
                 np.asarray(pose, float), 0.0, np.inf, False, "too few points",
                 DropReason.TOO_FEW_POINTS,
             )
+        information = None
         if s.line_iterations:
-            pose = self.point_to_line(target, source, pose)
+            pose, information = self._point_to_line(target, source, pose)
         overlap, rmse = self.quality(target, source, pose)
         if overlap < s.min_overlap:
             return Match(
                 pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}",
-                DropReason.OVERLAP,
+                DropReason.OVERLAP, information,
             )
         if rmse > s.max_rmse:
             return Match(
-                pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}", DropReason.RMSE
+                pose, overlap, rmse, False, f"rmse {rmse:.3f} m > {s.max_rmse}", DropReason.RMSE,
+                information,
             )
-        return Match(pose, overlap, rmse, True)
+        return Match(pose, overlap, rmse, True, information=information)
 
     def point_to_line(
         self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
@@ -290,7 +316,15 @@ class PairMatcher:
         """Refine ``pose`` by robust Gauss-Newton on source-point distances to the target's
         local lines (normals from nearest neighbours; symmetric: the mean of both scans'
         normals), points near line ends left out (``line_end_beams``)."""
+        return self._point_to_line(target, source, pose)[0]
+
+    def _point_to_line(
+        self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`point_to_line`'s pose and its information (``Match.information``; None
+        when no iteration had enough points)."""
         s = self.settings
+        last = None
         if not isinstance(target, Target):
             target = self.target(target)
         points = target.points
@@ -334,9 +368,25 @@ class PairMatcher:
             w = 1.0 / (1.0 + (r / kernel) ** 2)  # Cauchy weights
             step = _solve3(jac.T @ (jac * w[:, None]), -(jac.T @ (w * r)))
             pose += step
+            last = (pair, px, py, w, r)
             if abs(step[0]) < 1e-7 and abs(step[1]) < 1e-7 and abs(step[2]) < 1e-8:
                 break
-        return pose
+        if last is None:
+            return pose, None
+        return pose, self._information(target, pose, *last)
+
+    @staticmethod
+    def _information(
+        target: Target, pose: np.ndarray, pair: np.ndarray, px: np.ndarray, py: np.ndarray,
+        w: np.ndarray, r: np.ndarray,
+    ) -> np.ndarray:
+        """``Match.information`` from the last iteration's correspondences: J^T W J over
+        the weighted residual variance, J from the target's smoothed normals."""
+        smooth_x, smooth_y = target.smooth_normals()
+        nx, ny = smooth_x[pair], smooth_y[pair]
+        jac = np.column_stack((nx, ny, ny * (px - pose[0]) - nx * (py - pose[1])))
+        variance = float(w @ (r * r)) / max(float(w.sum()) - 3.0, 1.0)
+        return (jac.T @ (jac * w[:, None])) / max(variance, 1e-12)
 
     def target(self, points: np.ndarray) -> Target:
         """``points`` prepared as a target with these settings (the last few kept: a scan

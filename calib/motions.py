@@ -37,6 +37,9 @@ class LaserMotions:
     # Each key scan's deskewed points by scan index, as matched (kept on request only:
     # ``scan_motions(keep_points=True)``), for the cross-laser matches of the same pass.
     key_points: dict[int, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+    # Each match's information about its pose (P, 3, 3; ``Match.information``, zeros where
+    # there was none); None: not from scan matches (a pose stream).
+    information: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
 def pose_stream_motions(
@@ -127,12 +130,15 @@ def scan_motions(
         for n, (i, j) in enumerate(pairs)
     )
     motion = np.zeros((len(pairs), 3))
+    information = np.zeros((len(pairs), 3, 3))
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
     rejections: list[DropReason] = []
     for n, m in enumerate(match_all(tasks, settings, len(pairs))):
         i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
+        if m.information is not None:
+            information[n] = m.information
         if not m.ok:
             reasons.append(f"pair {i}-{j}: {m.reason}")
             assert m.rejected is not None, "a rejected match names its reason"
@@ -140,7 +146,7 @@ def scan_motions(
         if progress:
             progress("match", n + 1, len(pairs))
     kept = {int(keys[n]): p for n, p in points.items()} if keep_points else {}
-    return LaserMotions(key_times, pairs, motion, ok, reasons, rejections, kept)
+    return LaserMotions(key_times, pairs, motion, ok, reasons, rejections, kept, information)
 
 
 # How a pair is matched: in full; in full with first_iterations (a warm re-polish will

@@ -72,12 +72,18 @@ def solve_pairs(
             f"only {int(good.sum())} usable pairs (need {settings.min_pairs}); "
             f"{len(good) - int(good.sum())} scan matches were rejected: drive longer"
         )
+    information = None
+    if settings.weigh_matches and motions.information is not None:
+        information = motions.information[good]
+        if not np.all(np.trace(information, axis1=1, axis2=2) > 0):
+            information = None  # a match without a polish: every pair alike
     cost = PairCost(
         odometry,
         motions.key_times,
         motions.pairs[good],
         motions.motion[good],
         use_heading=settings.use_heading,
+        match_information=information,
     )
     solve_progress = (lambda done, total: progress("optimise", done, total)) if progress else None
     return cost, Optimiser(cost, box, settings.solve).run(solve_progress, start)

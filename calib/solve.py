@@ -226,6 +226,8 @@ class Optimiser:
         err = self.cost.pair_errors(self.box.params(x))[mask]
         self.cost.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
         self.cost.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+        if hasattr(self.cost, "weigh"):  # each pair's own whitening, from its match
+            self.cost.weigh(self.box.params(x), mask)
 
     def _inliers(self, x: np.ndarray) -> np.ndarray:
         r = self.cost.residuals(self.box.params(x))
