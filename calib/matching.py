@@ -64,6 +64,11 @@ class MatchSettings:
     min_overlap: float = 0.5
     max_rmse: float = 0.03
     max_range: float = 30.0
+    # Each match's information about its pose (Match.information), and the cost whitening
+    # each pair by it plus the noise the matches leave (calib.cost.PairCost.weigh); False:
+    # every pair alike. Off until the cases it changes are settled (docs/benchmarks.md,
+    # "Ninth round"): on, the 240-degree errors fall 7-27 %.
+    weigh_matches: bool = False
     # Processes matching pairs in parallel (1: in this process). The CLI uses every core;
     # the agent's low-priority worker keeps 1 so as to leave a core to the drivers.
     workers: int = 1
@@ -371,7 +376,7 @@ class PairMatcher:
             last = (pair, px, py, w, r)
             if abs(step[0]) < 1e-7 and abs(step[1]) < 1e-7 and abs(step[2]) < 1e-8:
                 break
-        if last is None:
+        if last is None or not s.weigh_matches:
             return pose, None
         return pose, self._information(target, pose, *last)
 

@@ -73,7 +73,7 @@ def solve_pairs(
             f"{len(good) - int(good.sum())} scan matches were rejected: drive longer"
         )
     information = None
-    if settings.weigh_matches and motions.information is not None:
+    if settings.match.weigh_matches and motions.information is not None:
         information = motions.information[good]
         if not np.all(np.trace(information, axis1=1, axis2=2) > 0):
             information = None  # a match without a polish: every pair alike

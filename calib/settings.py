@@ -34,9 +34,6 @@ class Settings:
     # "fixed": segment_length / segment_angle as given (set when a robot file gives them).
     key_selection: str = "information"
     gap_factor: float = 5.0  # a stream interval > this x its median period is a gap
-    # Each pair whitened by its scan match's own covariance added to the pair noise
-    # (calib.cost.PairCost.match_information); False: every pair alike.
-    weigh_matches: bool = True
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)
     # [lasers]: two lasers' scans of the same instant matched against each other where

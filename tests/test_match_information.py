@@ -1,5 +1,5 @@
 """A scan match's information about its pose (``Match.information``) and the cost's per-pair
-whitening from it (``PairCost.weigh``, ``Settings.weigh_matches``)."""
+whitening from it (``PairCost.weigh``, ``MatchSettings.weigh_matches``)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 from calib.cost import PairCost
-from calib.matching import PairMatcher, scan_points
+from calib.matching import MatchSettings, PairMatcher, scan_points
 from contract.se2 import compose, inverse
 from drivers.sim.world import raycast
 
 ANGLES = np.linspace(-np.pi, np.pi, 1440, endpoint=False)
+WEIGH = MatchSettings(weigh_matches=True)
 
 
 def _scan(pose: np.ndarray, world: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -25,7 +26,7 @@ def test_a_corridor_match_knows_little_along_the_corridor_and_much_across_it():
     rng = np.random.default_rng(3)
     a, b = np.array([0.0, 0.0, 0.0]), np.array([0.3, 0.05, 0.02])
     truth = compose(inverse(a), b)
-    match = PairMatcher().match(_scan(a, world, rng), _scan(b, world, rng), truth)
+    match = PairMatcher(WEIGH).match(_scan(a, world, rng), _scan(b, world, rng), truth)
     info = match.information
     assert match.ok and info is not None
     assert np.allclose(info, info.T) and np.all(np.linalg.eigvalsh(info) > 0)
@@ -34,6 +35,14 @@ def test_a_corridor_match_knows_little_along_the_corridor_and_much_across_it():
     # Along: loose. The normals' own noise still lends it some stiffness (smoothed, 6x
     # across's sigma here; from the raw normals, 4x), where its errors spread 50x.
     assert np.sqrt(cov[0, 0]) > 5 * np.sqrt(cov[1, 1])
+
+
+def test_without_weighing_no_information_is_computed():
+    world = np.array([[-3.0, -2.0, 3.0, -2.0], [3.0, -2.0, 3.0, 2.0],
+                      [3.0, 2.0, -3.0, 2.0], [-3.0, 2.0, -3.0, -2.0]])
+    rng = np.random.default_rng(5)
+    scan = _scan(np.zeros(3), world, rng)
+    assert PairMatcher().match(scan, scan, np.zeros(3)).information is None
 
 
 def test_a_room_match_knows_every_direction_about_as_well_as_its_errors_say():
@@ -45,7 +54,7 @@ def test_a_room_match_knows_every_direction_about_as_well_as_its_errors_say():
     truth = compose(inverse(a), b)
     errors, sigmas = [], []
     for _ in range(40):
-        m = PairMatcher().match(_scan(a, world, rng), _scan(b, world, rng), truth)
+        m = PairMatcher(WEIGH).match(_scan(a, world, rng), _scan(b, world, rng), truth)
         errors.append(m.pose - truth)
         sigmas.append(np.sqrt(np.diag(np.linalg.inv(m.information))))
     spread, stated = np.std(errors, axis=0), np.median(sigmas, axis=0)
