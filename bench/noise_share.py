@@ -31,9 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from bench.common import Case, describe, in_memory, parallel, save_json, table
+from bench.common import Case, in_memory, parallel, run_calibration, save_json, table
 from bench.coverage import NOISE, SCANNERS, conditions
-from calib.calibrate import InsufficientData, calibrate
 from calib.matching import MatchSettings
 from calib.settings import Settings
 
@@ -83,13 +82,8 @@ def run_draw(item: tuple[str, str, int, int, int, dict]) -> dict:
     """Simulate one world's draw and calibrate it; its record (picklable)."""
     model, scanner, seed, condition, draw, overrides = item
     config = replace(conditions(model, scanner, seed, condition), noise_seed=noise_seed(seed, draw))
-    log, spec, truth = in_memory(Case(config))
-    try:
-        result, failure = calibrate(log, spec, settings_of(overrides)), ""
-    except InsufficientData as exc:
-        result, failure = exc.result, str(exc)
-    record = describe(result, spec, truth)
-    record.update(failure=failure, world=seed, draw=draw)
+    record = run_calibration(*in_memory(Case(config)), settings_of(overrides))
+    record.update(world=seed, draw=draw)
     return record
 
 

@@ -29,7 +29,8 @@ def whiten(err: np.ndarray, sigma_position: float, sigma_heading: float,
 
 
 CHI2_1_MEDIAN = 0.4549  # the median of a chi-square with one degree of freedom
-# Floors of the pair noise beyond the matches' (m, rad): as the solver's robust sigmas'.
+# Floors of the pair noise (m, rad): the solver's robust sigmas' and the noise beyond the
+# matches' (PairCost.weigh).
 MIN_POSITION, MIN_HEADING = 1e-5, 1e-6
 
 

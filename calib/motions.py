@@ -38,7 +38,8 @@ class LaserMotions:
     # ``scan_motions(keep_points=True)``), for the cross-laser matches of the same pass.
     key_points: dict[int, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
     # Each match's information about its pose (P, 3, 3; ``Match.information``, zeros where
-    # there was none); None: not from scan matches (a pose stream).
+    # there was none); None: not asked for (``MatchSettings.weigh_matches``) or not from
+    # scan matches (a pose stream).
     information: np.ndarray | None = field(default=None, repr=False, compare=False)
 
 
@@ -130,14 +131,14 @@ def scan_motions(
         for n, (i, j) in enumerate(pairs)
     )
     motion = np.zeros((len(pairs), 3))
-    information = np.zeros((len(pairs), 3, 3))
+    information = np.zeros((len(pairs), 3, 3)) if settings.weigh_matches else None
     ok = np.zeros(len(pairs), dtype=bool)
     reasons: list[str] = []
     rejections: list[DropReason] = []
     for n, m in enumerate(match_all(tasks, settings, len(pairs))):
         i, j = pairs[n]
         motion[n], ok[n] = m.pose, m.ok
-        if m.information is not None:
+        if information is not None and m.information is not None:
             information[n] = m.information
         if not m.ok:
             reasons.append(f"pair {i}-{j}: {m.reason}")

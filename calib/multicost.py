@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from calib.cost import PairCost
+from calib.cost import MIN_HEADING, MIN_POSITION, PairCost
 from calib.crosscost import CrossCost
 from contract.params import laser_view
 
@@ -93,11 +93,11 @@ class LasersCost:
         masks = self.split(mask)
         for n, c in zip(self.names, self.parts, strict=True):
             err = c.pair_errors(laser_view(params, n))[masks[n]]
-            c.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
-            c.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+            c.sigma_position = _robust_sigma(err[:, :2].ravel(), MIN_POSITION)
+            c.sigma_heading = _robust_sigma(err[:, 2], MIN_HEADING)
         for x, rows in zip(self.cross, self.cross_rows(mask), strict=True):
             err = x.pair_errors(params)[rows]
-            x.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
-            x.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+            x.sigma_position = _robust_sigma(err[:, :2].ravel(), MIN_POSITION)
+            x.sigma_heading = _robust_sigma(err[:, 2], MIN_HEADING)
         self.sigma_position = float(np.median([c.sigma_position for c in self.parts]))
         self.sigma_heading = float(np.median([c.sigma_heading for c in self.parts]))

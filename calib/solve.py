@@ -11,7 +11,7 @@ import nlopt
 import numpy as np
 from scipy.optimize import least_squares
 
-from calib.cost import PairCost
+from calib.cost import MIN_HEADING, MIN_POSITION, PairCost
 
 if TYPE_CHECKING:
     from calib.multicost import LasersCost
@@ -224,8 +224,8 @@ class Optimiser:
             self.cost.estimate_noise(self.box.params(x), mask)
             return
         err = self.cost.pair_errors(self.box.params(x))[mask]
-        self.cost.sigma_position = _robust_sigma(err[:, :2].ravel(), 1e-5)
-        self.cost.sigma_heading = _robust_sigma(err[:, 2], 1e-6)
+        self.cost.sigma_position = _robust_sigma(err[:, :2].ravel(), MIN_POSITION)
+        self.cost.sigma_heading = _robust_sigma(err[:, 2], MIN_HEADING)
         if hasattr(self.cost, "weigh"):  # each pair's own whitening, from its match
             self.cost.weigh(self.box.params(x), mask)
 

@@ -3,13 +3,17 @@ whitening from it (``PairCost.weigh``, ``MatchSettings.weigh_matches``)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from calib.cost import PairCost
 from calib.matching import MatchSettings, PairMatcher, scan_points
+from calib.solve import Box, Optimiser
 from contract.se2 import compose, inverse
 from drivers.sim.world import raycast
+from tests.test_pairs_solve import BOUNDS, INITIAL, TRUE, synthetic_cost
 
 ANGLES = np.linspace(-np.pi, np.pi, 1440, endpoint=False)
 WEIGH = MatchSettings(weigh_matches=True)
@@ -85,42 +89,20 @@ LOOSE = 0.004  # m: every other match's sigma along the laser's x (the others' 0
 
 
 def _drive_cost(weigh: bool) -> tuple[PairCost, dict[str, float]]:
-    """A wiggly differential drive's pairs, exact but for every other match, which is 3 mm
-    off along the laser's x: a direction its information (sigma LOOSE) says it knows
-    loosely, when ``weigh``; the others' say 0.5 mm."""
-    from calib.models import get_model
-    from calib.odometry import Odometry
-    from calib.pairs import make_pairs
-    from contract.se2 import conjugate, relative
-
-    true = {"wheel_radius_left": 0.0748, "wheel_radius_right": 0.0753,
-            "wheel_separation": 0.3915, "laser_x": 0.1432, "laser_y": 0.0085,
-            "laser_yaw": -0.0122, "time_offset": 0.0}
-    t = np.arange(0, 120, 0.04)
-    left = np.cumsum(np.full(t.size, 0.12) + 0.08 * np.sin(t / 5))
-    right = np.cumsum(np.full(t.size, 0.12) - 0.08 * np.sin(t / 5 + 1))
-    odo = Odometry(get_model("differential"), t, np.column_stack((left, right)))
-    key_times = np.arange(0.5, 119, 2.0)
-    robot = odo.poses_at(key_times, true)
-    x = np.array([true["laser_x"], true["laser_y"], true["laser_yaw"]])
-    pairs = make_pairs(len(key_times))
-    motion = conjugate(inverse(x), relative(robot[pairs[:, 0]], robot[pairs[:, 1]]))
+    """test_pairs_solve's wiggly differential drive, its matches exact but for every other
+    one, which is 3 mm off along the laser's x: a direction its information (sigma LOOSE)
+    says it knows loosely, when ``weigh``; the others' say 0.5 mm."""
+    exact = synthetic_cost(noise=0.0)
+    motion = exact.laser_motion.copy()
     motion[::2, 0] += 0.003
-    sigma = np.tile([0.0005, 0.0005, 0.0002], (len(pairs), 1))
+    sigma = np.tile([0.0005, 0.0005, 0.0002], (len(motion), 1))
     sigma[::2, 0] = LOOSE
     info = np.stack([np.diag(1.0 / s**2) for s in sigma]) if weigh else None
-    return PairCost(odo, key_times, pairs, motion, match_information=info), true
+    return replace(exact, laser_motion=motion, match_information=info), dict(TRUE)
 
 
 def test_a_match_off_where_it_knows_little_drags_the_fit_little():
-    from calib.solve import Box, Optimiser
-    from drivers.sim.simulate import REFERENCE
-
-    initial = dict(REFERENCE["differential"]["initial"])
-    bounds = {"wheel_radius_left": 0.005, "wheel_radius_right": 0.005,
-              "wheel_separation": 0.03, "laser_x": 0.03, "laser_y": 0.03,
-              "laser_yaw": 0.05, "time_offset": 0.0}
-    box = Box.from_spec(initial, bounds)
+    box = Box.from_spec(INITIAL, BOUNDS)
     errors = {}
     for weigh in (False, True):
         cost, true = _drive_cost(weigh)
