@@ -66,9 +66,10 @@ class MatchSettings:
     max_range: float = 30.0
     # Each match's information about its pose (Match.information), and the cost whitening
     # each pair by it plus the noise the matches leave (calib.cost.PairCost.weigh); False:
-    # every pair alike. Off until the cases it changes are settled (docs/benchmarks.md,
-    # "Ninth round"): on, the 240-degree errors fall 7-27 %.
-    weigh_matches: bool = False
+    # every pair alike, by one robustly estimated noise. On, the 240-degree scanner's errors
+    # are 7-27 % smaller, the 360-degree one's as they were (docs/benchmarks.md, "Ninth
+    # round" and "Tenth round").
+    weigh_matches: bool = True
     # Processes matching pairs in parallel (1: in this process). The CLI uses every core;
     # the agent's low-priority worker keeps 1 so as to leave a core to the drivers.
     workers: int = 1

@@ -46,7 +46,9 @@ def test_without_weighing_no_information_is_computed():
                       [3.0, 2.0, -3.0, 2.0], [-3.0, 2.0, -3.0, -2.0]])
     rng = np.random.default_rng(5)
     scan = _scan(np.zeros(3), world, rng)
-    assert PairMatcher().match(scan, scan, np.zeros(3)).information is None
+    off = MatchSettings(weigh_matches=False)
+    assert PairMatcher(off).match(scan, scan, np.zeros(3)).information is None
+    assert PairMatcher().match(scan, scan, np.zeros(3)).information is not None  # the default
 
 
 def test_a_room_match_knows_every_direction_about_as_well_as_its_errors_say():

@@ -180,12 +180,6 @@ MATRIX = [
         2,
         ["no complete chunk"],
     ),
-    (
-        "degrees taken as radians",
-        lambda w: calibrate_args(w, robot=w.rad_robot),
-        3,
-        ["agree with odometry", "initial values", "did you mean steering_offset_deg"],
-    ),
     ("segment length 0", lambda w: calibrate_args(w, segment_length=0), 2, ["--segment-length"]),
     ("segment length nan", lambda w: calibrate_args(w, segment_length="nan"), 2, ["positive"]),
     ("simulate --turns 0", lambda w: ["simulate", "--output-dir", w.root / "s", "--turns", "0"],
@@ -258,6 +252,22 @@ def test_far_off_guess_says_so_and_keeps_its_result(world, tmp_path):
     result = json.loads(out.read_text())
     assert result["initial"]["laser_yaw"] == pytest.approx(math.pi)
     assert "provenance" in result
+
+
+def test_degrees_taken_as_radians_says_so_and_keeps_its_result(world, tmp_path):
+    """steering_offset written in degrees without _deg: a warning on loading, and exit 3
+    naming the key to write, with the refused search's JSON kept for a look."""
+    out = tmp_path / "r.json"
+    proc = selfcal(*calibrate_args(world, robot=world.rad_robot, output=out), "--quiet")
+    assert "Traceback" not in proc.stderr
+    assert proc.returncode == 3, proc.stderr
+    for phrase in ("rad is more than a full turn", "edge of the search box",
+                   "initial guess or the bounds", "did you mean steering_offset_deg"):
+        assert phrase in proc.stderr, proc.stderr
+    assert "not exciting enough" not in proc.stderr
+    result = json.loads(out.read_text())
+    assert result["initial"]["steering_offset"] == pytest.approx(-56.72)
+    assert "steering_offset" in result["at_edge"]
 
 
 def test_bag_directory_calibrates_with_every_output(world, tmp_path):

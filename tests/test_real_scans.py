@@ -120,16 +120,14 @@ def test_simulated_240_degree_lagging_scanner(sim_logs, case):
     assert noise["beams"] == 682 and noise["period_jitter"] > 0
 
 
-@pytest.mark.parametrize("seed", [2011])
+@pytest.mark.parametrize("seed", [2023])
 def test_a_shorter_spacing_that_does_not_deliver_gives_way_to_the_first(sim_logs, seed):
     """A 240-degree scanner seed whose pilot overrates 0.25 m pairs: the refining pass at
     0.25 m pins the parameters down no better than the first pass at 0.5 m did, so the
-    calibration is refined at 0.5 m and says why. Measured with the HC3 sandwich and a key
-    at each standstill: of seeds 2005-2029 here, only 2011 (x1.10) chose 0.25 m, and it
-    gave way. (With the clock offset estimated, none of 2005-2011 did: the standstill keys
-    give the offset its information at every spacing, where before the shorter spacing's
-    pairs around the start carried it.) If an engine change moves this seed, pick another
-    the same way."""
+    calibration is refined at 0.5 m and says why. Measured with each pair weighed by its
+    match (MatchSettings.weigh_matches): of seeds 2005-2029 here, two chose 0.25 m, 2023
+    (x1.16), which gave way, and 2025 (x0.99), which kept it. (Before the weighting only
+    2011 did, x1.10.) If an engine change moves this seed, pick another the same way."""
     paths = sim_logs(
         model="differential", seed=seed, scanner=ScannerModel.urg04lx(range_sigma=0.01),
     )
