@@ -15,9 +15,11 @@ and runs:
   nothing longer) it is 1 + 2 rho_1; more means a correlation at longer lags.
 
 Then the coverage cells within 2 binomial standard errors of the ideal (as bench.coverage
-counts them) for the reported sigma and for one candidate, the pooled lag-1 sigma
-(:func:`pooled_lag1_std`): the reported covariance rescaled so that its lag-1 credit is the
-median over the parameters of their scores' lag-1 autocorrelation.
+counts them) for the reported sigma (lag 1 in full, guarded: calib.uncertainty), for the
+Bartlett sandwich alone (the engine's before the guard, :func:`bartlett_std`), and for one
+candidate, the pooled lag-1 sigma (:func:`pooled_lag1_std`): the Bartlett covariance
+rescaled so that its lag-1 credit is the median over the parameters of their scores'
+lag-1 autocorrelation.
 """
 
 from __future__ import annotations
@@ -38,10 +40,11 @@ from bench.coverage import (
     dump_record,
     load_dumps,
 )
-from calib.solve import Solution
+from calib.solve import Box, Solution
 from calib.uncertainty import (
     MIN_EFFECTIVE_PAIRS,
     andrews_bandwidth,
+    assess,
     bread,
     effective_pairs,
     left_out_scores,
@@ -81,11 +84,18 @@ def long_run_ratio(u: np.ndarray) -> np.ndarray:
     return np.sum(u, axis=0) ** 2 / np.maximum(np.sum(u * u, axis=0), 1e-300)
 
 
+def bartlett_std(d: Dump) -> np.ndarray:
+    """The sigma (scaled) of the Bartlett sandwich alone, floored as the engine floors it
+    (calib.uncertainty.assess without its lag-1 guard)."""
+    box = Box(tuple(d.names), np.zeros(len(d.names)), np.ones(len(d.names)), {})
+    return np.array(list(assess(d.solution, box, lag1_guard=None).std.values()))
+
+
 def pooled_lag1_std(solution: Solution) -> np.ndarray:
-    """The candidate sigma (scaled): the engine's sandwich (calib.uncertainty.assess, before
-    its Gauss-Newton floor), times (1 + 2 rho) / its mean ratio to the lag-0 variance, rho
-    the median over the parameters of their scores' lag-1 autocorrelation (clipped to
-    POOLED_RHO); floored as the engine floors it."""
+    """The candidate sigma (scaled): the engine's Bartlett sandwich (calib.uncertainty,
+    before its lag-1 guard and Gauss-Newton floor), times (1 + 2 rho) / its mean ratio to
+    the lag-0 variance, rho the median over the parameters of their scores' lag-1
+    autocorrelation (clipped to POOLED_RHO); floored as the engine floors it."""
     b = bread(solution)
     scores = left_out_scores(solution, b)
     c = scores @ b
@@ -158,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
                                              zip(st.truth_acf, st.score_acf, strict=True)),
                      f"{st.long_run_ratio:.2f}", f"{1.0 + 2.0 * st.truth_acf[0]:.2f}"])
         reported, n = cells_within([dump_record(d) for d in dumps])
+        bartlett, _ = cells_within([dump_record(d, bartlett_std(d)) for d in dumps])
         pooled, _ = cells_within([dump_record(d, pooled_lag1_std(d.solution)) for d in dumps])
-        cells.append([directory, n, "/".join(map(str, reported)), "/".join(map(str, pooled))])
+        cells.append([directory, n, *("/".join(map(str, c)) for c in (reported, bartlett, pooled))])
     lag_heads = [f"lag {k}: truth / scores" for k in range(1, args.lags + 1)]
     print(table(("runs of", "runs", *lag_heads, "long-run ratio", "1 + 2 rho_1"), rows))
     print()
@@ -168,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
           f"(at {n_runs} runs: ±{200 * binomial_se(IDEAL[0], n_runs):.1f} / "
           f"±{200 * binomial_se(IDEAL[1], n_runs):.1f} / "
           f"±{200 * binomial_se(IDEAL[2], n_runs):.1f} %)")
-    print(table(("runs of", "parameters", "reported sigma", "pooled lag-1 sigma"), cells))
+    print(table(("runs of", "parameters", "reported sigma", "Bartlett alone",
+                 "pooled lag-1 sigma"), cells))
     return 0
 
 

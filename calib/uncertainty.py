@@ -12,6 +12,11 @@ fit towards them. The covariance is therefore the sandwich (J^T J)^-1 M (J^T J)^
   matrix J (J^T J)^-1 J^T);
 - M the Newey-West (Bartlett) estimate of those scores' long-run covariance, its bandwidth
   chosen from the data by Andrews' (1991) AR(1) plug-in rule.
+
+Bartlett's kernel counts lag 1 only in part (about 0.7 at the bandwidths chosen), where the
+errors' lag-1 correlation is all there is on a 360-degree scanner: each parameter's
+variance is therefore the MA(1) one (lag 1 in full, nothing beyond), guarded from its noisy
+lag-1 estimate by LAG1_GUARD times the Bartlett one (docs/benchmarks.md, "Tenth round").
 """
 
 from __future__ import annotations
@@ -34,6 +39,9 @@ MAX_RHO = 0.97  # the AR(1) coefficients of Andrews' rule are clipped to +-MAX_R
 # offset's can sit 86 % on the first pair, where the robot starts), too noisy to trust;
 # it is reported no smaller than the Gauss-Newton one, whose noise is pooled over all pairs.
 MIN_EFFECTIVE_PAIRS = 10.0
+# Each parameter's variance is its MA(1) sandwich's, but no less than this fraction of the
+# Bartlett sandwich's: the lag-1 estimate from some 70 pairs can come out far too negative.
+LAG1_GUARD = 0.9
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,13 @@ def newey_west(scores: np.ndarray, bandwidth: float) -> np.ndarray:
     return meat
 
 
+def ma1(scores: np.ndarray) -> np.ndarray:
+    """The scores' long-run covariance with lag 1 counted in full and nothing beyond (not
+    positive semi-definite in general: :func:`assess` uses its diagonal only)."""
+    cross = scores[1:].T @ scores[:-1]
+    return scores.T @ scores + cross + cross.T
+
+
 def bread(solution: Solution) -> np.ndarray:
     """(J^T J)^-1 by the SVD of J (tiny singular values floored), in scaled coordinates."""
     _, s, vt = np.linalg.svd(solution.jacobian, full_matrices=False)
@@ -124,15 +139,35 @@ def gauss_newton(solution: Solution) -> np.ndarray:
 def sandwich(
     solution: Solution, lags: float | None = None, b: np.ndarray | None = None
 ) -> np.ndarray:
-    """(J^T J)^-1 M (J^T J)^-1 (module docstring), times n/(n-k) for the k parameters
-    fitted to n pairs; ``lags``: Newey-West's lags (bandwidth lags + 1), None to choose the
-    bandwidth from the data; ``b``: :func:`bread`, if the caller has it."""
+    """(J^T J)^-1 M (J^T J)^-1 with Bartlett's M (module docstring), times n/(n-k) for the k
+    parameters fitted to n pairs; ``lags``: Newey-West's lags (bandwidth lags + 1), None to
+    choose the bandwidth from the data; ``b``: :func:`bread`, if the caller has it."""
     b = bread(solution) if b is None else b
-    n_pairs = solution.residuals.shape[0]
-    scores = left_out_scores(solution, b)
+    return _bartlett(left_out_scores(solution, b), b, lags)
+
+
+def _bartlett(scores: np.ndarray, b: np.ndarray, lags: float | None) -> np.ndarray:
     bandwidth = andrews_bandwidth(scores) if lags is None else lags + 1.0
-    out = b @ newey_west(scores, bandwidth) @ b
-    return out * (n_pairs / max(n_pairs - len(solution.x), 1))
+    return _sandwich_of(b, newey_west(scores, bandwidth), len(scores))
+
+
+def _sandwich_of(b: np.ndarray, meat: np.ndarray, n_pairs: int) -> np.ndarray:
+    """b M b, times n/(n-k) for the k parameters fitted to n pairs."""
+    return b @ meat @ b * (n_pairs / max(n_pairs - len(b), 1))
+
+
+def lag1_guarded(
+    scores: np.ndarray, b: np.ndarray, cov_x: np.ndarray, guard: float | None = LAG1_GUARD
+) -> np.ndarray:
+    """``cov_x`` (the Bartlett sandwich of ``scores``) rescaled per parameter to the MA(1)
+    variance, floored at ``guard`` times its own (module docstring; None: ``cov_x`` as it
+    is); the correlations kept, so the covariance stays positive semi-definite."""
+    if guard is None:
+        return cov_x
+    lagged = np.diag(_sandwich_of(b, ma1(scores), len(scores)))
+    own = np.maximum(np.diag(cov_x), 1e-300)
+    scale = np.sqrt(np.maximum(lagged, guard * own) / own)
+    return cov_x * np.outer(scale, scale)
 
 
 def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
@@ -145,8 +180,13 @@ def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
     return np.where(total > 0, np.sum(c, axis=0) ** 2 / np.where(total > 0, total, 1.0), 0.0)
 
 
-def assess(solution: Solution, box: Box, lags: float | None = None) -> Uncertainty:
-    """Covariance of the estimate in SI units (the sandwich, module docstring),
+def assess(
+    solution: Solution, box: Box, lags: float | None = None,
+    lag1_guard: float | None = LAG1_GUARD,
+) -> Uncertainty:
+    """Covariance of the estimate in SI units (the sandwich, its lag 1 counted in full and
+    guarded by ``lag1_guard``: module docstring; with ``lags`` given or ``lag1_guard``
+    None, the Bartlett sandwich),
     observability and edge-of-box checks. A parameter resting on fewer than
     MIN_EFFECTIVE_PAIRS pairs is reported no smaller than its Gauss-Newton sigma.
 
@@ -157,7 +197,10 @@ def assess(solution: Solution, box: Box, lags: float | None = None) -> Uncertain
     _, s, vt = np.linalg.svd(solution.jacobian, full_matrices=False)
     s_max = float(s[0]) if s.size and s[0] > 0 else 1.0
     b = _bread_of(s, vt)  # one SVD for the singular values, the sandwich and Gauss-Newton
-    cov_x = sandwich(solution, lags, b)
+    scores = left_out_scores(solution, b)
+    cov_x = _bartlett(scores, b, lags)
+    if lags is None:  # the bandwidth chosen from the data: lag 1 counted in full, guarded
+        cov_x = lag1_guarded(scores, b, cov_x, lag1_guard)
     gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
     few = effective_pairs(solution, b) < MIN_EFFECTIVE_PAIRS
     sw = np.maximum(np.diag(cov_x), 1e-300)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bench.coverage import load_dumps
-from bench.error_structure import main, pooled_lag1_std, structure
+from bench.error_structure import bartlett_std, main, pooled_lag1_std, structure
 from calib.solve import Box
 from calib.uncertainty import assess
 
@@ -60,18 +60,20 @@ def test_ma1_errors_read_as_ma1_and_a_slow_drift_as_more_than_lag_1(tmp_path):
     assert st.long_run_ratio > 1 + 2 * st.truth_acf[0] + 0.3
 
 
-def test_pooled_lag1_sigma_is_narrower_than_the_reported_one_on_ma1_errors(tmp_path):
+def test_lag1_sigmas_are_narrower_than_bartletts_on_ma1_errors(tmp_path):
     _dump_runs(tmp_path, 80, slow=0.0, seed=3)
-    z_pooled, z_reported = [], []
+    z_pooled, z_bartlett, z_reported = [], [], []
     for d in load_dumps([str(tmp_path)]):
         error = d.solution.x - d.x_true
         z_pooled += list(error / pooled_lag1_std(d.solution))
+        z_bartlett += list(error / bartlett_std(d))
         reported = assess(d.solution, Box(("a", "b"), np.zeros(2), np.ones(2), {}))
         z_reported += list(error / np.sqrt(np.diag(reported.covariance)))
     # MA(1) at -1/3: the Bartlett sandwich (lag 1 weighed by less than 1) is too wide; the
-    # pooled lag-1 credit brings the z-scores' spread nearer 1.
-    assert np.std(z_reported) < np.std(z_pooled) - 0.05
-    assert 0.8 < np.std(z_pooled) < 1.2
+    # pooled lag-1 credit and the engine's guarded lag 1 bring the z-scores' spread nearer 1.
+    assert np.std(z_bartlett) < np.std(z_pooled) - 0.05
+    assert np.std(z_bartlett) < np.std(z_reported) - 0.03
+    assert 0.8 < np.std(z_pooled) < 1.2 and 0.8 < np.std(z_reported) < 1.2
 
 
 def test_main_prints_both_tables_and_rejects_a_folder_without_dumps(tmp_path, capsys):
@@ -81,6 +83,7 @@ def test_main_prints_both_tables_and_rejects_a_folder_without_dumps(tmp_path, ca
     assert main([str(runs), "--lags", "2"]) == 0
     out = capsys.readouterr().out
     assert "lag 2: truth / scores" in out and "pooled lag-1 sigma" in out
+    assert "Bartlett alone" in out
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(SystemExit) as exc:

@@ -6,9 +6,10 @@ correlated; or a parameter resting on a few noisy pairs) and checks, over many
 replications, that z = error / sigma has a standard deviation near 1 and the truth lies
 within 2 sigma about 95 % of the time, where the Gauss-Newton sigma is shown to be wrong.
 At 120 pairs the Bartlett kernel's known small-sample bias remains, and the bounds say so:
-with negatively correlated neighbours it down-weights the lag-1 term (std z 0.8: a little
-wide), with positively correlated pairs it misses part of the long-run variance (std z
-1.2-1.3), in each case a fraction of the Gauss-Newton sigma's error (0.55 and 1.5-1.7).
+with negatively correlated neighbours it down-weights the lag-1 term (std z 0.81-0.83: a
+little wide; counting lag 1 in full, guarded, as reported: 0.84-0.87), with positively
+correlated pairs it misses part of the long-run variance (std z 1.2-1.3), in each case a
+fraction of the Gauss-Newton sigma's error (0.55 and 1.5-1.7).
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ from calib.uncertainty import (
     bread,
     effective_pairs,
     gauss_newton,
+    lag1_guarded,
     left_out_scores,
+    ma1,
     newey_west,
     pair_scores,
     sandwich,
@@ -99,7 +102,8 @@ def _assert_honest(z: np.ndarray, std_range: tuple[float, float], min_within: fl
 
 
 def test_shared_scans_negative_correlation_covered_where_gauss_newton_is_wide():
-    _assert_honest(_z(_shared_scan_errors, _reported), (0.75, 1.1), 0.95)
+    # 0.82: the Bartlett sandwich alone (std z 0.81-0.83) would not pass.
+    _assert_honest(_z(_shared_scan_errors, _reported), (0.82, 1.1), 0.95)
     gn = _z(_shared_scan_errors, gauss_newton)
     assert np.all(gn.std(axis=0, ddof=1) < 0.65)  # Gauss-Newton: far too wide here
 
@@ -181,8 +185,53 @@ def test_a_parameter_on_few_pairs_keeps_the_gauss_newton_floor_the_rest_do_not()
     b = bread(solution)
     n_eff = effective_pairs(solution, b)
     assert n_eff[2] <= 4.0 + 1e-9 and np.all(n_eff[:2] > 3 * MIN_EFFECTIVE_PAIRS)
-    gn, sw = np.diag(gauss_newton(solution)), np.diag(sandwich(solution))
+    guarded = lag1_guarded(left_out_scores(solution, b), b, sandwich(solution, b=b))
+    gn, sw = np.diag(gauss_newton(solution)), np.diag(guarded)
     got = np.diag(assess(solution, BOX).covariance)
     assert got[2] == pytest.approx(max(gn[2], sw[2]), rel=1e-12)
     np.testing.assert_allclose(got[:2], sw[:2], rtol=1e-12)  # no floor: the sandwich
     assert np.all(sw[:2] < gn[:2])  # ... here below Gauss-Newton (shared scans)
+
+
+def _guard_case(seed: int) -> tuple[Solution, np.ndarray, np.ndarray, np.ndarray]:
+    """A shared-scan fit: its solution, bread, left-out scores and Bartlett sandwich."""
+    rng = np.random.default_rng(seed)
+    solution = _fit(_design(rng), _shared_scan_errors(rng))
+    b = bread(solution)
+    return solution, b, left_out_scores(solution, b), sandwich(solution, b=b)
+
+
+def test_lag1_is_counted_in_full_and_the_correlations_kept():
+    solution, b, scores, bartlett = _guard_case(9)
+    cross = scores[1:].T @ scores[:-1]
+    np.testing.assert_allclose(ma1(scores), scores.T @ scores + cross + cross.T)
+    lagged = np.diag(b @ ma1(scores) @ b) * PAIRS / (PAIRS - PARAMS)
+    got = lag1_guarded(scores, b, bartlett)
+    expected = np.maximum(lagged, 0.9 * np.diag(bartlett))
+    np.testing.assert_allclose(np.diag(got), expected, rtol=1e-12)
+    assert np.any(np.diag(got) < np.diag(bartlett))  # lag -0.4: Bartlett was wide
+    corr = lambda c: c / np.sqrt(np.outer(np.diag(c), np.diag(c)))  # noqa: E731
+    np.testing.assert_allclose(corr(got), corr(bartlett), rtol=1e-12)
+    np.testing.assert_allclose(assess(solution, BOX).covariance, got, rtol=1e-12)
+
+
+def test_a_lag1_estimate_far_too_negative_is_floored_by_the_guard():
+    _, b, scores, bartlett = _guard_case(10)
+    # Each score followed by its own negative, a little less: lag 1 near -0.5, the MA(1)
+    # variance near none.
+    alternating = np.repeat(scores[: PAIRS // 2], 2, axis=0)
+    alternating[1::2] *= -0.98
+    lagged = np.diag(b @ ma1(alternating) @ b)
+    floor = 0.9 * np.diag(bartlett)
+    assert np.all(lagged * PAIRS / (PAIRS - PARAMS) < floor)
+    np.testing.assert_allclose(np.diag(lag1_guarded(alternating, b, bartlett)), floor)
+
+
+def test_without_the_guard_or_with_lags_given_the_reported_is_bartlett():
+    solution, _, _, bartlett = _guard_case(11)
+    np.testing.assert_allclose(
+        assess(solution, BOX, lags=2).covariance, sandwich(solution, lags=2), rtol=1e-12
+    )
+    without = assess(solution, BOX, lag1_guard=None).covariance
+    np.testing.assert_allclose(without, bartlett, rtol=1e-12)
+    assert not np.allclose(assess(solution, BOX).covariance, bartlett, rtol=1e-3)
