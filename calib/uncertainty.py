@@ -165,9 +165,14 @@ def lag1_guarded(
     if guard is None:
         return cov_x
     lagged = np.diag(_sandwich_of(b, ma1(scores), len(scores)))
-    own = np.maximum(np.diag(cov_x), 1e-300)
-    scale = np.sqrt(np.maximum(lagged, guard * own) / own)
-    return cov_x * np.outer(scale, scale)
+    return with_variances(cov_x, np.maximum(lagged, guard * np.diag(cov_x)))
+
+
+def with_variances(cov: np.ndarray, variances: np.ndarray) -> np.ndarray:
+    """``cov`` rescaled per parameter to ``variances``, its correlations kept."""
+    own = np.maximum(np.diag(cov), 1e-300)
+    scale = np.sqrt(np.maximum(variances, 0.0) / own)
+    return cov * np.outer(scale, scale)
 
 
 def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
@@ -203,9 +208,8 @@ def assess(
         cov_x = lag1_guarded(scores, b, cov_x, lag1_guard)
     gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
     few = effective_pairs(solution, b) < MIN_EFFECTIVE_PAIRS
-    sw = np.maximum(np.diag(cov_x), 1e-300)
-    scale = np.where(few, np.sqrt(np.maximum(gn, sw) / sw), 1.0)
-    cov_x = cov_x * np.outer(scale, scale)
+    sw = np.diag(cov_x)
+    cov_x = with_variances(cov_x, np.where(few, np.maximum(gn, sw), sw))
     cov = cov_x * np.outer(box.half, box.half)
     std_x = np.sqrt(np.maximum(np.diag(cov_x), gn))
     std = {n: float(v) for n, v in zip(box.names, np.sqrt(np.diag(cov)), strict=True)}
