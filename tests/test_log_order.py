@@ -3,15 +3,25 @@ log-time order, and hands a log whose chunks overlap in time to the library."""
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType
 
 from contract.log import read_log
-from contract.mcap_reader import FastDecoderFactory, LogError, chunks_in_time_order, iter_file
+from contract.mcap_reader import (
+    FastDecoderFactory,
+    LogError,
+    chunk_messages,
+    chunks_in_time_order,
+    iter_file,
+)
 from contract.messages import stamp_ns
 from contract.writer import LogWriter
 
@@ -123,3 +133,35 @@ def test_a_damaged_chunk_in_a_finished_log_is_a_clear_error(tmp_path, damage):
     path.write_bytes(bytes(data))
     with pytest.raises(LogError, match=r"log\.mcap: damaged after \d+ messages"):
         read_log(path, joint_names=("w",))
+
+
+def _chunk(records: bytes) -> Chunk:
+    return Chunk(compression="", data=records, message_end_time=0, message_start_time=0,
+                 uncompressed_crc=0, uncompressed_size=len(records))
+
+
+def _message(channel: int, log_time: int, data: bytes) -> bytes:
+    body = struct.pack("<HIQQ", channel, 0, log_time, log_time) + data
+    return struct.pack("<BQ", 0x05, len(body)) + body
+
+
+def test_chunk_messages_walks_the_records_as_the_library_does():
+    other = struct.pack("<BQ", 0x01, 3) + b"abc"  # not a message: passed over
+    records = _message(1, 20, b"first") + other + _message(2, 10, b"") + _message(1, 5, b"x")
+    assert chunk_messages(_chunk(records), {1, 2}) == [
+        (20, 1, b"first"), (10, 2, b""), (5, 1, b"x"),
+    ]
+    assert chunk_messages(_chunk(records), {2}) == [(10, 2, b"")]
+    library = [(m.log_time, m.channel_id, m.data) for m in breakup_chunk(_chunk(records))
+               if isinstance(m, Message)]
+    assert chunk_messages(_chunk(records), {1, 2}) == library
+
+
+@pytest.mark.parametrize(("records", "said"), [
+    (_message(1, 5, b"abc")[:-1], r"length \(25 bytes at byte 9\) runs past its chunk's end"),
+    (_message(1, 5, b"") + b"\x05\x00", r"record header at byte 31 runs past"),
+    (struct.pack("<BQ", 0x05, 4) + b"\x01\x00\x00\x00", r"message record of 4 bytes, shorter"),
+])
+def test_chunk_messages_names_a_record_that_does_not_fit(records, said):
+    with pytest.raises(McapError, match=said):
+        chunk_messages(_chunk(records), {1})
