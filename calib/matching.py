@@ -300,10 +300,10 @@ class PairMatcher:
                 np.asarray(pose, float), 0.0, np.inf, False, "too few points",
                 DropReason.TOO_FEW_POINTS,
             )
-        information = None
+        information, asked = None, None
         if s.line_iterations:
-            pose, information = self._point_to_line(target, source, pose)
-        overlap, rmse = self.quality(target, source, pose)
+            pose, information, asked = self._point_to_line(target, source, pose)
+        overlap, rmse = self.quality(target, source, pose, asked)
         if overlap < s.min_overlap:
             return Match(
                 pose, overlap, rmse, False, f"overlap {overlap:.2f} < {s.min_overlap}",
@@ -326,9 +326,10 @@ class PairMatcher:
 
     def _point_to_line(
         self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """:meth:`point_to_line`'s pose and its information (``Match.information``; None
-        when no iteration had enough points)."""
+    ) -> tuple[np.ndarray, np.ndarray | None, Asked]:
+        """:meth:`point_to_line`'s pose, its information (``Match.information``; None
+        when no iteration had enough points), and what it asked the target's tree (for
+        :meth:`quality`)."""
         s = self.settings
         last = None
         if not isinstance(target, Target):
@@ -342,6 +343,7 @@ class PairMatcher:
             src_x, src_y = src.normal_x[use], src.normal_y[use]
         pose = np.asarray(pose, dtype=float).copy()
         nearest = MovingNearest(target.tree, s.line_max_distance)
+        asked = Asked(nearest, use)
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
             d, idx = nearest.query(moved)
@@ -378,8 +380,8 @@ class PairMatcher:
             if abs(step[0]) < 1e-7 and abs(step[1]) < 1e-7 and abs(step[2]) < 1e-8:
                 break
         if last is None or not s.weigh_matches:
-            return pose, None
-        return pose, self._information(target, pose, *last)
+            return pose, None, asked
+        return pose, self._information(target, pose, *last), asked
 
     @staticmethod
     def _information(
@@ -408,13 +410,38 @@ class PairMatcher:
         return prepared
 
     def quality(
-        self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray
+        self, target: Target | np.ndarray, source: np.ndarray, pose: np.ndarray,
+        asked: Asked | None = None,
     ) -> tuple[float, float]:
-        """Fraction of source points within the inlier distance, and their RMS distance."""
+        """Fraction of source points within the inlier distance, and their RMS distance.
+        ``asked``: the polish's nearest neighbours of the points it used, whose candidates
+        answer for those points (the tree's answers, at a fraction of the cost)."""
         tree = target.tree if isinstance(target, Target) else cKDTree(target)
         bound = self.settings.inlier_distance
-        d, _ = tree.query(transform_points(pose, source), distance_upper_bound=bound)
+        moved = transform_points(pose, source)
+        if asked is not None and asked.fits(bound, len(source)):
+            d = np.empty(len(source))
+            d[asked.use] = asked.nearest.query(moved[asked.use])[0]
+            rest = ~asked.use
+            if rest.any():
+                d[rest] = tree.query(moved[rest], distance_upper_bound=bound)[0]
+        else:
+            d, _ = tree.query(moved, distance_upper_bound=bound)
         inliers = d < bound
         overlap = float(inliers.mean())
         rmse = float(np.sqrt(np.mean(d[inliers] ** 2))) if inliers.any() else np.inf
         return overlap, rmse
+
+
+@dataclass(frozen=True)
+class Asked:
+    """The polish's nearest neighbours (``nearest``) of the source points it used (``use``,
+    of all the source's points)."""
+
+    nearest: MovingNearest
+    use: np.ndarray
+
+    def fits(self, bound: float, n_source: int) -> bool:
+        """Whether they can answer a query of all ``n_source`` points within ``bound``."""
+        return (self.nearest.bound == bound and len(self.use) == n_source
+                and self.nearest.asked(int(self.use.sum())))

@@ -48,6 +48,11 @@ class MovingNearest:
         self._reach = np.minimum(d.reshape(len(moved), self.candidates)[:, -1],
                                  self.bound + self.margin)
 
+    def asked(self, n_points: int) -> bool:
+        """Whether the tree has been asked about ``n_points`` points (later queries of as
+        many points take its candidates)."""
+        return self._anchor is not None and len(self._anchor) == n_points
+
     def query(self, moved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest target point of each row of ``moved`` (N, 2) within the bound."""
         if self._anchor is None or len(self._anchor) != len(moved):

@@ -83,3 +83,30 @@ def test_inner_points_of_unordered_points_leave_nothing_out():
     rng = np.random.default_rng(1)
     points = rng.uniform(-3.0, 3.0, (200, 2))
     assert inner_points(points, 2).all()
+
+
+def test_the_polish_answers_for_its_points_in_the_quality_check(views, monkeypatch):
+    """quality() with the polish's neighbours (every point away from line ends: the
+    candidates; the rest: the tree) says what the tree alone says, and is what a match
+    reports."""
+    poses, scans = views
+    matcher = PairMatcher(MatchSettings())
+    asked_at = []
+    quality = PairMatcher.quality
+
+    def spy(self, target, source, pose, asked=None):
+        asked_at.append(asked is not None and asked.fits(self.settings.inlier_distance,
+                                                         len(source)))
+        return quality(self, target, source, pose, asked)
+
+    monkeypatch.setattr(PairMatcher, "quality", spy)
+    for i in range(0, 120, 10):
+        target, source = scans[i], scans[i + 8]
+        start = relative(poses[i], poses[i + 8]) + np.array([0.01, -0.01, 0.005])
+        m = matcher.polish(matcher.target(target), source, start)
+        alone = quality(matcher, matcher.target(target), source, m.pose)
+        assert np.isclose(m.overlap, alone[0], rtol=0, atol=1e-15)
+        assert np.isclose(m.rmse, alone[1], rtol=1e-12)
+    assert asked_at and all(asked_at)
+    # Points near line ends were left to the tree: both ways were taken.
+    assert not all(inner_points(s, 2).all() for s in scans[:128])
