@@ -25,6 +25,7 @@ from calib.lasers import calibrate_lasers
 from calib.models import get_model
 from calib.motions import LaserMotions
 from calib.odometry import Odometry
+from calib.pairs import make_pairs, spread
 from calib.passes import dropped, laser_motions, solve_pairs
 from calib.settings import Progress, Settings, settings_from_spec, settings_from_table
 from calib.solve import Box, Solution
@@ -76,14 +77,15 @@ class _Passes:
         start: np.ndarray | None,
         previous: LaserMotions | None = None,
         polished_again: bool = False,
+        pairs: np.ndarray | None = None,
     ) -> tuple[LaserMotions, PairCost, Solution]:
-        """Match the pairs of ``ks`` (deskewed with ``params``) and solve; refuse a pass whose
-        matches mostly disagree with odometry. ``polished_again``: a warm refining pass
-        follows (calib.motions.FIRST)."""
+        """Match the pairs of ``ks`` (deskewed with ``params``; ``pairs``: only these) and
+        solve; refuse a pass whose matches mostly disagree with odometry.
+        ``polished_again``: a warm refining pass follows (calib.motions.FIRST)."""
         settings, box = self.settings, self.box
         motions = self.timed(
             "match_s", laser_motions, self.log, self.odometry, self.t0, ks.keys, ks.times,
-            params, settings, self.progress, ks.groups, previous, polished_again,
+            params, settings, self.progress, ks.groups, previous, polished_again, False, pairs,
         )
         cost, solution = self.timed(
             "optimise_s", solve_pairs, motions, self.odometry, box, settings, self.progress,
@@ -106,6 +108,10 @@ class _Passes:
                 + guess_hints(cost, box, solution.x, self.spec.initial)
             )
         return motions, cost, solution
+
+
+# A thinned first pass matches runs of this many consecutive pairs (calib.pairs.spread).
+FIRST_PASS_RUN = 5
 
 
 def _odometry(log: LogData, spec: RobotFile, settings: Settings) -> tuple[Odometry, int, Box]:
@@ -153,8 +159,12 @@ def calibrate(
     keys_info: dict[str, Any] = {
         "chosen_by": "fixed" if settings.key_selection == "fixed" else "default"
     }
+    every = make_pairs(len(ks.keys), settings.pairing, ks.groups)
+    first_pairs = (
+        every[spread(len(every), settings.first_pass_pairs, FIRST_PASS_RUN)] if refine else every
+    )
     motions, cost, solution = passes.run(
-        ks, dict(spec.initial), None, None, refine and settings.match.warm_refine
+        ks, dict(spec.initial), None, None, refine and settings.match.warm_refine, first_pairs
     )
     if refine:
         first_ks, first_motions, first_solution = ks, motions, solution
@@ -175,7 +185,10 @@ def calibrate(
         )
     unc = assess(solution, box)
     if refine and not same and keys_info["chosen_by"] == "information":
-        ratio = sigma_ratio(assess(first_solution, box), unc, box.names)
+        # A first pass over some of its pairs: its sigma as all of them would give.
+        ratio = sigma_ratio(assess(first_solution, box), unc, box.names) / math.sqrt(
+            len(first_pairs) / len(every)
+        )
         keys_info["sigma_ratio_to_first_pass"] = ratio
         if ratio >= 1.0:  # the shorter spacing did not deliver: refine at the first's
             shorter, ks = ks.segment_length, first_ks
@@ -185,6 +198,8 @@ def calibrate(
             )
             motions, cost, solution = passes.run(ks, deskewed_with, first_solution.x, warm)
             unc = assess(solution, box)
+    if len(first_pairs) < len(every):
+        keys_info["first_pass_pairs"] = len(first_pairs)
     result = _result(log, spec, passes, ks, keys_info, motions, cost, solution, unc, started)
     if disagree(cost, solution) and unc.at_edge:
         raise InsufficientData(

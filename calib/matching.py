@@ -228,10 +228,15 @@ PREPARED_KEPT = 4
 class PairMatcher:
     """Register a source scan to a target scan with KISS-ICP (point-to-point, robust)."""
 
-    def __init__(self, settings: MatchSettings | None = None) -> None:
+    def __init__(
+        self, settings: MatchSettings | None = None,
+        prepared: dict[tuple[int, int], Target] | None = None,
+    ) -> None:
+        """``prepared``: the scans prepared as targets, shared with other matchers whose
+        settings prepare them alike (``line_neighbours``, ``line_end_beams``)."""
         self.settings = settings or MatchSettings()
         s = self.settings
-        self._prepared: dict[tuple[int, int], Target] = {}
+        self._prepared: dict[tuple[int, int], Target] = {} if prepared is None else prepared
         self._registration = kiss._Registration(
             max_num_iterations=s.max_iterations,
             convergence_criterion=s.convergence,
@@ -265,6 +270,22 @@ class PairMatcher:
         pose = self._stages(target3, source3, guess, every, (0.0,) * n, cheap=False)
         second = self.polish(lines, source, pose)
         return second if second.ok else first
+
+    def polish_from(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
+        """The polish straight from ``guess`` (no KISS-ICP stages) when the guess lay in its
+        basin: the polished pose moves no source point by more than half the polish's
+        correspondence distance from where the guess put it, and passes the checks. Else
+        the full match from ``guess``: a guess a few centimetres off can polish into a
+        wrong pose that passes the checks."""
+        polished = self.polish(self.target(target), source, guess)
+        if polished.ok and len(source):
+            step = np.asarray(polished.pose, dtype=float) - np.asarray(guess, dtype=float)
+            reach = float(np.max(np.hypot(source[:, 0], source[:, 1])))
+            turn = abs(float(np.angle(np.exp(1j * step[2]))))
+            moved = float(np.hypot(step[0], step[1])) + reach * turn  # a bound, at most
+            if moved <= 0.5 * self.settings.line_max_distance:
+                return polished
+        return self.match(target, source, guess)
 
     def _stages(
         self,

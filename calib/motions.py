@@ -99,9 +99,11 @@ def scan_motions(
 ) -> LaserMotions:
     """Match each pair's scans once with KISS-ICP, the guess from odometry (initial p).
 
-    With ``previous`` (the same pairs matched with scans deskewed by other parameters),
-    each pair is only polished again from its previous pose: deskewing with a nearby
-    solution moves the points by millimetres, well inside the point-to-line basin.
+    With ``previous`` (pairs of the same key instants matched with scans deskewed by
+    other parameters: ``params`` are then a solution), each of its pairs is only polished
+    again from its previous pose (deskewing with a nearby solution moves the points by
+    millimetres, well inside the point-to-line basin); a pair it lacks is polished from
+    the odometry guess (``POLISH``).
     ``polished_again``: a warm refining pass will polish these matches again, so they
     take ``first_iterations`` point-to-line iterations. ``keep_points``: the result keeps
     each key scan's deskewed points (``LaserMotions.key_points``).
@@ -118,16 +120,21 @@ def scan_motions(
             )
         return points[n]
 
-    if previous is not None:
-        starts, how = previous.motion, WARM
-    else:
-        starts = np.array(
-            [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
-        ).reshape(-1, 3)
-        how = FIRST if polished_again else FULL
+    starts = np.array(
+        [laser_of_robot(extrinsic, relative(robot[i], robot[j])) for i, j in pairs]
+    ).reshape(-1, 3)
+    how = [FIRST if polished_again else FULL] * len(pairs)
+    if previous is not None:  # its pairs polished again, any others from odometry
+        earlier = {(int(i), int(j)): n for n, (i, j) in enumerate(previous.pairs)}
+        for n, (i, j) in enumerate(pairs):
+            before = earlier.get((int(i), int(j)))
+            if before is None:
+                how[n] = POLISH
+            else:
+                starts[n], how[n] = previous.motion[before], WARM
     # A generator: workers match the first pairs while the later scans are deskewed.
     tasks = (
-        (key_points(int(i)), key_points(int(j)), starts[n], how)
+        (key_points(int(i)), key_points(int(j)), starts[n], how[n])
         for n, (i, j) in enumerate(pairs)
     )
     motion = np.zeros((len(pairs), 3))
@@ -151,8 +158,10 @@ def scan_motions(
 
 
 # How a pair is matched: in full; in full with first_iterations (a warm re-polish will
-# follow); or only polished again from a previous match (refine_iterations).
-FULL, FIRST, WARM = "full", "first", "warm"
+# follow); only polished again from a previous match (refine_iterations); or polished
+# (line_iterations) from an odometry guess with calibrated parameters, which lands in the
+# polish's basin as the KISS-ICP stages do, matched in full only if that fails its checks.
+FULL, FIRST, WARM, POLISH = "full", "first", "warm", "polish"
 Task = tuple[np.ndarray, np.ndarray, np.ndarray, str]  # target, source, start, how
 # Fewer pairs than this are matched in this process unless workers were started ahead
 # (``match_workers``): starting the fork server and its workers (about half a second)
@@ -168,16 +177,19 @@ def _match_one(task: Task) -> Match:
     assert _matcher is not None and _first is not None and _refiner is not None
     if how == WARM:
         return _refiner.polish(_refiner.target(target), source, start)
+    if how == POLISH:
+        return _matcher.polish_from(target, source, start)
     return (_first if how == FIRST else _matcher).match(target, source, start)
 
 
 def _init_worker(settings: MatchSettings) -> None:
     global _matcher, _first, _refiner
-    _matcher = PairMatcher(settings)
+    prepared: dict = {}  # one cache of prepared scans: a pass mixes the ways of matching
+    _matcher = PairMatcher(settings, prepared)
     first = settings.first_iterations or settings.line_iterations
-    _first = PairMatcher(replace(settings, line_iterations=first))
+    _first = PairMatcher(replace(settings, line_iterations=first), prepared)
     iterations = settings.refine_iterations or settings.line_iterations
-    _refiner = PairMatcher(replace(settings, line_iterations=iterations))
+    _refiner = PairMatcher(replace(settings, line_iterations=iterations), prepared)
 
 
 def _pool(settings: MatchSettings, workers: int, method: str = "forkserver") -> Pool:

@@ -77,6 +77,18 @@ def split_at_gaps(times: np.ndarray, factor: float = 5.0) -> np.ndarray:
     return np.concatenate(([0], np.cumsum(dt > factor * median))).astype(int)
 
 
+def spread(count: int, at_most: int, run: int = 1) -> np.ndarray:
+    """Indices of at most ``at_most`` of ``count`` items in runs of ``run`` consecutive
+    ones, the runs evenly spread from the first item to the last (all of them when
+    ``at_most`` is 0 or no fewer than ``count``). Consecutive pairs share key scans: a run
+    of them prepares one scan a pair for matching, where single pairs prepare two."""
+    if at_most <= 0 or count <= at_most:
+        return np.arange(count)
+    run = max(1, min(run, at_most))
+    starts = np.linspace(0, count - run, at_most // run).round().astype(int)
+    return np.unique((starts[:, None] + np.arange(run)).ravel())
+
+
 def make_pairs(
     n_keys: int, pairing: str = "consecutive", groups: np.ndarray | None = None
 ) -> np.ndarray:

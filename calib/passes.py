@@ -29,13 +29,16 @@ def laser_motions(
     previous: LaserMotions | None = None,
     polished_again: bool = False,
     keep_points: bool = False,
+    pairs: np.ndarray | None = None,
 ) -> LaserMotions:
     """The laser's motion for each pair of key instants (scans deskewed with p); with
     ``groups`` (the log segment of each key), no pair spans two segments; with
     ``previous`` (the same pairs' earlier matches), each pair is polished again from it;
     ``polished_again``: a later pass will polish these matches again (fewer iterations);
-    ``keep_points``: keep the key scans' deskewed points (``LaserMotions.key_points``)."""
-    pairs = make_pairs(len(keys), settings.pairing, groups)
+    ``keep_points``: keep the key scans' deskewed points (``LaserMotions.key_points``);
+    ``pairs``: these pairs (P, 2) into ``keys`` only, not every pair of the pairing."""
+    if pairs is None:
+        pairs = make_pairs(len(keys), settings.pairing, groups)
     if log.scans is not None:
         return scan_motions(
             log.scans,

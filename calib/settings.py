@@ -33,6 +33,12 @@ class Settings:
     # calib.spacing.CANDIDATES (segment_length is the first pass's and the default);
     # "fixed": segment_length / segment_angle as given (set when a robot file gives them).
     key_selection: str = "information"
+    # A first pass that a refining pass follows matches at most this many pairs, in runs
+    # spread evenly (0: every pair): its solution only deskews the refining pass's scans
+    # and starts its polish. The refining pass polishes the pairs it left out from the
+    # first solution's odometry, without the KISS-ICP stages (calib.motions.POLISH). A
+    # 20-minute log's 566 pairs took the first pass 2.5 of 6.7 s (docs/benchmarks.md).
+    first_pass_pairs: int = 200
     gap_factor: float = 5.0  # a stream interval > this x its median period is a gap
     match: MatchSettings = field(default_factory=MatchSettings)
     solve: SolveSettings = field(default_factory=SolveSettings)

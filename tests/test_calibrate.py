@@ -100,3 +100,25 @@ def test_clocks_that_disagree_beyond_the_box_are_named(sim_logs):
         result = exc.result
     assert "time_offset" in result.at_edge
     assert any("clocks disagree" in w for w in result.warnings), result.warnings
+
+
+def test_a_thinned_first_pass_finds_what_every_pair_finds(sample_data):
+    """A first pass over some of the pairs (``first_pass_pairs``: 200 on a long log; 30 of
+    this log's ~70 here) only deskews and starts the refining pass, which matches every
+    pair: the result is as accurate, within a fraction of its sigma of every pair's."""
+    from dataclasses import replace
+
+    from calib.calibrate import Settings
+
+    name = "sample_tricycle"
+    spec = load_robot(sample_data / f"{name}.robot.toml")
+    log = load_log(sample_data / f"{name}.mcap", spec)
+    every = calibrate(log, spec)
+    thinned = calibrate(log, spec, replace(Settings(), first_pass_pairs=30))
+    assert "first_pass_pairs" not in every.keys and thinned.keys["first_pass_pairs"] == 30
+    assert thinned.pairs >= every.pairs - 2  # the refining pass matched them all
+    assert_within_tolerance(spec, thinned, load_truth(sample_data / f"{name}.truth.json"))
+    for n in spec.estimated:
+        gap = abs(thinned.parameters[n] - every.parameters[n])
+        assert gap < 0.5 * every.uncertainty[n], n
+        assert 0.9 < thinned.uncertainty[n] / every.uncertainty[n] < 1.1, n

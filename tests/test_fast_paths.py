@@ -374,3 +374,31 @@ def test_a_warm_re_polish_of_a_scan_with_too_few_points_rejects_the_pair():
             matches = list(motions.match_all(tasks, settings))
         assert [m.rejected for m in matches[:-1]] == [DropReason.TOO_FEW_POINTS] * 5
         assert matches[-1].ok
+
+
+def test_a_pair_new_to_the_refining_pass_is_polished_from_odometry():
+    """A pair the thinned first pass left out (``POLISH``) is polished from its odometry
+    guess with ``line_iterations``, without the KISS-ICP stages; a guess outside the
+    polish's basin is matched in full instead, even where the polish from it would pass
+    the checks at a wrong pose (in this process and in workers)."""
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings, PairMatcher
+
+    base = replace(MatchSettings(), line_iterations=10, refine_iterations=2, workers=1)
+    near = [(t, s, p, motions.POLISH) for t, s, p, _ in _room_tasks(True)]
+    far = [(t, s, p + [0.25, 0.2, 0.3], motions.POLISH) for t, s, p, _ in near]
+    truth = [[0.05, 0, 0], [0.1, 0, 0], [0.15, 0, 0]]
+    matcher = PairMatcher(base)
+    polished = [matcher.polish(matcher.target(t), s, p) for t, s, p, _ in near]
+    assert all(m.ok for m in polished)
+    wrong = [matcher.polish(matcher.target(t), s, p) for t, s, p, _ in far]
+    assert any(m.ok and np.abs(m.pose - x).max() > 0.01 for m, x in zip(wrong, truth, strict=True))
+    in_full = [matcher.match(t, s, p) for t, s, p, _ in far]
+    np.testing.assert_allclose([m.pose for m in in_full], truth, atol=1e-3)
+    for settings in (base, replace(base, workers=2)):
+        with motions.match_workers(settings):
+            got = list(motions.match_all(near + far, settings))
+        np.testing.assert_array_equal([m.pose for m in got[:3]], [m.pose for m in polished])
+        np.testing.assert_array_equal([m.pose for m in got[3:]], [m.pose for m in in_full])

@@ -8,7 +8,7 @@ import pytest
 from calib.cost import PairCost
 from calib.models import get_model
 from calib.odometry import Odometry
-from calib.pairs import key_instants, make_pairs, standstill_edges
+from calib.pairs import key_instants, make_pairs, spread, standstill_edges
 from calib.solve import Box, Optimiser, SolveSettings, chi2_quantile
 from calib.uncertainty import assess
 from contract.se2 import conjugate, inverse, relative
@@ -221,3 +221,16 @@ def test_cost_is_zero_at_truth_against_independent_laser_motions():
     assert cost.position_cost(INITIAL) > 1e-4
     wrong_yaw = dict(TRUE, laser_yaw=TRUE["laser_yaw"] + 0.01)
     assert np.abs(cost.pair_errors(wrong_yaw)[:, :2]).max() > 1e-4
+
+
+def test_spread_takes_runs_evenly_from_first_to_last():
+    picked = spread(566, 200, 5)
+    assert len(picked) == 200 and picked[0] == 0 and picked[-1] == 565
+    runs = np.split(picked, np.flatnonzero(np.diff(picked) > 1) + 1)
+    assert [len(r) for r in runs] == [5] * 40  # runs of consecutive items, none merged
+    starts = np.array([r[0] for r in runs])
+    assert np.ptp(np.diff(starts)) <= 1  # evenly spaced
+    assert np.array_equal(spread(150, 200, 5), np.arange(150))  # fewer: all of them
+    assert np.array_equal(spread(566, 0, 5), np.arange(566))  # 0: all of them
+    assert np.array_equal(spread(10, 4), [0, 3, 6, 9])  # single items
+    assert np.array_equal(spread(10, 3, 5), [0, 1, 2])  # a run no longer than asked
