@@ -44,6 +44,9 @@ class MatchSettings:
     # Symmetric point-to-line: each correspondence's normal is the mean of the target's and
     # the source's local normals, so neither scan's normal noise biases the match.
     line_symmetric: bool = True
+    # The polish stops once a step moves the pose less than this (m; its heading a tenth
+    # of it in rad), or after its iterations. 1e-7 before the converging refining pass.
+    line_stop: float = 1e-5
     line_max_distance: float = 0.05
     line_kernel: float = 0.01
     # The Cauchy scale is at least this many robust sigmas (1.4826 MAD) of the current
@@ -76,11 +79,12 @@ class MatchSettings:
     # The refining pass (scans deskewed with the first solution, same key instants):
     # True re-polishes each pair from its first match; False matches again from odometry.
     warm_refine: bool = True
-    # Point-to-line iterations of that warm re-polish (0: line_iterations). The scans
-    # deskewed again move by millimetres, so the pose is already near: 5 iterations leave
-    # every parameter within 2 % of its sigma of 10 iterations' on the speed log, for half
-    # the refining pass's matching time (docs/benchmarks.md).
-    refine_iterations: int = 5
+    # Point-to-line iterations of that warm re-polish at most (0: line_iterations): it runs
+    # until it converges (line_stop). A match along a wall or a corridor walks a
+    # millimetre an iteration for 20 iterations; stopping at 5 left that walk in the
+    # result. 30 with a 0.01 mm stop: 10-14 % less wheel error on the 240-degree scanner,
+    # 1-3 % less on the 360-degree one, at no cost in time (docs/benchmarks.md).
+    refine_iterations: int = 30
     # Point-to-line iterations of a pass whose matches a warm refining pass polishes again
     # (0: line_iterations): its matches give only the first solution and the refining
     # pass's starts, so they need not converge to the micrometre; 10 -> 6: a quarter fewer
@@ -398,7 +402,8 @@ class PairMatcher:
             step = _solve3(jac.T @ (jac * w[:, None]), -(jac.T @ (w * r)))
             pose += step
             last = (pair, px, py, w, r)
-            if abs(step[0]) < 1e-7 and abs(step[1]) < 1e-7 and abs(step[2]) < 1e-8:
+            stop = s.line_stop
+            if abs(step[0]) < stop and abs(step[1]) < stop and abs(step[2]) < 0.1 * stop:
                 break
         if last is None or not s.weigh_matches:
             return pose, None, asked

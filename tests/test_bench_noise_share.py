@@ -71,12 +71,12 @@ def test_compare_pairs_runs_by_world_and_draw():
 
 
 def test_settings_go_where_they_belong_typed_as_their_defaults():
-    overrides = parse_settings(["refine_iterations=30", "refine_matches=false",
+    overrides = parse_settings(["refine_iterations=12", "refine_matches=false",
                                 "line_kernel_sigmas=4"])
     assert overrides == {"top": {"refine_matches": False},
-                         "match": {"refine_iterations": 30, "line_kernel_sigmas": 4.0}}
+                         "match": {"refine_iterations": 12, "line_kernel_sigmas": 4.0}}
     settings = settings_of(overrides)
-    assert settings.match.refine_iterations == 30 and not settings.refine_matches
+    assert settings.match.refine_iterations == 12 and not settings.refine_matches
 
 
 @pytest.mark.parametrize("item, named", [("nosuch=1", "nosuch"), ("refine_iterations=x", "x"),

@@ -402,3 +402,32 @@ def test_a_pair_new_to_the_refining_pass_is_polished_from_odometry():
             got = list(motions.match_all(near + far, settings))
         np.testing.assert_array_equal([m.pose for m in got[:3]], [m.pose for m in polished])
         np.testing.assert_array_equal([m.pose for m in got[3:]], [m.pose for m in in_full])
+
+
+def test_the_polish_stops_once_it_converges(monkeypatch):
+    """The polish stops at the first step smaller than ``line_stop`` (its heading a tenth of
+    it): a coarse stop ends sooner than a fine one, near where the fine one ends."""
+    from dataclasses import replace
+
+    import calib.matching as matching
+
+    noise = np.random.default_rng(3).normal(0.0, 0.005, (800, 2))
+    tasks = [(t, s + noise, p) for t, s, p, _ in _room_tasks(True)]
+    solve = matching._solve3
+    steps = []
+
+    def counted(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        steps.append(1)
+        return solve(a, b)
+
+    monkeypatch.setattr(matching, "_solve3", counted)
+
+    def polished(stop: float) -> tuple[np.ndarray, int]:
+        steps.clear()
+        m = matching.PairMatcher(replace(matching.MatchSettings(), line_iterations=30,
+                                         line_stop=stop))
+        return np.array([m.point_to_line(t, s, p) for t, s, p in tasks]), len(steps)
+
+    (coarse, n_coarse), (fine, n_fine) = polished(1e-3), polished(1e-9)
+    assert n_coarse < n_fine <= 30 * len(tasks)
+    assert 0 < np.abs(coarse - fine).max() < 1e-3
