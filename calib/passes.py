@@ -33,7 +33,8 @@ def laser_motions(
 ) -> LaserMotions:
     """The laser's motion for each pair of key instants (scans deskewed with p); with
     ``groups`` (the log segment of each key), no pair spans two segments; with
-    ``previous`` (the same pairs' earlier matches), each pair is polished again from it;
+    ``previous`` (earlier matches of pairs of the same keys), each of its pairs is polished
+    again from it and any other from odometry (calib.motions.POLISH);
     ``polished_again``: a later pass will polish these matches again (fewer iterations);
     ``keep_points``: keep the key scans' deskewed points (``LaserMotions.key_points``);
     ``pairs``: these pairs (P, 2) into ``keys`` only, not every pair of the pairing."""
