@@ -38,6 +38,7 @@ class Settings:
     # and starts its polish. The refining pass polishes the pairs it left out from the
     # first solution's odometry, without the KISS-ICP stages (calib.motions.POLISH). A
     # 20-minute log's 566 pairs took the first pass 2.5 of 6.7 s (docs/benchmarks.md).
+    # Several lasers ([lasers], calib.lasers) match every pair in both passes.
     first_pass_pairs: int = 200
     gap_factor: float = 5.0  # a stream interval > this x its median period is a gap
     match: MatchSettings = field(default_factory=MatchSettings)
