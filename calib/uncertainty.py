@@ -37,7 +37,8 @@ MAX_RHO = 0.97  # the AR(1) coefficients of Andrews' rule are clipped to +-MAX_R
 # A parameter whose information rests on fewer effective pairs than this: its sandwich
 # variance is the square of a handful of residuals (on a 240-degree scanner the time
 # offset's can sit 86 % on the first pair, where the robot starts), too noisy to trust;
-# it is reported no smaller than the Gauss-Newton one, whose noise is pooled over all pairs.
+# it is reported no smaller than :func:`lag1_gauss_newton`'s, whose noise is pooled over
+# all pairs (docs/benchmarks.md, "Twelfth round").
 MIN_EFFECTIVE_PAIRS = 10.0
 # Each parameter's variance is its MA(1) sandwich's, but no less than this fraction of the
 # Bartlett sandwich's: the lag-1 estimate from some 70 pairs can come out far too negative.
@@ -175,6 +176,24 @@ def with_variances(cov: np.ndarray, variances: np.ndarray) -> np.ndarray:
     return cov * np.outer(scale, scale)
 
 
+def lag1_gauss_newton(solution: Solution, b: np.ndarray) -> np.ndarray:
+    """Per parameter, the Gauss-Newton variance with the residuals' lag 1 modelled: the
+    residuals' covariance S0 and lag-1 cross-covariance S1 (rows x rows), each pooled over
+    every pair, propagated through the Jacobian, b (sum J_p' S0 J_p + sum (J_p+1' S1 J_p +
+    its transpose)) b; scaled by n/(n-k) as sigma^2 is. Where a parameter rests on a
+    handful of pairs, its sandwich is the square of their residuals: this one pools the
+    noise over all pairs, as Gauss-Newton's does, without assuming the pairs independent."""
+    residuals = solution.residuals
+    n_pairs, rows = residuals.shape
+    jac = solution.jacobian.reshape(n_pairs, rows, -1)
+    scale = residuals.size / max(residuals.size - len(b), 1) / max(n_pairs, 1)
+    s0 = residuals.T @ residuals * scale
+    s1 = residuals[1:].T @ residuals[:-1] * scale
+    meat = np.einsum("pkn,kl,plm->nm", jac, s0, jac)
+    cross = np.einsum("pkn,kl,plm->nm", jac[1:], s1, jac[:-1])
+    return np.diag(b @ (meat + cross + cross.T) @ b)
+
+
 def effective_pairs(solution: Solution, b: np.ndarray) -> np.ndarray:
     """Per parameter, the number of pairs its Gauss-Newton variance effectively rests on:
     (sum c_p)^2 / sum c_p^2, c_p the pair's share (B J_p^T J_p B)_kk."""
@@ -193,7 +212,8 @@ def assess(
     guarded by ``lag1_guard``: module docstring; with ``lags`` given or ``lag1_guard``
     None, the Bartlett sandwich),
     observability and edge-of-box checks. A parameter resting on fewer than
-    MIN_EFFECTIVE_PAIRS pairs is reported no smaller than its Gauss-Newton sigma.
+    MIN_EFFECTIVE_PAIRS pairs is reported no smaller than its :func:`lag1_gauss_newton`
+    sigma.
 
     A parameter is unobservable when either the sandwich or the Gauss-Newton covariance puts
     its sigma beyond OBSERVABLE_FRACTION of its box: a direction the Jacobian barely sees has
@@ -209,7 +229,9 @@ def assess(
     gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
     few = effective_pairs(solution, b) < MIN_EFFECTIVE_PAIRS
     sw = np.diag(cov_x)
-    cov_x = with_variances(cov_x, np.where(few, np.maximum(gn, sw), sw))
+    if few.any():
+        floor = lag1_gauss_newton(solution, b)
+        cov_x = with_variances(cov_x, np.where(few, np.maximum(floor, sw), sw))
     cov = cov_x * np.outer(box.half, box.half)
     std_x = np.sqrt(np.maximum(np.diag(cov_x), gn))
     std = {n: float(v) for n, v in zip(box.names, np.sqrt(np.diag(cov)), strict=True)}

@@ -19,12 +19,14 @@ import pytest
 
 from calib.solve import Box, Solution
 from calib.uncertainty import (
+    LAG1_GUARD,
     MIN_EFFECTIVE_PAIRS,
     andrews_bandwidth,
     assess,
     bread,
     effective_pairs,
     gauss_newton,
+    lag1_gauss_newton,
     lag1_guarded,
     left_out_scores,
     ma1,
@@ -176,7 +178,7 @@ def test_a_parameter_the_pairs_do_not_see_is_unobservable():
     assert not unc.observable
 
 
-def test_a_parameter_on_few_pairs_keeps_the_gauss_newton_floor_the_rest_do_not():
+def test_a_parameter_on_few_pairs_keeps_the_pooled_lag1_floor_the_rest_do_not():
     rng = np.random.default_rng(8)
     jac = _design(rng).reshape(PAIRS, ROWS, PARAMS)
     jac[4:, :, 2] = 0.0  # c seen by 4 pairs
@@ -187,10 +189,44 @@ def test_a_parameter_on_few_pairs_keeps_the_gauss_newton_floor_the_rest_do_not()
     assert n_eff[2] <= 4.0 + 1e-9 and np.all(n_eff[:2] > 3 * MIN_EFFECTIVE_PAIRS)
     guarded = lag1_guarded(left_out_scores(solution, b), b, sandwich(solution, b=b))
     gn, sw = np.diag(gauss_newton(solution)), np.diag(guarded)
+    floor = lag1_gauss_newton(solution, b)
     got = np.diag(assess(solution, BOX).covariance)
-    assert got[2] == pytest.approx(max(gn[2], sw[2]), rel=1e-12)
+    assert got[2] == pytest.approx(max(floor[2], sw[2]), rel=1e-12)
+    assert floor[2] < gn[2]  # the shared scans' negative lag 1, pooled over every pair
     np.testing.assert_allclose(got[:2], sw[:2], rtol=1e-12)  # no floor: the sandwich
     assert np.all(sw[:2] < gn[:2])  # ... here below Gauss-Newton (shared scans)
+
+
+def test_the_pooled_lag1_floor_fits_a_parameter_on_few_neighbouring_pairs():
+    """c seen by the first 6 pairs only, their errors sharing key scans: Gauss-Newton,
+    blind to the negative lag 1, is a third too wide; the floor with the residuals' pooled
+    lag-1 covariance is right."""
+    rng = np.random.default_rng(12)
+    z = []
+    for _ in range(REPLICATIONS):
+        jac = _design(rng).reshape(PAIRS, ROWS, PARAMS)
+        jac[6:, :, 2] = 0.0
+        solution = _fit(jac.reshape(-1, PARAMS), _shared_scan_errors(rng))
+        floor = lag1_gauss_newton(solution, bread(solution))[2]
+        z.append((solution.x[2] / np.sqrt(gauss_newton(solution)[2, 2]),
+                  solution.x[2] / np.sqrt(floor)))
+    std_gn, std_floor = np.std(z, axis=0)
+    assert std_gn < 0.8
+    assert 0.9 < std_floor < 1.1
+
+
+def test_the_pooled_lag1_floor_is_the_loop_it_stands_for():
+    solution, b, _, _ = _guard_case(13)
+    r = solution.residuals
+    jac = solution.jacobian.reshape(PAIRS, ROWS, PARAMS)
+    scale = r.size / (r.size - PARAMS) / PAIRS
+    s0, s1 = r.T @ r * scale, r[1:].T @ r[:-1] * scale
+    meat = sum(jac[p].T @ s0 @ jac[p] for p in range(PAIRS))
+    for p in range(PAIRS - 1):
+        cross = jac[p + 1].T @ s1 @ jac[p]
+        meat = meat + cross + cross.T
+    np.testing.assert_allclose(lag1_gauss_newton(solution, b), np.diag(b @ meat @ b),
+                               rtol=1e-10)
 
 
 def _guard_case(seed: int) -> tuple[Solution, np.ndarray, np.ndarray, np.ndarray]:
@@ -207,7 +243,7 @@ def test_lag1_is_counted_in_full_and_the_correlations_kept():
     np.testing.assert_allclose(ma1(scores), scores.T @ scores + cross + cross.T)
     lagged = np.diag(b @ ma1(scores) @ b) * PAIRS / (PAIRS - PARAMS)
     got = lag1_guarded(scores, b, bartlett)
-    expected = np.maximum(lagged, 0.9 * np.diag(bartlett))
+    expected = np.maximum(lagged, LAG1_GUARD * np.diag(bartlett))
     np.testing.assert_allclose(np.diag(got), expected, rtol=1e-12)
     assert np.any(np.diag(got) < np.diag(bartlett))  # lag -0.4: Bartlett was wide
     corr = lambda c: c / np.sqrt(np.outer(np.diag(c), np.diag(c)))  # noqa: E731
@@ -222,7 +258,7 @@ def test_a_lag1_estimate_far_too_negative_is_floored_by_the_guard():
     alternating = np.repeat(scores[: PAIRS // 2], 2, axis=0)
     alternating[1::2] *= -0.98
     lagged = np.diag(b @ ma1(alternating) @ b)
-    floor = 0.9 * np.diag(bartlett)
+    floor = LAG1_GUARD * np.diag(bartlett)
     assert np.all(lagged * PAIRS / (PAIRS - PARAMS) < floor)
     np.testing.assert_allclose(np.diag(lag1_guarded(alternating, b, bartlett)), floor)
 
