@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from kiss_icp.pybind import kiss_icp_pybind as kiss  # without kiss_icp's config (pydantic)
@@ -44,17 +44,32 @@ class MatchSettings:
     # Symmetric point-to-line: each correspondence's normal is the mean of the target's and
     # the source's local normals, so neither scan's normal noise biases the match.
     line_symmetric: bool = True
+    # The converged polish keeps a share (about 5 %) of its start's offset, and the cheap
+    # KISS-ICP stages start it short along the motion: at 20 mm range noise the 240-degree
+    # matches came out 0.04 % short. On, a polish from a guess is polished once more from
+    # that guess reflected through its result, and the two are averaged: the share cancels
+    # to first order (docs/benchmarks.md, "Thirteenth round").
+    line_reflect: bool = True
     # The polish stops once a step moves the pose less than this (m; its heading a tenth
     # of it in rad), or after its iterations. 1e-7 before the converging refining pass.
     line_stop: float = 1e-5
     line_max_distance: float = 0.05
+    # The correspondence distance grows to this many robust sigmas (1.4826 MAD) of the
+    # current residuals, up to line_max_reach (0: fixed at line_max_distance): 20 mm range
+    # noise gives about 10 cm, 5 mm keeps the 5 cm. The polish keeps a share of where it
+    # starts, and the KISS-ICP stages start it short along the motion; a fixed 5 cm cut (2
+    # robust sigmas at 20 mm) made that share larger (docs/benchmarks.md, "Thirteenth round").
+    line_max_sigmas: float = 7.0
+    line_max_reach: float = 0.15
     line_kernel: float = 0.01
     # The Cauchy scale is at least this many robust sigmas (1.4826 MAD) of the current
     # residuals (0: line_kernel fixed). A scale below the range noise (20 mm noise against
     # 10 mm) uses only the points that happen to lie near their line: a noisier match, and
     # a polish that converges slowly, so that 10 iterations leave part of the KISS-ICP
     # stages' offset (about 0.4 mm along the motion, from the coarse stages) in the match.
-    line_kernel_sigmas: float = 2.0
+    # 4 (2 before) with the growing correspondence distance: the 240-degree matches at 20 mm
+    # half as short, the wheel's RMS error 14 % smaller (docs/benchmarks.md, "Thirteenth round").
+    line_kernel_sigmas: float = 4.0
     # Per KISS-ICP stage: the stages need only land in the polish's basin; 5 (10 before) cut
     # a first-pass match's CPU by a seventh, the accuracy as it was (docs/benchmarks.md).
     max_iterations: int = 5
@@ -124,6 +139,15 @@ def scan_points(
     if beam_poses is not None:
         pts = transform_points(beam_poses[valid], pts)
     return pts
+
+
+def _moved(points: np.ndarray, before: np.ndarray, after: np.ndarray) -> float:
+    """At most how far a change of pose from ``before`` to ``after`` moves any of
+    ``points`` (N, 2; N > 0): the translation plus the farthest point's arc."""
+    step = np.asarray(after, dtype=float) - np.asarray(before, dtype=float)
+    reach = float(np.max(np.hypot(points[:, 0], points[:, 1])))
+    turn = abs(float(np.angle(np.exp(1j * step[2]))))
+    return float(np.hypot(step[0], step[1])) + reach * turn
 
 
 def _as3d(points: np.ndarray) -> np.ndarray:
@@ -265,30 +289,44 @@ class PairMatcher:
         n = len(s.stages)
         per_voxel = s.stage_points_per_voxel or (s.max_points_per_voxel,) * n
         thin = s.stage_source_voxel or (0.0,) * n
-        first = self.polish(
-            lines, source, self._stages(target3, source3, guess, per_voxel, thin, cheap=True)
-        )
+        start = self._stages(target3, source3, guess, per_voxel, thin, cheap=True)
+        first = self._reflected(lines, source, start, self.polish(lines, source, start))
         if first.ok or s.fallback_iterations <= 0:
             return first
         every = (s.max_points_per_voxel,) * n
-        pose = self._stages(target3, source3, guess, every, (0.0,) * n, cheap=False)
-        second = self.polish(lines, source, pose)
+        start = self._stages(target3, source3, guess, every, (0.0,) * n, cheap=False)
+        second = self._reflected(lines, source, start, self.polish(lines, source, start))
         return second if second.ok else first
+
+    def _reflected(self, target: Target, source: np.ndarray, start: np.ndarray,
+                   polished: Match) -> Match:
+        """``polished`` (polished from ``start``) with its pose averaged with a polish from
+        ``start`` reflected through it (``line_reflect``); the checks and information are
+        ``polished``'s. As it was if the second polish fails its checks or ends farther
+        from the first's pose than that from its start (another basin: a featureless view)."""
+        if not (self.settings.line_reflect and polished.ok and len(source)):
+            return polished
+        pose = np.asarray(polished.pose, dtype=float)
+        offset = pose - np.asarray(start, dtype=float)
+        offset[2] = np.angle(np.exp(1j * offset[2]))
+        other = self.polish(target, source, pose + offset)
+        if not other.ok or _moved(source, pose, other.pose) > _moved(source, start, pose):
+            return polished
+        half = 0.5 * (np.asarray(other.pose, dtype=float) - pose)
+        half[2] = 0.5 * np.angle(np.exp(1j * 2.0 * half[2]))
+        return replace(polished, pose=pose + half)
 
     def polish_from(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
         """The polish straight from ``guess`` (no KISS-ICP stages) when the guess lay in its
         basin: the polished pose moves no source point by more than half the polish's
         correspondence distance from where the guess put it, and passes the checks. Else
         the full match from ``guess``: a guess a few centimetres off can polish into a
-        wrong pose that passes the checks."""
-        polished = self.polish(self.target(target), source, guess)
-        if polished.ok and len(source):
-            step = np.asarray(polished.pose, dtype=float) - np.asarray(guess, dtype=float)
-            reach = float(np.max(np.hypot(source[:, 0], source[:, 1])))
-            turn = abs(float(np.angle(np.exp(1j * step[2]))))
-            moved = float(np.hypot(step[0], step[1])) + reach * turn  # a bound, at most
-            if moved <= 0.5 * self.settings.line_max_distance:
-                return polished
+        wrong pose that passes the checks. Either way reflected (:meth:`_reflected`)."""
+        lines = self.target(target)
+        polished = self.polish(lines, source, guess)
+        basin = 0.5 * self.settings.line_max_distance
+        if polished.ok and len(source) and _moved(source, guess, polished.pose) <= basin:
+            return self._reflected(lines, source, guess, polished)
         return self.match(target, source, guess)
 
     def _stages(
@@ -367,11 +405,11 @@ class PairMatcher:
         if src is not None and s.line_symmetric:
             src_x, src_y = src.normal_x[use], src.normal_y[use]
         pose = np.asarray(pose, dtype=float).copy()
-        nearest = MovingNearest(target.tree, s.line_max_distance)
-        asked = Asked(nearest, use)
+        nearest = queried = MovingNearest(target.tree, s.line_max_distance)
         for _ in range(s.line_iterations):
             moved = transform_points(pose, source)
             d, idx = nearest.query(moved)
+            queried = nearest  # the quality check reuses the last neighbours asked
             ok = np.isfinite(d)
             ok[ok] = target.inner[idx[ok]]
             if ok.sum() < 10:
@@ -396,8 +434,12 @@ class PairMatcher:
             # d(moved)/d(theta) = perpendicular of (moved - translation)
             jac = np.column_stack((nx, ny, ny * (px - pose[0]) - nx * (py - pose[1])))
             kernel = s.line_kernel
-            if s.line_kernel_sigmas > 0:
-                kernel = max(kernel, s.line_kernel_sigmas * 1.4826 * _median(np.abs(r)))
+            if s.line_kernel_sigmas > 0 or s.line_max_sigmas > 0:
+                spread = 1.4826 * _median(np.abs(r))
+                kernel = max(kernel, s.line_kernel_sigmas * spread)
+                reach = min(s.line_max_sigmas * spread, s.line_max_reach)
+                if reach > nearest.bound:  # wider from the next iteration on, never narrower
+                    nearest = MovingNearest(target.tree, reach)
             w = 1.0 / (1.0 + (r / kernel) ** 2)  # Cauchy weights
             step = _solve3(jac.T @ (jac * w[:, None]), -(jac.T @ (w * r)))
             pose += step
@@ -405,6 +447,7 @@ class PairMatcher:
             stop = s.line_stop
             if abs(step[0]) < stop and abs(step[1]) < stop and abs(step[2]) < 0.1 * stop:
                 break
+        asked = Asked(queried, use)
         if last is None or not s.weigh_matches:
             return pose, None, asked
         return pose, self._information(target, pose, *last), asked
@@ -469,5 +512,5 @@ class Asked:
 
     def fits(self, bound: float, n_source: int) -> bool:
         """Whether they can answer a query of all ``n_source`` points within ``bound``."""
-        return (self.nearest.bound == bound and len(self.use) == n_source
+        return (self.nearest.bound >= bound and len(self.use) == n_source
                 and self.nearest.asked(int(self.use.sum())))

@@ -378,20 +378,25 @@ def test_a_warm_re_polish_of_a_scan_with_too_few_points_rejects_the_pair():
 
 def test_a_pair_new_to_the_refining_pass_is_polished_from_odometry():
     """A pair the thinned first pass left out (``POLISH``) is polished from its odometry
-    guess with ``line_iterations``, without the KISS-ICP stages; a guess outside the
-    polish's basin is matched in full instead, even where the polish from it would pass
-    the checks at a wrong pose (in this process and in workers)."""
+    guess with ``line_iterations``, without the KISS-ICP stages (and reflected); a guess
+    outside the polish's basin is matched in full instead, even where the polish from it
+    would pass the checks at a wrong pose (in this process and in workers). The wrong pose
+    is shown with the correspondence distance fixed at 5 cm: the growing one (the default)
+    widens the basin enough to bring this room's far guesses home."""
     from dataclasses import replace
 
     from calib import motions
     from calib.matching import MatchSettings, PairMatcher
 
-    base = replace(MatchSettings(), line_iterations=10, refine_iterations=2, workers=1)
+    base = replace(MatchSettings(), line_iterations=10, refine_iterations=2, workers=1,
+                   line_max_sigmas=0.0, line_kernel_sigmas=2.0)
     near = [(t, s, p, motions.POLISH) for t, s, p, _ in _room_tasks(True)]
     far = [(t, s, p + [0.25, 0.2, 0.3], motions.POLISH) for t, s, p, _ in near]
     truth = [[0.05, 0, 0], [0.1, 0, 0], [0.15, 0, 0]]
     matcher = PairMatcher(base)
-    polished = [matcher.polish(matcher.target(t), s, p) for t, s, p, _ in near]
+    lines = [matcher.target(t) for t, _, _, _ in near]
+    polished = [matcher._reflected(q, s, p, matcher.polish(q, s, p))
+                for q, (_, s, p, _) in zip(lines, near, strict=True)]
     assert all(m.ok for m in polished)
     wrong = [matcher.polish(matcher.target(t), s, p) for t, s, p, _ in far]
     assert any(m.ok and np.abs(m.pose - x).max() > 0.01 for m, x in zip(wrong, truth, strict=True))
