@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from calib.nearest import MovingNearest
 from contract.result import DropReason
-from contract.se2 import from_matrix, to_matrix, transform_points
+from contract.se2 import from_matrix, to_matrix, transform_points, wrap
 
 
 @dataclass(frozen=True)
@@ -146,8 +146,7 @@ def _moved(points: np.ndarray, before: np.ndarray, after: np.ndarray) -> float:
     ``points`` (N, 2; N > 0): the translation plus the farthest point's arc."""
     step = np.asarray(after, dtype=float) - np.asarray(before, dtype=float)
     reach = float(np.max(np.hypot(points[:, 0], points[:, 1])))
-    turn = abs(float(np.angle(np.exp(1j * step[2]))))
-    return float(np.hypot(step[0], step[1])) + reach * turn
+    return float(np.hypot(step[0], step[1])) + reach * abs(float(wrap(step[2])))
 
 
 def _as3d(points: np.ndarray) -> np.ndarray:
@@ -308,13 +307,13 @@ class PairMatcher:
             return polished
         pose = np.asarray(polished.pose, dtype=float)
         offset = pose - np.asarray(start, dtype=float)
-        offset[2] = np.angle(np.exp(1j * offset[2]))
+        offset[2] = wrap(offset[2])
         other = self.polish(target, source, pose + offset)
         if not other.ok or _moved(source, pose, other.pose) > _moved(source, start, pose):
             return polished
-        half = 0.5 * (np.asarray(other.pose, dtype=float) - pose)
-        half[2] = 0.5 * np.angle(np.exp(1j * 2.0 * half[2]))
-        return replace(polished, pose=pose + half)
+        apart = np.asarray(other.pose, dtype=float) - pose
+        apart[2] = wrap(apart[2])
+        return replace(polished, pose=pose + 0.5 * apart)
 
     def polish_from(self, target: np.ndarray, source: np.ndarray, guess: np.ndarray) -> Match:
         """The polish straight from ``guess`` (no KISS-ICP stages) when the guess lay in its
