@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.rig import free_port
-from tests.processes import stop
+from tests.processes import read_line, stop
 from tests.zenoh_harness import ROOT, env
 
 
@@ -28,7 +28,7 @@ def router(*args: str, port: int | None = None) -> Iterator[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=env(), cwd=ROOT)
     try:
-        line = proc.stdout.readline() if proc.stdout else ""
+        line = read_line(proc)
         if "listening" not in line:
             raise RuntimeError(f"router did not start: {line} {proc.stderr.read()[-2000:]}")
         yield endpoint

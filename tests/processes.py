@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import os
+import queue
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,21 @@ def stop(proc: subprocess.Popen, grace: float = 5.0) -> None:
             proc.wait(5)
 
 
+def read_line(proc: subprocess.Popen[str], timeout: float = 60.0) -> str:
+    """The next line ``proc`` prints on its stdout ("" at its end), waited for at most
+    ``timeout`` s: a child that hangs before printing it is killed and named, where a bare
+    ``readline`` would wait on it for ever."""
+    assert proc.stdout is not None, "the process's stdout is not a pipe"
+    stdout = proc.stdout
+    line: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: line.put(stdout.readline()), daemon=True).start()
+    try:
+        return line.get(timeout=timeout)
+    except queue.Empty:
+        proc.kill()
+        raise AssertionError(f"{proc.args} printed no line in {timeout:g} s") from None
+
+
 @contextlib.contextmanager
 def fake_can(*args: str) -> Iterator[tuple[subprocess.Popen[str], int]]:
     """``python -m agent.commands.fake_can ARGS --port 0`` in its own process: the process
@@ -35,7 +52,7 @@ def fake_can(*args: str) -> Iterator[tuple[subprocess.Popen[str], int]]:
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     try:
-        yield proc, int(proc.stdout.readline().rsplit(":", 1)[1].split()[0])
+        yield proc, int(read_line(proc).rsplit(":", 1)[1].split()[0])
     finally:
         stop(proc)
         proc.stdout.close()

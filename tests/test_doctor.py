@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from agent.rig import free_port
-from tests.processes import stop
+from tests.processes import read_line, stop
 from tests.test_new_user import REPO, selfcal
 
 SECONDS = "1.5"
@@ -66,7 +66,7 @@ def fake_nav350() -> Iterator[callable]:
     def start(*options: str) -> int:
         proc = _spawn("fake-nav350", "--port", 0, *options)
         procs.append(proc)
-        line = proc.stdout.readline()
+        line = read_line(proc)
         assert "listening on" in line, line
         return int(line.split("127.0.0.1:")[1].split()[0])
 
@@ -191,7 +191,7 @@ def _candump(path: Path, frames: list[tuple[int, bytes]]) -> Path:
 
 def _fake_can(candump: Path) -> tuple[subprocess.Popen, int]:
     proc = _spawn("fake-can", "--candump", candump, "--port", 0, "--loop", "--no-wait")
-    line = proc.stdout.readline()
+    line = read_line(proc)
     assert "socketcand on" in line, line
     return proc, int(line.split("127.0.0.1:")[1].split()[0])
 

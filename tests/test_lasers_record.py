@@ -62,7 +62,7 @@ def _fake(sample: Path) -> tuple[subprocess.Popen, int]:
     cmd = [sys.executable, "-m", "agent.cli", "fake-nav350", "--port", "0", "--log", str(sample)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
-    line = proc.stdout.readline()
+    line = processes.read_line(proc)
     assert "listening on 127.0.0.1:" in line, line
     return proc, int(line.split("127.0.0.1:")[1].split()[0])
 

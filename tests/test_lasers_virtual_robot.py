@@ -32,7 +32,7 @@ def test_fake_robot_serves_each_laser_and_record_gets_them_all(tmp_path):
     )
     try:
         assert fake.stdout is not None
-        line = fake.stdout.readline()
+        line = processes.read_line(fake)
         assert "front 127.0.0.1:" in line and "rear 127.0.0.1:" in line, line
         info = json.loads(ready.read_text())
         ports = info["nav350_ports"]

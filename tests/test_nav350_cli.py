@@ -12,6 +12,7 @@ import numpy as np
 
 from drivers.nav350.client import Nav350Client
 from drivers.nav350.config import Nav350Config
+from tests.processes import read_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,7 +34,7 @@ def test_fake_process_serves_a_driver_and_stops_on_sigterm(sample_data):
     ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
-        line = proc.stdout.readline()
+        line = read_line(proc)
         scans = len(np.load(sample_data / "sample_tricycle.truth_traj.npz")["scan_stamp_ns"])
         assert "listening on 127.0.0.1:" in line and f"{scans} scans" in line
         port = int(line.split("127.0.0.1:")[1].split()[0])
