@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import multiprocessing
 import threading
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import BrokenExecutor, Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from multiprocessing.pool import Pool
+from itertools import islice
 
 import numpy as np
 
@@ -192,13 +194,24 @@ def _init_worker(settings: MatchSettings) -> None:
     _refiner = PairMatcher(replace(settings, line_iterations=iterations), prepared)
 
 
-def _pool(settings: MatchSettings, workers: int, method: str = "forkserver") -> Pool:
-    """``workers`` matching processes from a fork server (see ``match_all``), or forked
-    from this process (``method="fork"``: only while it runs no other thread)."""
+def _pool(settings: MatchSettings, workers: int, method: str = "forkserver") -> Executor:
+    """``workers`` matching processes, started now: from a fork server (see ``match_all``),
+    or forked from this process (``method="fork"``: only while it runs no other thread).
+    An executor, not a ``multiprocessing.Pool``: a worker that dies (killed, or failing to
+    start) breaks it (``BrokenProcessPool``) where a pool would wait for its task for ever."""
     context = multiprocessing.get_context(method)
     if method == "forkserver":
         context.set_forkserver_preload([__name__])
-    return context.Pool(workers, initializer=_init_worker, initargs=(settings,))
+    executor = ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_init_worker, initargs=(settings,)
+    )
+    for _ in range(workers):  # a task each starts every worker now (when forked: the first)
+        executor.submit(int)
+    return executor
+
+
+def _match_some(tasks: list[Task]) -> list[Match]:
+    return [_match_one(task) for task in tasks]
 
 
 class MatchWorkers:
@@ -212,7 +225,7 @@ class MatchWorkers:
 
     def __init__(self, settings: MatchSettings) -> None:
         self.settings = settings
-        self._pool: Pool | None = None
+        self._pool: Executor | None = None
         self._error: BaseException | None = None
         self.method = "fork" if threading.active_count() == 1 else "forkserver"
         self._thread = threading.Thread(target=self._start, name="match-workers", daemon=True)
@@ -227,12 +240,20 @@ class MatchWorkers:
         except Exception as exc:  # matching falls back to this process
             self._error = exc
 
-    def pool(self) -> Pool | None:
-        """The started pool (waits for the start-up if it is still under way); None if it
-        could not start (``error`` says why): the pairs are then matched in this process."""
+    def pool(self) -> Executor | None:
+        """The started workers (waits for the start-up if it is still under way); None if
+        they could not start or have failed since (``error`` says why): the pairs are then
+        matched in this process."""
         if self._thread.ident is not None:  # started in the thread
             self._thread.join()
         return self._pool
+
+    def failed(self, exc: BaseException) -> None:
+        """The workers broke (``exc``): later matches are made in this process."""
+        self._error = exc
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
     @property
     def error(self) -> BaseException | None:
@@ -242,8 +263,7 @@ class MatchWorkers:
         if self._thread.ident is not None:
             self._thread.join()
         if self._pool is not None:
-            self._pool.terminate()
-            self._pool.join()
+            self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
 
@@ -281,23 +301,72 @@ def match_all(
     caller: a caller with threads (progress bars, a Zenoh session, drivers) would hand a
     child a lock some thread held; ``MatchWorkers`` forks only a caller with no other
     thread. Each task carries its two scans' points (tens of kB), so nothing is read
-    again; an iterator of tasks is consumed as the workers take them."""
+    again; an iterator of tasks is consumed as the workers take them. Workers that break
+    (one killed, say) leave the remaining pairs to this process, with the same matches."""
     if count is None:
         tasks = list(tasks)
         count = len(tasks)
     workers = min(settings.workers, count)
-    ahead = _ahead.pool() if _ahead is not None and _ahead.settings == settings else None
-    if workers <= 1 or (ahead is None and count < MIN_PARALLEL_TASKS):
+    ahead = _ahead if _ahead is not None and _ahead.settings == settings else None
+    pool = ahead.pool() if ahead is not None else None
+    if workers <= 1 or (pool is None and count < MIN_PARALLEL_TASKS):
         _init_worker(settings)
         yield from map(_match_one, tasks)
         return
     # Chunks of a few pairs: few messages, and no worker idle long at the end.
     chunk = max(1, min(8, count // (8 * workers)))
-    if ahead is not None:
-        yield from ahead.imap(_match_one, tasks, chunksize=chunk)
+    if pool is not None:
+        yield from _in_workers(pool, workers, iter(tasks), chunk, settings, ahead)
         return
-    with _pool(settings, workers) as pool:
-        yield from pool.imap(_match_one, tasks, chunksize=chunk)
+    with _pool(settings, workers) as own:
+        yield from _in_workers(own, workers, iter(tasks), chunk, settings, None)
+
+
+def _in_workers(
+    pool: Executor, workers: int, tasks: Iterator[Task], chunk: int, settings: MatchSettings,
+    ahead: MatchWorkers | None,
+) -> Iterator[Match]:
+    """The matches of ``tasks`` from the ``workers`` processes of ``pool``, in order,
+    ``chunk`` tasks a message, two messages a worker in flight (the tasks taken only as
+    the workers need them). If the workers break, the rest are matched here."""
+    in_flight: deque[tuple[list[Task], Future[list[Match]] | None]] = deque()
+    broken: BrokenExecutor | None = None
+
+    def fail(exc: BrokenExecutor) -> None:
+        nonlocal broken
+        broken = exc
+        if ahead is not None:
+            ahead.failed(exc)
+        _init_worker(settings)  # the rest in this process
+
+    def send() -> bool:
+        some = list(islice(tasks, chunk))
+        if not some:
+            return False
+        future = None
+        if broken is None:
+            try:
+                future = pool.submit(_match_some, some)
+            except BrokenExecutor as exc:
+                fail(exc)
+        in_flight.append((some, future))
+        return True
+
+    while len(in_flight) < 2 * workers and send():
+        pass
+    while in_flight:
+        some, future = in_flight.popleft()
+        if future is not None and broken is None:
+            try:
+                done = future.result()
+            except BrokenExecutor as exc:
+                fail(exc)
+            else:
+                yield from done
+                send()
+                continue
+        yield from map(_match_one, some)
+        send()
 
 
 __all__ = [

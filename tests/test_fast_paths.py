@@ -152,7 +152,7 @@ def test_workers_started_ahead_match_from_the_first_pair(sample_data, monkeypatc
         two = calibrate(log, spec, settings)
         pool = ahead.pool()
         assert pool is not None and ahead.error is None
-        assert len(pool._pool) == 2  # type: ignore[attr-defined]
+        assert len(pool._processes) == 2  # type: ignore[attr-defined]
     assert motions._matcher is None  # nothing was matched in this process
     assert motions._ahead is None  # closed at the block's end
     assert one.parameters == two.parameters and one.uncertainty == two.uncertainty
@@ -187,6 +187,60 @@ def test_workers_that_cannot_start_leave_the_matching_to_this_process(monkeypatc
     for a, b in zip(alone, fallen, strict=True):
         np.testing.assert_array_equal(a.pose, b.pose)
     np.testing.assert_allclose([m.pose[0] for m in alone], [0.05, 0.1, 0.15], atol=1e-3)
+
+
+def test_workers_that_die_leave_the_rest_to_this_process():
+    """A matching process killed (the OOM killer, say) breaks the workers; the pairs not
+    yet matched are matched in this process, with the same matches, instead of waiting
+    for ever on the dead process's task."""
+    import time
+    from concurrent.futures import BrokenExecutor
+    from dataclasses import replace
+
+    from calib import motions
+    from calib.matching import MatchSettings
+
+    settings = replace(MatchSettings(), workers=2)
+    alone = list(motions.match_all(_room_tasks(False), replace(settings, workers=1)))
+    with motions.match_workers(settings) as ahead:
+        assert ahead is not None
+        pool = ahead.pool()
+        assert pool is not None
+        victim = next(iter(pool._processes.values()))  # type: ignore[attr-defined]
+        victim.kill()
+        victim.join(30)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # until the executor has seen the death
+            try:
+                pool.submit(int).result(30)
+            except BrokenExecutor:
+                break
+            time.sleep(0.05)
+        matched = list(motions.match_all(_room_tasks(False), settings))
+        assert isinstance(ahead.error, BrokenExecutor), ahead.error
+        assert ahead.pool() is None
+    assert len(matched) == len(alone)
+    for a, b in zip(alone, matched, strict=True):
+        np.testing.assert_array_equal(a.pose, b.pose)
+
+
+def test_the_command_line_says_its_workers_failed(sample_data, tmp_path, monkeypatch, capsys):
+    """`selfcal calibrate` still answers when its matching workers cannot start, and says
+    so on stderr."""
+    from agent.cli import main
+    from calib import motions
+
+    def refuse(*_):
+        raise OSError("no semaphores here")
+
+    monkeypatch.setattr(motions, "_pool", refuse)
+    out = tmp_path / "result.json"
+    code = main(["calibrate", str(sample_data / "sample_tricycle.mcap"), "--robot",
+                 str(sample_data / "sample_tricycle.robot.toml"), "--quiet", "--workers", "2",
+                 "--output", str(out)])
+    err = capsys.readouterr().err
+    assert code == 0 and out.exists(), err
+    assert "matched in this process alone" in err and "no semaphores here" in err, err
 
 
 def test_calibrate_without_report_imports_no_matplotlib(sample_data, tmp_path):
@@ -239,7 +293,7 @@ tasks = [(room, room - [dx, 0.0], np.zeros(3), motions.FULL) for dx in (0.05, 0.
 settings = replace(MatchSettings(), workers=2)
 with motions.match_workers(settings) as ahead:
     poses = [m.pose.tolist() for m in motions.match_all(tasks, settings)]
-    print(ahead.method, ahead.error, len(ahead.pool()._pool), motions._matcher is None)
+    print(ahead.method, ahead.error, len(ahead.pool()._processes), motions._matcher is None)
 print(poses)
 """
 

@@ -224,7 +224,7 @@ def _run(args: argparse.Namespace, workers: ExitStack) -> int:
         settings = settings_for(args, spec)
         # The matching processes start now, while the log is read (their start-up
         # hidden), and are closed as soon as the calibration is done.
-        workers.enter_context(match_workers(settings.match))
+        ahead = workers.enter_context(match_workers(settings.match))
         log = load_log(args.log, spec)
         log_start = data_span(log)[0]
         window = choose_window(
@@ -254,6 +254,9 @@ def _run(args: argparse.Namespace, workers: ExitStack) -> int:
         if progress:
             progress.close()
         workers.close()
+        if ahead is not None and ahead.error is not None:
+            print(f"selfcal: note: the pairs were matched in this process alone, the matching "
+                  f"workers failed: {ahead.error!r}", file=sys.stderr)
     # The time a user waits: log reading included.
     result = result.with_reading(read_s, time.perf_counter() - started)
     if not args.quiet:
