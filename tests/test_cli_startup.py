@@ -34,7 +34,8 @@ print(json.dumps(sorted({m.split(".")[0] for m in sys.modules})))
 @pytest.mark.parametrize("argv", [["--help"], ["trigger", "--help"], ["calibrate", "--help"]])
 def test_help_imports_no_heavy_module(argv):
     out = subprocess.run(
-        [sys.executable, "-c", PROBE, *argv], cwd=REPO, capture_output=True, text=True, check=True
+        [sys.executable, "-c", PROBE, *argv], cwd=REPO, capture_output=True, text=True, check=True,
+        timeout=120,
     )
     loaded = set(json.loads(out.stdout.strip().splitlines()[-1]))
     heavy = sorted(loaded & set(HEAVY))

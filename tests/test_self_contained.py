@@ -13,7 +13,7 @@ OUTSIDE = ("../shared", "shared/data", '"shared"', "parents[2]")
 
 def _tracked_files() -> list[Path]:
     done = subprocess.run(
-        ["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True
+        ["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True, timeout=60
     )
     return [REPO / name for name in done.stdout.decode().split("\0") if name]
 

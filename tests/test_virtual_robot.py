@@ -56,7 +56,7 @@ def _play_and_record(
     robot = subprocess.Popen(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60.0  # generous: a busy machine only takes longer
     while not ready.exists():
-        assert robot.poll() is None, robot.communicate()
+        assert robot.poll() is None, robot.communicate(timeout=30)
         assert time.monotonic() < deadline, "no ready file"
         time.sleep(0.05)
     info = json.loads(ready.read_text())
