@@ -101,12 +101,31 @@ def test_disagreeing_or_interrupted_windows_do_not_confirm() -> None:
     assert c.feed(DRIFT, _window(1, 0.7)) is None  # straddles the knock: half of it
     assert c.feed(DRIFT, _window(2, 1.5)) is None  # disagrees: a new streak
     assert c.feed(CONSISTENT, None) is None  # breaks it
-    assert c.feed(DRIFT, _window(3, 1.5)) is None
-    assert c.feed(DRIFT, _window(4, 1.5, ("laser_yaw", "laser_x"))) is None  # other names
-    confirmed = c.feed(DRIFT, _window(5, 1.51, ("laser_yaw", "laser_x")))
-    assert confirmed is not None and confirmed.ids == ["w4", "w5"]
+    assert c.feed(DRIFT, _window(3, 1.5, ("laser_x",))) is None
+    assert c.feed(DRIFT, _window(4, 1.5)) is None  # no parameter named by both
+    far = _window(5, 1.5, ("laser_yaw", "laser_x"))
+    far.estimate["laser_x"] = 0.23  # 20 mm from window 4's (4 mm and 10 x 0.85 mm allowed)
+    assert c.feed(DRIFT, far) is None  # one names laser_x, and they disagree on it
+    confirmed = c.feed(DRIFT, _window(6, 1.51, ("laser_yaw", "laser_x")))
+    assert confirmed is None  # 0.21 against window 5's 0.23: a new streak from window 6
+    confirmed = c.feed(DRIFT, _window(7, 1.5, ("laser_yaw", "laser_x")))
+    assert confirmed is not None and confirmed.ids == ["w6", "w7"]
+    assert confirmed.drifted == ("laser_yaw", "laser_x")
     c.reset()
-    assert c.confirmed is None and c.feed(DRIFT, _window(6, 1.5)) is None
+    assert c.confirmed is None and c.feed(DRIFT, _window(8, 1.5)) is None
+
+
+def test_a_parameter_at_the_threshold_does_not_hold_back_a_drift_both_windows_see() -> None:
+    """The knocked laser's x moved 5 mm, near z_threshold: one window names it, the next
+    does not; their estimates agree, so the yaw drift both name is confirmed, naming what
+    both name."""
+    c = Confirmer(WatchSection(confirm=2))
+    assert c.feed(DRIFT, _window(1, 1.49)) is None
+    confirmed = c.feed(DRIFT, _window(2, 1.5, ("laser_x", "laser_yaw")))
+    assert confirmed is not None and confirmed.ids == ["w1", "w2"]
+    assert confirmed.drifted == ("laser_yaw",)
+    assert c.feed(DRIFT, _window(3, 1.51, ("laser_x", "laser_yaw"))) is None
+    assert c.confirmed is not None and c.confirmed.ids == ["w1", "w2", "w3"]
 
 
 def test_the_planner_spaces_windows_after_each_reset() -> None:

@@ -1,11 +1,13 @@
 """Confirm a drift by agreeing windows, as a deviation estimator trusts only agreeing runs.
 
 Feed each window's judgement in order. A ``drift`` window agrees with the previous one
-when it names the same parameters and each drifted estimate lies within the larger of its
-minimum change and ``z_threshold`` combined sigma of the previous window's; ``confirm``
-agreeing drift windows in a row confirm the drift (once; later agreeing windows only add
-to it). A ``consistent`` window ends a streak; an ``insufficient`` one neither breaks nor
-extends it. ``reset`` starts over (a new calibration in force).
+when the two name some parameter in common and, on every parameter either names, the
+estimates lie within the larger of its minimum change and ``z_threshold`` combined sigma
+of each other: a moved parameter near the threshold, named by one window and not the
+next, does not hold back a drift both see. ``confirm`` agreeing drift windows in a row
+confirm the drift (once; later agreeing windows only add to it), naming the parameters
+every one of them names. A ``consistent`` window ends a streak; an ``insufficient`` one
+neither breaks nor extends it. ``reset`` starts over (a new calibration in force).
 """
 
 from __future__ import annotations
@@ -40,7 +42,9 @@ class Confirmed:
 
     @property
     def drifted(self) -> tuple[str, ...]:
-        return self.windows[-1].drifted
+        """The parameters every agreeing window names (in the latest window's order)."""
+        return tuple(name for name in self.windows[-1].drifted
+                     if all(name in w.drifted for w in self.windows))
 
     @property
     def ids(self) -> list[str]:
@@ -59,9 +63,11 @@ class Confirmer:
         self.streak, self.confirmed = [], None
 
     def agrees(self, a: Window, b: Window) -> bool:
-        if set(a.drifted) != set(b.drifted):
+        if not set(a.drifted) & set(b.drifted):
             return False
-        for name in a.drifted:
+        for name in sorted(set(a.drifted) | set(b.drifted)):
+            if name not in a.estimate or name not in b.estimate:
+                return False
             gap = abs(a.estimate[name] - b.estimate[name])
             spread = self.section.z_threshold * math.hypot(a.sigma.get(name, 0.0),
                                                         b.sigma.get(name, 0.0))
