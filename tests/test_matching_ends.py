@@ -10,10 +10,8 @@ import pytest
 
 from calib.matching import MatchSettings, PairMatcher, inner_points, scan_points
 from contract.se2 import relative
-from drivers.sim.world import make_world, raycast
-
-BEAMS, STEPS, RANGE = 682, 1024, 5.6  # a URG-04LX's layout
-ANGLES = -0.5 * (BEAMS - 1) * 2 * np.pi / STEPS + np.arange(BEAMS) * 2 * np.pi / STEPS
+from drivers.sim.world import make_world
+from tests.still_scans import still_scan
 
 
 def _views(count: int) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -25,12 +23,7 @@ def _views(count: int) -> tuple[np.ndarray, list[np.ndarray]]:
     heading = np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0]))
     poses = np.column_stack((xy, heading))
     world = make_world(xy, rng)
-    scans = []
-    for pose in poses:
-        r = raycast(np.repeat(pose[None, :2], BEAMS, 0), pose[2] + ANGLES, world, 100.0)
-        r[r > RANGE] = np.inf
-        scans.append(scan_points(r, ANGLES))
-    return poses, scans
+    return poses, [still_scan(pose, world) for pose in poses]
 
 
 @pytest.fixture(scope="module")

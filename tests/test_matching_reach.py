@@ -9,12 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from calib.matching import MatchSettings, PairMatcher, scan_points
+from calib.matching import MatchSettings, PairMatcher
 from contract.se2 import relative
-from drivers.sim.world import make_world, raycast
+from drivers.sim.world import make_world
+from tests.still_scans import still_scan
 
-BEAMS, STEPS, RANGE = 682, 1024, 5.6  # a URG-04LX's layout
-ANGLES = -0.5 * (BEAMS - 1) * 2 * np.pi / STEPS + np.arange(BEAMS) * 2 * np.pi / STEPS
 SCALED = MatchSettings()  # the default: 7 robust sigmas
 
 
@@ -25,12 +24,7 @@ def _pair(noise: float, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarr
     xy = np.array([[0.0, 0.0], [0.5, 0.1]])
     poses = np.column_stack((xy, [0.0, 0.1]))
     world = make_world(np.array([[-1.5, -1.5], [2.0, 1.5]]), rng)
-    scans = []
-    for pose in poses:
-        r = raycast(np.repeat(pose[None, :2], BEAMS, 0), pose[2] + ANGLES, world, 100.0)
-        r = r + rng.normal(0.0, noise, BEAMS)
-        r[r > RANGE] = np.inf
-        scans.append(scan_points(r, ANGLES))
+    scans = [still_scan(pose, world, noise, rng) for pose in poses]
     return scans[0], scans[1], relative(poses[0], poses[1])
 
 
