@@ -42,7 +42,11 @@ MAX_RHO = 0.97  # the AR(1) coefficients of Andrews' rule are clipped to +-MAX_R
 MIN_EFFECTIVE_PAIRS = 10.0
 # Each parameter's variance is its MA(1) sandwich's, but no less than this fraction of the
 # Bartlett sandwich's: the lag-1 estimate from some 70 pairs can come out far too negative.
-LAG1_GUARD = 0.9
+# 0.7: the MA(1) ratio a lag-1 correlation of -0.3 gives at Bartlett's weight of about 0.7
+# (docs/benchmarks.md, "Fifteenth round"). A parameter on fewer than MIN_EFFECTIVE_PAIRS
+# effective pairs, whose lag-1 estimate rests on a handful of residuals, keeps 0.9.
+LAG1_GUARD = 0.7
+FEW_PAIRS_GUARD = 0.9
 
 
 @dataclass(frozen=True)
@@ -158,7 +162,8 @@ def _sandwich_of(b: np.ndarray, meat: np.ndarray, n_pairs: int) -> np.ndarray:
 
 
 def lag1_guarded(
-    scores: np.ndarray, b: np.ndarray, cov_x: np.ndarray, guard: float | None = LAG1_GUARD
+    scores: np.ndarray, b: np.ndarray, cov_x: np.ndarray,
+    guard: float | np.ndarray | None = LAG1_GUARD,
 ) -> np.ndarray:
     """``cov_x`` (the Bartlett sandwich of ``scores``) rescaled per parameter to the MA(1)
     variance, floored at ``guard`` times its own (module docstring; None: ``cov_x`` as it
@@ -224,10 +229,11 @@ def assess(
     b = _bread_of(s, vt)  # one SVD for the singular values, the sandwich and Gauss-Newton
     scores = left_out_scores(solution, b)
     cov_x = _bartlett(scores, b, lags)
-    if lags is None:  # the bandwidth chosen from the data: lag 1 counted in full, guarded
-        cov_x = lag1_guarded(scores, b, cov_x, lag1_guard)
-    gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
     few = effective_pairs(solution, b) < MIN_EFFECTIVE_PAIRS
+    if lags is None and lag1_guard is not None:  # lag 1 counted in full, guarded
+        guard = np.where(few, max(lag1_guard, FEW_PAIRS_GUARD), lag1_guard)
+        cov_x = lag1_guarded(scores, b, cov_x, guard)
+    gn = np.diag(b) * solution.sigma2  # Gauss-Newton's variances
     sw = np.diag(cov_x)
     if few.any():
         floor = lag1_gauss_newton(solution, b)
