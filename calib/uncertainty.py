@@ -16,7 +16,8 @@ fit towards them. The covariance is therefore the sandwich (J^T J)^-1 M (J^T J)^
 Bartlett's kernel counts lag 1 only in part (about 0.7 at the bandwidths chosen), where the
 errors' lag-1 correlation is all there is on a 360-degree scanner: each parameter's
 variance is therefore the MA(1) one (lag 1 in full, nothing beyond), guarded from its noisy
-lag-1 estimate by LAG1_GUARD times the Bartlett one (docs/benchmarks.md, "Tenth round").
+lag-1 estimate by LAG1_GUARD times the Bartlett one (FEW_PAIRS_GUARD for a parameter on few
+pairs; docs/benchmarks.md, "Tenth round" and "Fifteenth round").
 """
 
 from __future__ import annotations
