@@ -218,8 +218,8 @@ def assess(
     guarded by ``lag1_guard``: module docstring; with ``lags`` given or ``lag1_guard``
     None, the Bartlett sandwich),
     observability and edge-of-box checks. A parameter resting on fewer than
-    MIN_EFFECTIVE_PAIRS pairs is reported no smaller than its :func:`lag1_gauss_newton`
-    sigma.
+    MIN_EFFECTIVE_PAIRS pairs is guarded at no less than FEW_PAIRS_GUARD, and reported no
+    smaller than its :func:`lag1_gauss_newton` sigma.
 
     A parameter is unobservable when either the sandwich or the Gauss-Newton covariance puts
     its sigma beyond OBSERVABLE_FRACTION of its box: a direction the Jacobian barely sees has
