@@ -3,7 +3,7 @@
     python -m bench.coverage --runs N --model M --scanner nav350|urg04lx [--jobs J] [--dump DIR]
                              [--stops S [--pause P]]
     python -m bench.coverage --combine RESULT.json [RESULT.json ...]
-    python -m bench.coverage --from-dumps DIR [DIR ...] --model M --scanner S
+    python -m bench.coverage --from-dumps DIR [DIR ...] [--model M --scanner S]
 
 N simulated runs of one model and scanner, each a distinct seed (so a distinct true robot,
 room and noise), the conditions in turn as in bench.accuracy: range noise 5/10/20 mm,
@@ -20,11 +20,13 @@ Each run's record (in bench/results/coverage_MODEL_SCANNER.json) also says why i
 what it is: the Gauss-Newton and the sandwich sigma per parameter, the pairs used, the key
 spacing chosen, the pair noise and the residual variance factor, and the autocorrelation of
 each parameter's per-pair scores at lags 1-5. ``--dump DIR`` also writes each run's final
-Jacobian, residuals and true parameters (scaled) as DIR/SEED.npz, to compare estimators
-of the covariance offline. ``--combine`` prints the tables of the union of earlier result
-files (one model and scanner, each seed once), for a study run in parts; ``--from-dumps``
-those of dumped runs, their sigma assessed again by today's estimator (the solutions are the
-dumped ones: an estimator change scored in seconds, without calibrating again).
+Jacobian, residuals and true parameters (scaled) as DIR/SEED.npz, to compare estimators of
+the covariance offline, and the study's model and scanner as DIR/study.json. ``--combine``
+prints the tables of the union of earlier result files (one model and scanner, each seed
+once), for a study run in parts; ``--from-dumps`` those of dumped runs, their sigma assessed
+again by today's estimator (the solutions are the dumped ones: an estimator change scored in
+seconds, without calibrating again), named by their study.json (``--model`` and
+``--scanner`` for folders dumped before it was written).
 """
 
 from __future__ import annotations
@@ -249,6 +251,46 @@ def load_dumps(directories: list[str]) -> list[Dump]:
     return [by_seed[k] for k in sorted(by_seed)]
 
 
+STUDY_FILE = "study.json"
+
+
+def write_study(directory: str, model: str, scanner: str) -> None:
+    """Name the study whose runs are dumped into ``directory``: DIR/study.json."""
+    Path(directory).mkdir(parents=True, exist_ok=True)
+    (Path(directory) / STUDY_FILE).write_text(
+        json.dumps({"model": model, "scanner": scanner}) + "\n")
+
+
+def dumped_study(directories: list[str], model: str | None,
+                 scanner: str | None) -> tuple[str, str]:
+    """The model and scanner of the runs dumped into ``directories``, from their study.json,
+    or ``model`` and ``scanner`` where a folder has none. ValueError where the folders
+    disagree, a given name contradicts theirs, or a name is neither written nor given."""
+    named: dict[str, set[str]] = {"model": set(), "scanner": set()}
+    for directory in directories:
+        path = Path(directory) / STUDY_FILE
+        if not path.exists():
+            continue
+        try:
+            study = json.loads(path.read_text())
+            for key in named:
+                named[key].add(str(study[key]))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a study file ({exc})") from None
+    chosen = {}
+    for key, given in (("model", model), ("scanner", scanner)):
+        if len(named[key]) > 1:
+            raise ValueError(f"the folders hold runs of more than one {key}: "
+                             f"{', '.join(sorted(named[key]))}")
+        written = next(iter(named[key]), None)
+        if given is not None and written is not None and given != written:
+            raise ValueError(f"--{key} {given}, but the dumped runs are of {written}")
+        if given is None and written is None:
+            raise ValueError(f"no {STUDY_FILE} names the runs' {key}: give --{key}")
+        chosen[key] = given if given is not None else written
+    return chosen["model"], chosen["scanner"]
+
+
 def dump_record(d: Dump, sigma_scaled: np.ndarray | None = None) -> dict:
     """A dumped run's record as :func:`coverage` scores it: its error (SI) and sigma, today's
     calib.uncertainty's, or ``sigma_scaled`` (another estimator's, in scaled units)."""
@@ -287,8 +329,9 @@ def _print(model: str, scanner: str, records: list[dict]) -> tuple[dict, dict]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--runs", type=int, default=20, help="simulated runs (distinct seeds)")
-    ap.add_argument("--model", default="differential", help="model (default: %(default)s)")
-    ap.add_argument("--scanner", choices=SCANNERS, default="nav350")
+    ap.add_argument("--model", help="model (default: differential; --from-dumps: their own)")
+    ap.add_argument("--scanner", choices=SCANNERS,
+                    help="scanner (default: nav350; --from-dumps: their own)")
     ap.add_argument("--first-seed", type=int, default=2000)
     ap.add_argument("--jobs", type=int, default=2, help="runs in parallel (default: %(default)s)")
     ap.add_argument("--tag", default="", help="suffix of the results file's name")
@@ -300,26 +343,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--combine", nargs="+", metavar="JSON",
                     help="print the tables of these earlier results together; run nothing")
     ap.add_argument("--from-dumps", nargs="+", metavar="DIR",
-                    help="print the tables of the runs dumped into DIR (--model and --scanner "
-                    "name them), their sigma assessed again; run nothing")
+                    help="print the tables of the runs dumped into DIR (named by its "
+                    "study.json, or --model and --scanner), their sigma assessed again; "
+                    "run nothing")
     args = ap.parse_args(argv)
     if args.combine or args.from_dumps:
         try:
             if args.combine:
                 model, scanner, records = combine(args.combine)
             else:
-                model, scanner = args.model, args.scanner
                 records = dumped_records(args.from_dumps)
+                model, scanner = dumped_study(args.from_dumps, args.model, args.scanner)
         except ValueError as exc:
             ap.error(str(exc))
         seeds = [r["case"]["seed"] for r in records]
         print(f"{len(records)} runs, seeds {min(seeds)}-{max(seeds)}\n")
         _print(model, scanner, records)
         return 0
+    args.model = args.model or "differential"
+    args.scanner = args.scanner or "nav350"
     if args.runs < 2:
         ap.error("--runs must be at least 2")
     if args.stops < 0 or (args.stops and args.pause <= 0):
         ap.error("--stops must be 0 or more, and --pause positive")
+    if args.dump:
+        write_study(args.dump, args.model, args.scanner)
     items = [(c, args.dump) for c in cases(args.model, args.scanner, args.runs, args.first_seed,
                                            args.stops, args.pause)]
     records = parallel(coverage_case, items, args.jobs)

@@ -8,7 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench.coverage import IDEAL, binomial_se, cases, combine, coverage, dumped_records, main
+from bench.coverage import (
+    IDEAL,
+    binomial_se,
+    cases,
+    combine,
+    coverage,
+    dumped_records,
+    dumped_study,
+    main,
+    write_study,
+)
 from calib.solve import Box, Solution
 from calib.uncertainty import assess
 from drivers.sim.drive import Stop
@@ -113,8 +123,40 @@ def test_from_dumps_scores_the_dumped_solutions_with_todays_sigma(tmp_path, caps
         expected = assess(solution, Box(("a", "b"), np.zeros(2), d["half"], {})).std
     assert records[1]["sigma"] == pytest.approx(expected)
     assert records[1]["error"] == pytest.approx({"a": 0.008 * 0.01, "b": 0.008 * 2.0})
-    assert main(["--from-dumps", str(tmp_path), "--model", "tricycle"]) == 0
+    assert main(["--from-dumps", str(tmp_path), "--model", "tricycle", "--scanner", "nav350"]) == 0
     assert "Coverage, tricycle, nav350: 3 runs, 0 failed" in capsys.readouterr().out
+
+
+def test_from_dumps_names_the_runs_by_their_study_file(tmp_path, capsys):
+    rng = np.random.default_rng(5)
+    for seed in (1, 2):
+        _dump(tmp_path, seed, rng)
+    write_study(str(tmp_path), "skid_steer", "urg04lx")
+    assert main(["--from-dumps", str(tmp_path)]) == 0
+    assert "Coverage, skid_steer, urg04lx: 2 runs" in capsys.readouterr().out
+    assert dumped_study([str(tmp_path)], "skid_steer", None) == ("skid_steer", "urg04lx")
+
+
+def test_from_dumps_refuses_names_that_contradict_or_are_missing(tmp_path, capsys):
+    rng = np.random.default_rng(6)
+    a, b, bare, broken = (tmp_path / n for n in ("a", "b", "bare", "broken"))
+    for folder, seed in ((a, 1), (b, 2), (bare, 3), (broken, 4)):
+        folder.mkdir()
+        _dump(folder, seed, rng)
+    write_study(str(a), "tricycle", "urg04lx")
+    write_study(str(b), "tricycle", "nav350")
+    (broken / "study.json").write_text('{"model": "tricycle"')
+    for argv, says in (
+        (["--from-dumps", str(a), "--scanner", "nav350"],
+         "--scanner nav350, but the dumped runs are of urg04lx"),
+        (["--from-dumps", str(a), str(b)], "more than one scanner: nav350, urg04lx"),
+        (["--from-dumps", str(bare), "--model", "tricycle"], "give --scanner"),
+        (["--from-dumps", str(broken)], "study.json: not a study file"),
+    ):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert says in capsys.readouterr().err
 
 
 def test_from_dumps_rejects_an_empty_folder_or_a_file_not_a_dump_with_exit_2(tmp_path, capsys):
