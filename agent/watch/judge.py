@@ -14,11 +14,11 @@ The full covariance (the result JSON's ``covariance``, the window's plus the cal
 force's, or its sigma squared where it has none) sees what the diagonal misses: a change
 along a combination the data pin down tightly (the two wheel radii moving apart, say)
 while each parameter alone stays within its wide, correlated sigma.
-On simulated ordinary driving a window's sigma is honest: 2 sigma holds the truth in 89-99 %
-of windows, and none of 1,507 lay beyond 4.5 sigma (bench/window_coverage.py,
-docs/benchmarks.md). The z threshold of about ten and the physical minimum change on top
-are margins for what a simulation lacks (wheel slip, real rooms) and for the thousands of
-windows judged a day.
+On simulated ordinary driving a window's sigma is honest: 2 sigma holds the truth in 89-98 %
+of windows, and the largest of 1,461 windows' |z| is 6.4, while a person walked with the
+robot (bench/window_coverage.py, docs/benchmarks.md). The z threshold of about ten, two
+agreeing windows and the physical minimum change on top are margins for what a simulation
+lacks (wheel slip, real rooms, people) and for the thousands of windows judged a day.
 """
 
 from __future__ import annotations
