@@ -21,12 +21,13 @@ what it is: the Gauss-Newton and the sandwich sigma per parameter, the pairs use
 spacing chosen, the pair noise and the residual variance factor, and the autocorrelation of
 each parameter's per-pair scores at lags 1-5. ``--dump DIR`` also writes each run's final
 Jacobian, residuals and true parameters (scaled) as DIR/SEED.npz, to compare estimators of
-the covariance offline, and the study's model and scanner as DIR/study.json. ``--combine``
-prints the tables of the union of earlier result files (one model and scanner, each seed
-once), for a study run in parts; ``--from-dumps`` those of dumped runs, their sigma assessed
-again by today's estimator (the solutions are the dumped ones: an estimator change scored in
-seconds, without calibrating again), named by their study.json (``--model`` and
-``--scanner`` for folders dumped before it was written).
+the covariance offline, and the study's model, scanner, first seed and stops as
+DIR/study.json (bench.coverage_ceiling reads them). ``--combine`` prints the tables of the
+union of earlier result files (one model and scanner, each seed once), for a study run in
+parts; ``--from-dumps`` those of dumped runs, their sigma assessed again by today's
+estimator (the solutions are the dumped ones: an estimator change scored in seconds,
+without calibrating again), named by their study.json (``--model`` and ``--scanner`` for
+folders dumped before it was written).
 """
 
 from __future__ import annotations
@@ -62,14 +63,20 @@ LEVELS = (1.0, 2.0, 3.0)
 IDEAL = tuple(math.erf(k / math.sqrt(2.0)) for k in LEVELS)  # 0.683, 0.954, 0.997
 
 
+def condition(scanner: str, k: int) -> tuple[float, bool, bool]:
+    """Run number ``k``'s range noise (m), clutter and clock offset (module docstring): noise
+    5/10/20 mm in turn, clutter every other run, the clock offset on every other pair of
+    runs (on every 240-degree run)."""
+    return NOISE[k % 3], k % 2 == 1, True if scanner == "urg04lx" else (k // 2) % 2 == 1
+
+
 def conditions(
     model: str, scanner: str, seed: int, k: int, stops: int = 0, pause: float = STOP_PAUSE
 ) -> SimConfig:
-    """The simulator config of run number ``k`` (module docstring): range noise 5/10/20 mm
-    in turn, clutter every other run, the clock offset on every other pair of runs (on every
-    240-degree run); with ``stops``, the stop-and-go manoeuvre on the same spiral."""
-    offset = True if scanner == "urg04lx" else (k // 2) % 2 == 1
-    config = sim_config(model, seed, NOISE[k % 3], k % 2 == 1, offset, scanner=scanner)
+    """The simulator config of run number ``k`` (:func:`condition`); with ``stops``, the
+    stop-and-go manoeuvre on the same spiral."""
+    noise, clutter, offset = condition(scanner, k)
+    config = sim_config(model, seed, noise, clutter, offset, scanner=scanner)
     if stops <= 0:
         return config
     return replace(config, drive=spiral_manoeuvre(model, config.spiral, stops, pause))
@@ -254,11 +261,15 @@ def load_dumps(directories: list[str]) -> list[Dump]:
 STUDY_FILE = "study.json"
 
 
-def write_study(directory: str, model: str, scanner: str) -> None:
-    """Name the study whose runs are dumped into ``directory``: DIR/study.json."""
+def write_study(directory: str, model: str, scanner: str, first_seed: int | None = None,
+                stops: int = 0) -> None:
+    """Name the study whose runs are dumped into ``directory``: DIR/study.json (its model
+    and scanner; its first seed, which numbers the runs' conditions, and its stops)."""
     Path(directory).mkdir(parents=True, exist_ok=True)
-    (Path(directory) / STUDY_FILE).write_text(
-        json.dumps({"model": model, "scanner": scanner}) + "\n")
+    study: dict = {"model": model, "scanner": scanner}
+    if first_seed is not None:
+        study.update(first_seed=first_seed, stops=stops)
+    (Path(directory) / STUDY_FILE).write_text(json.dumps(study) + "\n")
 
 
 def dumped_study(directories: list[str], model: str | None,
@@ -367,7 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.stops < 0 or (args.stops and args.pause <= 0):
         ap.error("--stops must be 0 or more, and --pause positive")
     if args.dump:
-        write_study(args.dump, args.model, args.scanner)
+        write_study(args.dump, args.model, args.scanner, args.first_seed, args.stops)
     items = [(c, args.dump) for c in cases(args.model, args.scanner, args.runs, args.first_seed,
                                            args.stops, args.pause)]
     records = parallel(coverage_case, items, args.jobs)
