@@ -9,7 +9,8 @@ one of 1.2 m radius one way, straights; the conditions in turn as in bench.cover
 into the windows the watch would calibrate with its defaults (``[agent.watch]``: 60 s
 windows every 15 s, those with enough travel and turning), each calibrated from the true
 parameters as the calibration in force. Each window's error against the truth is scored
-with its reported sigma as bench.coverage scores a calibration. Windows of one drive
+with its reported sigma as bench.coverage scores a calibration (each window's record also
+keeps its pairs used and rejected, as the watch's judge reads them). Windows of one drive
 overlap, so they are not independent: the binomial errors shown, computed as if they were,
 are a lower bound.
 """
@@ -89,6 +90,7 @@ def window_records(item: tuple[str, str, int, int]) -> list[dict]:
         names = list(spec.estimated)
         records.append({
             **base, "failure": "", "pairs": result.pairs,
+            "rejected_pairs": result.rejected_pairs,
             "error": errors(result.parameters, truth, names),
             "sigma": {n: result.uncertainty[n] for n in names if result.uncertainty.get(n)},
         })

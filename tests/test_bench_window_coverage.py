@@ -36,7 +36,7 @@ def test_windows_are_planned_as_the_watch_plans_them(parked_then_driving):
 
 def test_a_window_is_calibrated_from_the_truth_and_scored(monkeypatch, parked_then_driving):
     """window_records on a drive: the skipped windows say why, the driven ones carry an
-    error against the truth that their sigma covers."""
+    error against the truth that their sigma covers, and their pairs used and rejected."""
     import bench.window_coverage as wc
 
     monkeypatch.setattr(wc, "in_memory", lambda case: parked_then_driving)
@@ -46,6 +46,8 @@ def test_a_window_is_calibrated_from_the_truth_and_scored(monkeypatch, parked_th
     assert skipped and scored
     last = scored[-1]
     assert set(last["error"]) == set(parked_then_driving[1].estimated)
+    assert last["pairs"] > 0 and isinstance(last["rejected_pairs"], int)
+    assert last["rejected_pairs"] >= 0
     for name, error in last["error"].items():
         assert abs(error) < 5.0 * last["sigma"][name], (name, error, last["sigma"][name])
 
