@@ -17,7 +17,7 @@ from drivers.can.decoder import FrameDecoder
 from drivers.can.fake import JointFrameEncoder, joint_arrays
 from drivers.can.joints import JointStream
 from drivers.can.pairing import Pairing
-from drivers.can.replay import decode_frames
+from drivers.can.replay import decode_frames, read_frames, replay
 from drivers.unwrap import CounterUnwrapper
 
 NAMES = ("front_wheel", "steering")
@@ -118,6 +118,88 @@ def test_bad_frames_are_counted_and_logged_once(caplog: pytest.LogCaptureFixture
     assert sum("the DBC expects 8" in r.message for r in caplog.records) == 1
 
 
+@pytest.mark.parametrize("stamp", [math.nan, math.inf, -math.inf, -1.0, 1e300])
+def test_a_frame_stamped_with_no_time_a_log_can_hold_is_dropped_and_counted(
+    stamp: float, caplog: pytest.LogCaptureFixture
+) -> None:
+    config = CanConfig()
+    stream = JointStream(config, load_dbc(config), NAMES)
+    with caplog.at_level(logging.WARNING):
+        for can_id in (0x182, 0x555):  # a known steering frame, an unknown identifier
+            assert stream.feed(_frame(can_id, b"\x10\x27\x00\x00", timestamp=stamp)) == []
+        good = stream.feed(_frame(0x182, b"\x10\x27\x00\x00", timestamp=2.0))
+    assert [o.topic for o in good] == ["/can/frames"]  # recorded; no wheel yet to pair with
+    s = stream.stats()
+    assert (s["frames"], s["bad_stamp"], s["unknown_id"], s["readings"]) == (3, 2, 0, 1)
+    assert any("dropped" in r.message and "0x182" in r.message for r in caplog.records)
+
+
+def test_a_candump_log_with_a_non_finite_stamp_decodes_the_rest(tmp_path: Path) -> None:
+    log = tmp_path / "inf.log"
+    log.write_text("(inf) can0 182#10270000\n(nan) can0 181#0000000000000000\n"
+                   "(1700000000.000000) can0 182#10270000\n")
+    samples, counts = decode_frames(read_frames(log), CanConfig(), NAMES)
+    assert counts["bad_stamp"] == 2 and counts["readings"] == 1
+    assert len(samples.stamps_ns) == 0  # one steering reading and no wheel: nothing paired
+
+
+def test_replay_skips_frames_it_cannot_pace() -> None:
+    class Collect:
+        def __init__(self) -> None:
+            self.sent: list[can.Message] = []
+
+        def send(self, msg: can.Message) -> None:
+            self.sent.append(msg)
+
+    bus = Collect()
+    frames = [_frame(0x182, bytes(4), timestamp=t) for t in (1.0, math.inf, math.nan, 1.001)]
+    assert replay(bus, frames, speed=math.inf) == 2  # type: ignore[arg-type]
+    assert [m.timestamp for m in bus.sent] == [1.0, 1.001]
+
+
+MUX_DBC = """VERSION ""
+
+NS_ :
+
+BS_:
+
+BU_: Agent Drive Steer
+
+BO_ 385 DriveMux: 8 Drive
+ SG_ Mux M : 0|8@1+ (1,0) [0|255] "" Agent
+ SG_ Count m1 : 8|32@1- (1,0) [-2147483648|2147483647] "inc" Agent
+ SG_ Other m2 : 8|16@1+ (1,0) [0|65535] "" Agent
+
+BO_ 386 SteerMux: 4 Steer
+ SG_ Mux M : 0|8@1+ (1,0) [0|255] "" Agent
+ SG_ Angle m1 : 8|16@1- (0.01,0) [-327.68|327.67] "deg" Agent
+ SG_ Status m1 : 24|8@1+ (1,0) [0|255] "" Agent
+"""
+
+
+def test_a_multiplexed_frame_without_the_joints_signals_is_counted_not_raised(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    dbc = tmp_path / "mux.dbc"
+    dbc.write_text(MUX_DBC)
+    config = parse_can_section({
+        "dbc": str(dbc),
+        "wheel": {"message": "DriveMux", "signal": "Count"},
+        "steering": {"message": "SteerMux", "signal": "Angle", "status_signal": "Status",
+                     "unit": "deg"},
+    })
+    dec = FrameDecoder(config, load_dbc(config))
+    with caplog.at_level(logging.WARNING):
+        assert dec.decode(_frame(0x181, b"\x02" + bytes(7))) == []  # selector 2: no Count
+        assert dec.decode(_frame(0x182, b"\x02" + bytes(3))) == []  # no Angle, no Status
+        wheel = dec.decode(_frame(0x181, b"\x01" + (5).to_bytes(4, "little") + bytes(3)))
+        steer = dec.decode(_frame(0x182, b"\x01" + (1000).to_bytes(2, "little") + b"\x00"))
+    assert dec.counts["undecodable"] == 2
+    assert [r.role for r in wheel] == ["wheel"] and [r.role for r in steer] == ["steering"]
+    assert steer[0].value == pytest.approx(math.radians(10.0))
+    assert any("multiplexed out" in r.message and "Count" in r.message for r in caplog.records)
+
+
 def test_error_frames_and_bus_off_are_reported(caplog: pytest.LogCaptureFixture) -> None:
     config = CanConfig()
     dec = FrameDecoder(config, load_dbc(config))
@@ -132,14 +214,14 @@ def test_error_frames_and_bus_off_are_reported(caplog: pytest.LogCaptureFixture)
 
 
 FRAME = st.builds(
-    lambda can_id, ext, data, rtr, err, dlc_shift: can.Message(
+    lambda can_id, ext, data, rtr, err, dlc_shift, stamp: can.Message(
         arbitration_id=can_id if ext else can_id & 0x7FF,
         is_extended_id=ext,
         data=b"" if rtr else data,
         dlc=max(0, len(data) + dlc_shift) if not rtr else len(data),
         is_remote_frame=rtr,
         is_error_frame=err,
-        timestamp=1.0,
+        timestamp=stamp,
         check=False,
     ),
     can_id=st.one_of(st.sampled_from([0x181, 0x182, 0x40]), st.integers(0, 0x1FFFFFFF)),
@@ -148,6 +230,7 @@ FRAME = st.builds(
     rtr=st.booleans(),
     err=st.booleans(),
     dlc_shift=st.sampled_from([0, 0, 0, 1, -1, 7]),
+    stamp=st.sampled_from([1.0, 1.0, 1.0, 1.0, math.nan, math.inf, -1.0, 1e300]),
 )
 
 
@@ -164,9 +247,11 @@ def test_fuzzed_frames_never_raise_and_every_frame_is_counted(frames: list[can.M
             if o.topic == "/joint_states":
                 assert all(math.isfinite(p) for p in o.message["position"])
     s = stream.stats()
-    assert frame_msgs == s["frames"] == len(frames)
+    assert s["frames"] == len(frames)
+    assert frame_msgs == len(frames) - s["bad_stamp"]  # no time a log can hold: not recorded
     accounted = (
-        s["error_frames"]
+        s["bad_stamp"]
+        + s["error_frames"]
         + s["unknown_id"]
         + s["rtr"]
         + s["wrong_dlc"]

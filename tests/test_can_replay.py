@@ -137,3 +137,11 @@ def test_unreadable_logs_name_the_file(tmp_path: Path) -> None:
     bad.write_bytes(b"not a blf file at all")
     with pytest.raises(ReplayError, match="bad.blf"):
         list(read_frames(bad))
+
+
+def test_a_frames_topic_of_another_message_type_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "poses.mcap"
+    with LogWriter(path) as log:
+        log.pose_stamped("/can/frames", 1_000_000_000, 0.0, 0.0, 0.0)
+    with pytest.raises(ReplayError, match=r"poses.mcap: .*not a can_msgs/msg/Frame"):
+        list(read_frames(path))

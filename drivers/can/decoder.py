@@ -4,8 +4,10 @@ Each configured joint is a counter (unwrapped per joint) or an angle (scaled, wi
 optional status signal); several joints may share one message.
 
 Unknown identifiers are ignored and counted; a known identifier with the wrong length or
-data the DBC cannot decode is counted and logged once per identifier; error frames are
-counted, bus-off is reported. Nothing a frame holds makes ``decode`` raise.
+data the DBC cannot decode (or a multiplexed message whose frame leaves a joint's signal
+out) is counted and logged once per identifier; a frame stamped with no time a log can
+hold (NaN, inf, negative) is dropped and counted; error frames are counted, bus-off is
+reported. Nothing a frame holds makes ``decode`` raise.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import can
 from cantools.database import Database
 
 from drivers.can.config import CanConfig
+from drivers.can.frames import stamp_ns as frame_stamp_ns
 from drivers.can.section import AngleSignal, CounterSignal, JointSignal
 from drivers.unwrap import CounterUnwrapper
 
@@ -38,6 +41,7 @@ COUNTERS = (
     "error_frames",
     "bus_off",
     "status_fault",
+    "bad_stamp",
 )
 
 
@@ -56,6 +60,12 @@ class _Joint:
     scale: float = 1.0  # angles: rad per raw unit
     offset: float = 0.0  # angles: rad
     status_bad: bool = False
+
+    def signal_names(self) -> tuple[str, ...]:
+        """The DBC signals this joint's reading needs from its frame."""
+        s = self.signal
+        status = getattr(s, "status_signal", None)
+        return (s.signal,) if status is None else (s.signal, status)
 
 
 @dataclass
@@ -126,6 +136,12 @@ class FrameDecoder:
     def decode(self, msg: can.Message) -> list[Reading]:
         """The joint readings a frame carries (none for frames that carry none)."""
         self.counts["frames"] += 1
+        stamp_ns = frame_stamp_ns(msg.timestamp)
+        if stamp_ns is None:
+            self.counts["bad_stamp"] += 1
+            self._once("stamp", msg.arbitration_id,
+                       f"CAN 0x{msg.arbitration_id:X}: frame stamped {msg.timestamp!r}, dropped")
+            return []
         if msg.is_error_frame:
             self._error_frame(msg)
             return []
@@ -157,7 +173,12 @@ class FrameDecoder:
                 "decode", msg.arbitration_id, f"CAN 0x{msg.arbitration_id:X} ({m.name}): {exc}"
             )
             return []
-        stamp_ns = round(float(msg.timestamp) * 1e9)
+        absent = [n for j in target.joints for n in j.signal_names() if n not in raw]
+        if absent:  # a multiplexed message: this frame's selector leaves them out
+            self.counts["undecodable"] += 1
+            self._once("mux", msg.arbitration_id, f"CAN 0x{msg.arbitration_id:X} ({m.name}): "
+                       f"the frame has no {', '.join(absent)} (multiplexed out)")
+            return []
         out = []
         for joint in target.joints:
             if joint.unwrap is not None:

@@ -11,7 +11,7 @@ from contract.messages import joint_state_message
 from drivers.can.config import CanConfig
 from drivers.can.decoder import FrameDecoder
 from drivers.can.frames import SCHEMA as FRAME_SCHEMA
-from drivers.can.frames import frame_message
+from drivers.can.frames import frame_message, stamp_ns
 from drivers.can.pairing import Pairing
 from drivers.source import LogMessage
 
@@ -48,8 +48,8 @@ class JointStream:
         """The log messages one frame gives: its raw frame, and a joint sample if one is due."""
         out: list[LogMessage] = []
         topic = self.config.frames_topic
-        if topic is not None:
-            stamp = round(float(msg.timestamp) * 1e9)
+        stamp = stamp_ns(msg.timestamp)
+        if topic is not None and stamp is not None:  # unstampable: the decoder counts it
             out.append(
                 LogMessage(topic, FRAME_SCHEMA, frame_message(msg, stamp, self.frame_id), stamp)
             )

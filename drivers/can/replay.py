@@ -15,7 +15,7 @@ from contract.arrays import JointSamples
 from contract.log import topic_messages
 from drivers.can.config import CanConfig, load_dbc
 from drivers.can.fake import Sender
-from drivers.can.frames import message_from_frame
+from drivers.can.frames import message_from_frame, stamp_ns
 from drivers.can.joints import JointStream
 from drivers.pacing import paced
 
@@ -76,9 +76,11 @@ def replay(
     speed: float = 1.0,
     stop: threading.Event | None = None,
 ) -> int:
-    """Send recorded frames at their recorded pace (``speed`` x real time; inf: at once)."""
+    """Send recorded frames at their recorded pace (``speed`` x real time; inf: at once);
+    a frame stamped with no time a log can hold (NaN, inf) cannot be paced and is skipped."""
     sent = 0
-    for msg in paced(frames, lambda m: float(m.timestamp), speed=speed, stop=stop):
+    stamped = (m for m in frames if stamp_ns(m.timestamp) is not None)
+    for msg in paced(stamped, lambda m: float(m.timestamp), speed=speed, stop=stop):
         bus.send(msg)
         sent += 1
     return sent
