@@ -71,8 +71,12 @@ def table(problems: Problems, path: KeyPath, value: Any) -> dict[str, Any] | Non
 
 
 def resolve(base_dir: Path, value: str) -> Path:
-    """A path from the robot file: ``~`` expanded, relative to the robot file's folder."""
-    path = Path(value).expanduser()
+    """A path from the robot file: ``~`` expanded, relative to the robot file's folder;
+    ValueError where ``~user`` names no user this machine knows."""
+    try:
+        path = Path(value).expanduser()
+    except RuntimeError as exc:  # pathlib: "Could not determine home directory."
+        raise ValueError(f"{value!r}: {exc}") from None
     return path if path.is_absolute() else (base_dir / path).resolve()
 
 

@@ -8,6 +8,7 @@ whole file (``agent.robotfile``).
 
 from __future__ import annotations
 
+from contextlib import suppress
 from pathlib import Path
 from typing import Any, Literal
 
@@ -112,7 +113,8 @@ class AgentSection(Section):
         if isinstance(data, dict) and "log_dir" not in data:
             state = data.get("state_dir", cls.model_fields["state_dir"].default)
             if isinstance(state, str | Path) and str(state):
-                data = {**data, "log_dir": Path(str(as_path(state, info))) / "logs"}
+                with suppress(ValueError):  # state_dir's own check names what is wrong
+                    data = {**data, "log_dir": Path(str(as_path(state, info))) / "logs"}
         return data
 
     @field_validator("state_dir", "log_dir", mode="before")

@@ -87,6 +87,7 @@ def test_other_keys_go_to_python_can() -> None:
         ({"steering": "x"}, "can.steering"),
         ({"frames_topic": "frames"}, "frames_topic"),
         ({"filters": [1, 2]}, "filters"),
+        ({"dbc": "~nosuchuser-selfcal/x.dbc"}, r"dbc '~nosuchuser-selfcal/x.dbc': Could not"),
     ],
 )
 def test_bad_values_name_the_key(table: dict, names: str) -> None:
@@ -125,3 +126,10 @@ def test_source_needs_a_can_section(sample_data: Path) -> None:
     spec = load_robot(sample_data / "sample_differential.robot.toml")
     with pytest.raises(RobotFileError, match=re.escape("[can] section is required")):
         source_from_robot(spec)
+
+
+@pytest.mark.parametrize("kind", [[], {"a": 1}, 3])
+def test_a_general_joint_kind_that_is_no_name_is_a_clear_error(kind: object) -> None:
+    with pytest.raises(RobotFileError, match=r"\[can.joints.left\] kind must be one of"):
+        parse_can_section({"joints": {"left": {"kind": kind}, "right": {"kind": "counter"}}},
+                          model="differential")

@@ -31,6 +31,11 @@ def test_defaults_follow_the_framing():
             {"host": "h", "framing": "cola-c"},
             "framing must be one of ['cola-a', 'cola-b'], got 'cola-c'",
         ),
+        ({"host": "h", "framing": []}, "framing must be one of ['cola-a', 'cola-b'], got []"),
+        (
+            {"host": "h", "framing": {"a": 1}},
+            "framing must be one of ['cola-a', 'cola-b'], got {'a': 1}",
+        ),
         ({"host": "h", "password": 0xF4724744}, "password must be 8 hex digits in a string"),
         ({"host": "h", "reply_timeout": -1}, "reply_timeout must be in 0.01..120, got -1"),
         ({"host": "h", "frame_id": ""}, "frame_id must be a non-empty string, got ''"),

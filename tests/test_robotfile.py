@@ -60,6 +60,10 @@ def test_sample_robot_files_parse(sample_data):
         ('scan = "/scan"', 'scan = "scan"', "scan must be a topic name"),
         ('id = "jarvis-01"', "id = 3", "id must be a non-empty string"),
         ("laser_y = 0.0\n", "", "[initial] laser_y is required for model tricycle"),
+        ("[topics]", '[agent]\nstate_dir = "~nosuchuser-selfcal/x"\n\n[topics]',
+         "[agent] state_dir '~nosuchuser-selfcal/x': Could not determine home directory"),
+        ("[topics]", '[zenoh]\nconfig = "~nosuchuser-selfcal/z.json5"\n\n[topics]',
+         "[zenoh] config '~nosuchuser-selfcal/z.json5': Could not determine home directory"),
     ],
 )
 def test_bad_values_name_the_key(tmp_path, old, new, message):

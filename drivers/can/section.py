@@ -197,7 +197,7 @@ def _general_joint(problems: Problems, path: KeyPath, t: dict[str, Any]) -> Join
     kind = t.get("kind")
     if "kind" not in t:
         problems.add(path, 'kind is required ("counter" or "angle")')
-    elif kind not in KINDS:
+    elif not isinstance(kind, str) or kind not in KINDS:
         problems.add(path, f"kind must be one of {list(KINDS)}, got {kind!r}")
     else:
         return _joint(problems, path, t, kind, general=True)

@@ -49,8 +49,9 @@ class Nav350Config(Section):
     @classmethod
     def _port_of_the_framing(cls, data: Any) -> Any:
         if isinstance(data, dict) and data.get("port") is None:
-            framing = data.get("framing", "cola-a")
-            data = {**data, "port": DEFAULT_PORTS.get(framing, DEFAULT_PORTS["cola-a"])}
+            framing = data.get("framing", "cola-a")  # not a framing: its own check says so
+            port = DEFAULT_PORTS.get(framing) if isinstance(framing, str) else None
+            data = {**data, "port": port or DEFAULT_PORTS["cola-a"]}
         return data
 
     @model_validator(mode="after")
