@@ -58,7 +58,14 @@ def read_log(
     for reader in lasers.values():
         readers[reader.topic] = reader
     for topic, msg in iter_messages(files, list(readers), warnings):
-        readers[topic].add(msg)
+        reader = readers[topic]
+        try:
+            reader.add(msg)
+        except (AttributeError, TypeError, ValueError, IndexError) as exc:  # another type
+            raise LogError(
+                f"{source}: topic {topic}: message {reader.seen} is not a {reader.SCHEMA} "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
     for topic, reader in readers.items():
         if reader.seen == 0:
             raise LogError(f"{source}: topic {topic} has no messages")

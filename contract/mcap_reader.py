@@ -1,15 +1,19 @@
 """Decoded messages out of MCAP logs: one file, several, or a ROS 2 bag directory.
 
 A file whose writer died before finishing (no valid footer) is salvaged: every complete
-chunk is read in file order and a warning says how much was recovered. Errors are
-``LogError``s that say in words what is wrong with which file.
+chunk is read in file order and a warning says how much was recovered. Every chunk's CRC
+is checked, so flipped bits are an error, not silently wrong data. Errors are
+``LogError``s that say in words what is wrong with which file: whatever the MCAP library,
+a decompressor or a message definition's parser raises on a damaged file is one.
 """
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Callable, Container, Iterable, Iterator
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, BinaryIO
@@ -23,11 +27,10 @@ from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
-from zstandard import ZstdError
 
 MAGIC = b"\x89MCAP0\r\n"
-# What a damaged file raises inside the MCAP library (a corrupt zstd chunk: ZstdError).
-_DAMAGE = (McapError, EOFError, ValueError, OSError, struct.error, AssertionError, ZstdError)
+# A chunk claiming more than this uncompressed is damage (writers make chunks of about 1 MiB).
+MAX_CHUNK_BYTES = 1 << 30
 
 
 class LogError(ValueError):
@@ -314,9 +317,9 @@ def _chunk_after_chunk(
     decoders: dict[int, Callable[[bytes], Any]] = {}
     wanted = {cid: ch for cid, ch in summary.channels.items() if ch.topic in topics}
     counts = dict.fromkeys(wanted, 0)
+    file_size = os.fstat(f.fileno()).st_size
     for index in chunks:
-        f.seek(index.chunk_start_offset + 1 + 8)  # past the record's opcode and length
-        messages = chunk_messages(Chunk.read(ReadDataStream(f)), wanted)
+        messages = chunk_messages(read_chunk(f, index, file_size), wanted)
         if any(a[0] > b[0] for a, b in zip(messages, messages[1:], strict=False)):
             messages.sort(key=_log_time)
         for _, channel_id, data in messages:
@@ -341,13 +344,29 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publis
 _MESSAGE_OPCODE = 0x05
 
 
+def read_chunk(f: BinaryIO, index: ChunkIndex, file_size: int) -> Chunk:
+    """The chunk an index entry points at, its record read whole first: a damaged length
+    inside it then fails as damage, not as a request for terabytes. McapError names a
+    chunk that runs past the file's end or claims more than MAX_CHUNK_BYTES."""
+    start, length = index.chunk_start_offset, index.chunk_length
+    if length < _RECORD_HEAD.size or start + length > file_size:
+        raise McapError(f"the chunk at byte {start} ({length} bytes) runs past the file's end")
+    f.seek(start + _RECORD_HEAD.size)  # past the record's opcode and length
+    chunk: Chunk = Chunk.read(ReadDataStream(BytesIO(f.read(length - _RECORD_HEAD.size))))
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise McapError(
+            f"the chunk at byte {start} claims {chunk.uncompressed_size} bytes uncompressed"
+        )
+    return chunk
+
+
 def chunk_messages(chunk: Chunk, channels: Container[int]) -> list[tuple[int, int, bytes]]:
     """(log time, channel id, data) of the chunk's messages on ``channels``, in chunk order.
     The chunk is decompressed by the library; its records are walked here, field by field
     as the MCAP specification lays them out, at a third of the library's record-by-record
     cost (0.2 s of a 20-minute log). McapError names a record running past the chunk's end
     or a message shorter than its header."""
-    stream, size = get_chunk_data_stream(chunk)
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
     data = stream.read(size)
     out: list[tuple[int, int, bytes]] = []
     offset = 0
@@ -395,7 +414,7 @@ def _salvaged(path: Path, topics: list[str], counter: list[int]) -> Iterator[tup
     channels: dict[int, Channel] = {}
     with open(path, "rb") as f:
         try:
-            for record in StreamReader(f).records:
+            for record in StreamReader(f, validate_crcs=True).records:
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -442,8 +461,13 @@ def iter_file(path: Path, topics: list[str], warnings: list[str]) -> Iterator[tu
         for item in _decoded(path, topics):
             count += 1
             yield item
-    except _DAMAGE as exc:
-        raise LogError(f"{path}: damaged after {count} messages: {exc}") from exc
+    except LogError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - the library, a decompressor or a definition's
+        # parser: each raises its own types on a damaged file
+        raise LogError(
+            f"{path}: damaged after {count} messages: {type(exc).__name__}: {exc}"
+        ) from exc
 
 
 def salvage_file(

@@ -38,6 +38,8 @@ def drop_backwards(what: str, stamps: np.ndarray, warnings: list[str]) -> np.nda
 class _Reader:
     """Stamps and rows of one topic."""
 
+    SCHEMA = ""  # the message type it reads
+
     def __init__(self, topic: str) -> None:
         self.topic = topic
         self.seen = 0
@@ -47,6 +49,8 @@ class _Reader:
 
 class JointReader(_Reader):
     """``sensor_msgs/msg/JointState``: the named joints' positions in the given order."""
+
+    SCHEMA = "sensor_msgs/msg/JointState"
 
     def __init__(self, topic: str, joint_names: tuple[str, ...]) -> None:
         super().__init__(topic)
@@ -98,6 +102,8 @@ class ScanReader(_Reader):
     array (a 20-minute log's 9,600 scans hold 55 MB; per-message rows stacked at the end
     needed three times that).
     """
+
+    SCHEMA = "sensor_msgs/msg/LaserScan"
 
     BLOCK = 256
 
@@ -162,6 +168,8 @@ class ScanReader(_Reader):
 
 class PoseReader(_Reader):
     """``geometry_msgs/msg/PoseStamped``: planar x, y, yaw of the laser in a fixed frame."""
+
+    SCHEMA = "geometry_msgs/msg/PoseStamped"
 
     def add(self, msg: Any) -> None:
         self.seen += 1

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
+from mcap.writer import CompressionType
 
 from contract.log import read_log
 from contract.mcap_reader import LogError
@@ -22,9 +24,10 @@ SCAN = dict(
 )
 
 
-def make_log(path, n=50, stamps=None, ranges=None, chunk_size=1 << 20):
+def make_log(path, n=50, stamps=None, ranges=None, chunk_size=1 << 20, compression=None):
     stamps = stamps if stamps is not None else [1_000_000_000 + k * 40_000_000 for k in range(n)]
-    with LogWriter(path, chunk_size=chunk_size) as log:
+    kw = {} if compression is None else {"compression": compression}
+    with LogWriter(path, chunk_size=chunk_size, **kw) as log:
         for k, s in enumerate(stamps):
             log.joint_state("/joint_states", s, NAMES + ["caster"], [0.1 * k, 0.2 * k, 9.0])
             r = ranges if ranges is not None else np.full(8, 2.0 + 0.01 * k)
@@ -107,3 +110,35 @@ def test_sample_logs_read(sample_data):
     assert np.array_equal(data.scans.stamps_ns, truth["scan_stamp_ns"])
     assert np.array_equal(data.joints.stamps_ns, truth["joint_stamp_ns"])
     assert data.scans.time_increment * 1440 == pytest.approx(0.125, rel=1e-3)
+
+
+def test_a_flipped_value_fails_the_chunk_crc_instead_of_reading_wrong(tmp_path):
+    path = make_log(tmp_path / "a.mcap", compression=CompressionType.NONE)
+    raw = path.read_bytes()
+    good = struct.pack("<d", 0.2 * 3)  # a wheel's position in one of the samples
+    assert good in raw
+    path.write_bytes(raw.replace(good, struct.pack("<d", 123.0), 1))
+    with pytest.raises(LogError, match=r"a.mcap: damaged after 0 messages: .*crc"):
+        read_log(path, joint_names=tuple(NAMES))
+
+
+def test_a_chunk_claiming_terabytes_is_damage_not_an_allocation(tmp_path):
+    path = make_log(tmp_path / "a.mcap")
+    raw = bytearray(path.read_bytes())
+    header_length = struct.unpack_from("<Q", raw, 9)[0]  # after the magic and opcode 0x01
+    chunk = 8 + 9 + header_length
+    assert raw[chunk] == 0x06  # the first chunk record
+    struct.pack_into("<Q", raw, chunk + 9 + 16, 1 << 40)  # its uncompressed size
+    path.write_bytes(bytes(raw))
+    with pytest.raises(LogError, match=r"claims 1099511627776 bytes uncompressed"):
+        read_log(path, joint_names=tuple(NAMES))
+
+
+def test_a_topic_of_another_message_type_is_named(tmp_path):
+    path = tmp_path / "a.mcap"
+    with LogWriter(path) as log:
+        for k in range(5):
+            log.pose_stamped("/joint_states", 1_000_000_000 + k, 0.1 * k, 0.0, 0.0)
+    with pytest.raises(LogError, match=r"topic /joint_states: message 1 is not a "
+                       r"sensor_msgs/msg/JointState \(AttributeError"):
+        read_log(path, joint_names=tuple(NAMES), scan_topic=None)
