@@ -130,3 +130,19 @@ def test_cola_a_floats_of_one_to_eight_hex_digits_are_bit_patterns(scale, offset
 def test_cola_a_float_of_more_than_eight_digits_or_not_hex_is_refused(scale):
     with pytest.raises(TelegramError, match="DIST1 scaleFactor"):
         read_pose_data(parse(SHORT % (scale, b"0"), "cola-a"))
+
+
+@pytest.mark.parametrize(
+    ("scale", "offset"),
+    [
+        (b"BF800000", b"0"),  # -1.0: negative ranges
+        (b"7F7FFFFF", b"0"),  # 3.4e38: overflows float32 ranges
+        (b"0", b"0"),  # 0.0
+        (b"7FC00000", b"0"),  # NaN
+        (b"3F800000", b"7F800000"),  # offset inf
+        (b"3F800000", b"5F000000"),  # offset 9.2e18
+    ],
+)
+def test_a_scale_or_offset_no_laser_sends_is_refused(scale, offset):
+    with pytest.raises(TelegramError, match=r"DIST1: scale .* unusable \(the scale must be in"):
+        read_pose_data(parse(SHORT % (scale, offset), "cola-a"))

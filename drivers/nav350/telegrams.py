@@ -8,7 +8,6 @@ answer by ``write_pose_data`` / ``read_pose_data``. Every parse failure is a
 
 from __future__ import annotations
 
-import math
 import re
 import struct
 from dataclasses import dataclass, field
@@ -70,6 +69,11 @@ for _kind, _name in list(FIELDS):  # a write is acknowledged bare; a read return
         FIELDS[("sRA", _name)] = FIELDS[(_kind, _name)]
 
 MAX_BEAMS = 7200  # no NAV350 channel has more values (1440 at 0.25 deg)
+# A channel's scaleFactor (1.0 in practice) and scaleOffset (0.0) beyond these: garbage
+# (a negative scale gives negative ranges; 3.4e38 overflows float32).
+MAX_SCALE = 1e6
+MAX_OFFSET = 1e9
+
 _BITS = {"u8": 8, "u16": 16, "u32": 32}
 _NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _HEX = re.compile(r"[0-9A-Fa-f]{1,8}\Z")
@@ -529,8 +533,11 @@ def _read_channel(r: Reader, names: tuple[str, ...], bits: int, what: str) -> Ch
         raise TelegramError(f"{what}: channel {name!r}, expected one of {list(names)}")
     scale = r.f32(f"{name} scaleFactor")
     offset = r.f32(f"{name} scaleOffset")
-    if not (math.isfinite(scale) and math.isfinite(offset)) or scale == 0.0:
-        raise TelegramError(f"{name}: scale {scale} / offset {offset} unusable")
+    if not (0.0 < scale <= MAX_SCALE and abs(offset) <= MAX_OFFSET):  # NaN fails too
+        raise TelegramError(
+            f"{name}: scale {scale} / offset {offset} unusable (the scale must be in "
+            f"(0, {MAX_SCALE:g}], the offset within +-{MAX_OFFSET:g})"
+        )
     start = r.i32(f"{name} startAngle")
     if not -360000 <= start <= 360000:
         raise TelegramError(f"{name} startAngle {start} mdeg is out of range")
