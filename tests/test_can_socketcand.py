@@ -82,6 +82,11 @@ def test_server_is_loopback_only_and_checks_commands() -> None:
     for bad in ("send 182 4 10 27", "send 800 0", "send 181 9 " + "0 " * 9, "frame 1 2"):
         with pytest.raises(ValueError):
             parse_send(bad)
+    for bad, says in (("send -1 0", "identifier and dlc"), ("send 0x10 0", "identifier and dlc"),
+                      ("send 1_0 0", "identifier and dlc"), ("send 181 1 100", "data bytes"),
+                      ("send 181 1 -1", "data bytes")):
+        with pytest.raises(ValueError, match=says):
+            parse_send(bad)
 
 
 def test_wrong_channel_or_no_server_is_a_clear_error() -> None:

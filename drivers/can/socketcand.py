@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import re
 import selectors
 import socket
 import threading
@@ -35,6 +36,9 @@ class _Client:
     ready_at: float = field(default=float("inf"))
 
 
+_HEX = re.compile(r"[0-9A-Fa-f]{1,8}")  # an identifier or dlc: no sign, no 0x, no _
+_BYTE = re.compile(r"[0-9A-Fa-f]{1,2}")
+
 def frame_line(msg: can.Message, stamp: float | None = None) -> str:
     """A ``< frame ... >`` line of ``msg``, stamped ``stamp`` s (default: the message's)."""
     ts = msg.timestamp if stamp is None else stamp
@@ -49,6 +53,11 @@ def parse_send(text: str) -> can.Message:
     parts = text.split()
     if len(parts) < 3 or parts[0] != "send":
         raise ValueError(f"not a send command: {text!r}")
+    if not all(_HEX.fullmatch(t) for t in parts[1:3]):
+        raise ValueError(f"send: identifier and dlc must be hex digits, got {parts[1:3]}")
+    bad = [b for b in parts[3:] if not _BYTE.fullmatch(b)]
+    if bad:
+        raise ValueError(f"send: data bytes must be 1-2 hex digits, got {bad}")
     can_id, dlc = int(parts[1], 16), int(parts[2], 16)
     data = bytes(int(b, 16) for b in parts[3:])
     if not 0 <= dlc <= 8 or len(data) != dlc:
