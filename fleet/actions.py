@@ -13,6 +13,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from fleet import jsontext
+
 ACTIONS = ("calibrate", "arm", "cancel", "apply")
 MIN_TOKEN = 16
 
@@ -67,8 +69,12 @@ def trigger_request(body: Any) -> dict[str, Any]:
     request: dict[str, Any] = {"schema": 1, "action": action}
     if action == "calibrate":
         seconds = body.get("seconds")
-        if (not isinstance(seconds, int | float) or isinstance(seconds, bool)
-                or not math.isfinite(seconds) or seconds <= 0):
+        try:
+            usable = (isinstance(seconds, int | float) and not isinstance(seconds, bool)
+                      and math.isfinite(seconds) and seconds > 0)
+        except OverflowError:  # an int beyond any float
+            usable = False
+        if not usable or not isinstance(seconds, int | float):
             raise ValueError("calibrate needs 'seconds', a positive number")
         request["seconds"] = float(seconds)
     if action == "apply":
@@ -85,8 +91,8 @@ def send_trigger(session: Any, robot: str, request: dict[str, Any],
     for reply in session.get(key, payload=json.dumps(request).encode(), timeout=timeout):
         sample = reply.ok if reply.ok is not None else reply.err
         try:
-            body = json.loads(sample.payload.to_bytes())
-        except ValueError:
+            body, _ = jsontext.loads(sample.payload.to_bytes(), nan_as_null=True)
+        except jsontext.NotJson:
             continue
         if isinstance(body, dict) and ("accepted" in body or "reason" in body):
             return {"accepted": bool(body.get("accepted")), **body}

@@ -19,6 +19,7 @@ from collections import Counter, deque
 from datetime import UTC, datetime
 from typing import Any
 
+from fleet import jsontext
 from fleet.store import Event, Store, now_iso
 
 log = logging.getLogger(__name__)
@@ -28,6 +29,8 @@ PRUNE_EVERY_S = 3600.0
 MAX_HISTORY = 1000  # the agent's largest history limit
 BACKFILL_TRIES = 6  # a robot whose history query got no answer is asked again: 1, 2, 4... s
 BACKFILL_WORKERS = 4
+RETRY_S = 1.0  # between the writes of a batch the store refused
+ALONE_GIVE_UP = 20  # events of a refused batch that fail alone, none written: the store is down
 
 
 class BadPayload(ValueError):
@@ -40,42 +43,47 @@ def _robot_of(key: str) -> str | None:
 
 
 def decode(kind: str, robot: str, raw: bytes) -> Event:
-    """The event of one payload on ``selfcal/robot/kind``, or BadPayload."""
+    """The event of one payload on ``selfcal/robot/kind``, or BadPayload (strict JSON:
+    fleet.jsontext; its text is kept verbatim)."""
     try:
-        body = json.loads(raw)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise BadPayload(f"not JSON: {exc}") from None
+        body, text = jsontext.loads(raw)
+    except jsontext.NotJson as exc:
+        raise BadPayload(str(exc)) from None
     if not isinstance(body, dict):
         raise BadPayload(f"not a JSON object but {type(body).__name__}")
     if body.get("robot", robot) != robot:
         raise BadPayload(f"robot {body.get('robot')!r} on robot {robot!r}'s key")
-    return event_of(kind, robot, body, raw.decode())
+    return event_of(kind, robot, body, text)
 
 
 def event_of(kind: str, robot: str, body: dict[str, Any], text: str) -> Event:
-    """The event of a decoded payload (``text``: its JSON, kept verbatim)."""
-    stamp = body.get("time") if kind == "status" else body.get("created")
-    when = stamp if isinstance(stamp, str) and _iso(stamp) else now_iso()
+    """The event of a decoded payload (``text``: its JSON, kept verbatim). Every field the
+    store puts in a column of its own is a string it can hold, or the payload is refused."""
+    stamp = jsontext.storable(body.get("time") if kind == "status" else body.get("created"))
+    when = stamp if stamp is not None and _iso(stamp) else now_iso()
     if kind == "status":
-        if not isinstance(body.get("state"), str):
+        state = jsontext.storable(body.get("state"))
+        if state is None:
             raise BadPayload("a status needs a 'state' string")
-        cal = body.get("calibration")
         return Event("status", robot, when, text,
-                     {"state": body["state"], "calibration": cal if isinstance(cal, str) else None})
+                     {"state": state, "calibration": jsontext.storable(body.get("calibration"))})
     if kind == "calibration":
-        if not isinstance(body.get("id"), str) or not isinstance(body.get("accepted"), bool):
+        cal_id = jsontext.storable(body.get("id"))
+        if cal_id is None or not isinstance(body.get("accepted"), bool):
             raise BadPayload("a calibration entry needs an 'id' string and 'accepted' true/false")
-        created = body.get("created") if isinstance(body.get("created"), str) else when
+        created = jsontext.storable(body.get("created")) or when
         return Event("calibration", robot, when, text,
-                     {"id": body["id"], "accepted": body["accepted"], "created": created})
+                     {"id": cal_id, "accepted": body["accepted"], "created": created})
     if kind == "drift":
-        since, windows = body.get("since"), body.get("watch")
+        since, watch = jsontext.storable(body.get("since")), body.get("watch")
+        windows = watch if isinstance(watch, list) else []
         if not isinstance(body.get("drifted"), list) or not (
-                isinstance(since, str) or isinstance(windows, list)):
+                since is not None or isinstance(watch, list)):
             raise BadPayload("a drift event needs 'drifted' and 'since' or 'watch'")
-        key = f"{since}|{','.join(map(str, windows or []))}"
-        return Event("drift", robot, since if isinstance(since, str) else when, text,
-                     {"key": key, "since": since})
+        key = jsontext.storable(f"{since}|{','.join(map(str, windows))}")
+        if key is None:
+            raise BadPayload("a drift event's watch windows are not text a database holds")
+        return Event("drift", robot, since or when, text, {"key": key, "since": since})
     raise BadPayload(f"unknown kind {kind!r}")
 
 
@@ -165,6 +173,9 @@ class Ingest:
             except BadPayload as exc:
                 self._count(self.bad, kind)
                 log.warning("skipped a payload on %s: %s", key, exc)
+            except Exception:  # nothing a robot sends may break the subscription
+                self._count(self.bad, kind)
+                log.exception("skipped a payload on %s that could not be decoded", key)
 
         return on_sample
 
@@ -239,11 +250,11 @@ class Ingest:
             self._count(self.heard, "history")
             self._count(self.backfills, "answered")
             try:
-                body = json.loads(reply.ok.payload.to_bytes())
+                body, _ = jsontext.loads(reply.ok.payload.to_bytes())
                 entries = body.get("entries") if isinstance(body, dict) else None
                 if not isinstance(entries, list):
                     raise BadPayload("a history reply needs an 'entries' list")
-            except (ValueError, UnicodeDecodeError) as exc:
+            except ValueError as exc:  # NotJson and BadPayload
                 self._count(self.bad, "history")
                 log.warning("skipped %s's history reply: %s", robot, exc)
                 continue
@@ -251,6 +262,8 @@ class Ingest:
                 try:
                     if not isinstance(entry, dict):
                         raise BadPayload("a history entry is not an object")
+                    if entry.get("robot", robot) != robot:
+                        raise BadPayload(f"an entry of robot {entry.get('robot')!r}")
                     text = json.dumps(entry, separators=(",", ":"))
                     self._events.put(event_of("calibration", robot, entry, text))
                 except BadPayload as exc:
@@ -293,10 +306,12 @@ class Ingest:
                 break
             except Exception:
                 log.exception("store write failed (attempt %d)", attempt + 1)
-                time.sleep(1.0)
+                time.sleep(RETRY_S)
         else:
-            log.error("dropped %d events after 5 failed writes", len(batch))
-            return
+            alone = self._write_alone(batch)
+            if alone is None:
+                return
+            new = alone
         committed = datetime.now(UTC)
         with self._lock:
             for kind, count in new.items():
@@ -304,3 +319,25 @@ class Ingest:
             for ev in batch:
                 if ev.kind == "status" and (when := _iso(ev.time)) is not None:
                     self.lags.append((committed - when).total_seconds())
+
+    def _write_alone(self, batch: list[Event]) -> dict[str, int] | None:
+        """Each event of a batch the store refused, written alone: one the store cannot hold
+        is dropped (and logged) without the others. None when none could be written."""
+        total: dict[str, int] = {}
+        dropped = written = 0
+        for event in batch:
+            if dropped >= ALONE_GIVE_UP and not written:  # the store holds nothing: it is down
+                dropped = len(batch)
+                break
+            try:
+                for name, count in self.store.write([event]).items():
+                    total[name] = total.get(name, 0) + count
+                written += 1
+            except Exception as exc:  # noqa: BLE001 - whatever the database says of it
+                dropped += 1
+                log.error("dropped a %s event of %s the store cannot hold: %s",
+                          event.kind, event.robot, exc)
+        if dropped:
+            log.error("dropped %d of %d events after 5 failed writes of their batch",
+                      dropped, len(batch))
+        return total if dropped < len(batch) else None

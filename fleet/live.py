@@ -6,8 +6,9 @@ Nothing here is stored: the robot answers from its own store (``selfcal/R/watch?
 
 from __future__ import annotations
 
-import json
 from typing import Any
+
+from fleet import jsontext
 
 MAX_WINDOWS = 200
 
@@ -20,8 +21,8 @@ def watch_windows(session: Any, robot: str, limit: int, timeout: float) -> dict[
         ok = reply.ok is not None
         sample = reply.ok if ok else reply.err
         try:
-            body = json.loads(sample.payload.to_bytes())
-        except (ValueError, UnicodeDecodeError):
+            body, _ = jsontext.loads(sample.payload.to_bytes(), nan_as_null=True)
+        except jsontext.NotJson:
             continue
         if not isinstance(body, dict):
             continue

@@ -147,13 +147,15 @@ class Store:
         drifts: dict[tuple[str, str], dict[str, Any]] = {}
         alive: dict[str, Event] = {}
         seen: dict[str, str] = {}
+        with self._lock:  # what is kept is decided here, remembered once it is committed
+            kept = dict(self._kept)
         for ev in events:
             seen[ev.robot] = max(seen.get(ev.robot, ev.time), ev.time)
             f = ev.fields or {}
             if ev.kind == "status":
                 if ev.robot not in latest or ev.time >= latest[ev.robot].time:
                     latest[ev.robot] = ev
-                if self._keep(ev.robot, ev.time, f.get("state")):
+                if _keep(kept, ev.robot, ev.time, f.get("state"), self.status_every_s):
                     history.append({"robot": ev.robot, "time": ev.time,
                                     "state": f.get("state"), "body": ev.body})
             elif ev.kind == "calibration":
@@ -186,22 +188,11 @@ class Store:
                      "last_seen": received} for robot, ev in alive.items()])
             if history:
                 conn.execute(insert(t.status_history), history)
+        with self._lock:
+            self._kept.update({row["robot"]: kept[row["robot"]] for row in history})
         self._insert_new(t.calibrations, new_cals)
         self._insert_new(t.drift, new_drift)
         return {"calibrations": len(new_cals), "drift": len(new_drift)}
-
-    def _keep(self, robot: str, when_iso: str, state: Any) -> bool:
-        """Whether this status goes into the downsampled history."""
-        when = parse_iso(when_iso)
-        if when is None:
-            return False
-        with self._lock:
-            last = self._kept.get(robot)
-            keep = (last is None or state != last[1]
-                    or (when - last[0]).total_seconds() >= self.status_every_s)
-            if keep:
-                self._kept[robot] = (when, state if isinstance(state, str) else None)
-        return keep
 
     def prune(self, now: datetime | None = None) -> int:
         """Delete status history older than the retention; rows deleted."""
@@ -324,3 +315,17 @@ def _robot_row(r: Any) -> dict[str, Any]:
     return {"robot": r["robot"], "alive": bool(r["alive"]), "first_seen": r["first_seen"],
             "last_seen": r["last_seen"], "alive_changed": r["alive_changed"],
             "status": None if r["status"] is None else json.loads(r["status"])}
+
+
+def _keep(kept: dict[str, tuple[datetime, str | None]], robot: str, when_iso: str,
+          state: Any, every_s: float) -> bool:
+    """Whether this status goes into the downsampled history (``kept``: each robot's last
+    kept status, updated when it is)."""
+    when = parse_iso(when_iso)
+    if when is None:
+        return False
+    last = kept.get(robot)
+    keep = last is None or state != last[1] or (when - last[0]).total_seconds() >= every_s
+    if keep:
+        kept[robot] = (when, state if isinstance(state, str) else None)
+    return keep

@@ -173,6 +173,18 @@ def test_postgres_urls_use_psycopg():
     ("calibration", b'{"schema": 1, "id": 3, "accepted": true}', "'id' string"),
     ("drift", b'{"schema": 1, "z": {}}', "needs 'drifted'"),
     ("drift", b'{"schema": 1, "drifted": ["laser_yaw"]}', "'since' or 'watch'"),
+    ("drift", b'{"drifted": [], "watch": 5}', "'since' or 'watch'"),
+    ("drift", b'{"drifted": [], "since": {"a": 1}}', "'since' or 'watch'"),
+    ("drift", b'{"drifted": [], "since": 1' + b"0" * 400 + b'}', "'since' or 'watch'"),
+    # What json.loads would take from bytes, and the store could not read back or hold:
+    ("calibration", b'\xef\xbb\xbf{"id": "c", "accepted": true}', "BOM"),
+    ("status", '{"state": "idle"}'.encode("utf-32-le"), "not JSON"),
+    ("status", '{"state": "idle"}'.encode("utf-16"), "not UTF-8"),
+    ("status", b'{"state": "idle", "drivers": {"odom": {"rate_hz": NaN}}}', "NaN"),
+    ("status", b'{"state": "idle", "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}",
+     "nested too deeply"),
+    ("status", b'{"state": "\\ud800"}', "needs a 'state'"),
+    ("calibration", b'{"id": "\\ud800", "accepted": true}', "'id' string"),
 ])
 def test_bad_payloads_are_refused_with_a_reason(kind, raw, why):
     with pytest.raises(BadPayload, match=why):
@@ -216,3 +228,28 @@ def test_a_drift_the_status_carries_raises_the_alert_without_its_event(db):
     [alert] = [a for a in robot["alerts"] if a["kind"] == "drift"]  # ... but the alert is up
     assert alert["message"] == "drift confirmed: laser_x" and alert["since"] == iso(30)
     store.close()
+
+
+def test_a_status_is_kept_in_the_history_when_its_batch_is_written_again(db):
+    """A batch that fails in the database is written again (the ingest retries): the
+    statuses it would have kept in the history are kept then, not forgotten."""
+    store = Store(db)
+    unstorable = Event("calibration", "r2", iso(0), "{}", {"id": {"not": "text"},
+                                                         "accepted": True, "created": iso(0)})
+    with pytest.raises(Exception):  # noqa: B017 - the database's own error type
+        store.write([status("r1", iso(0)), unstorable])
+    store.write([status("r1", iso(0))])
+    assert len(store.status_history("r1")) == 1
+
+
+def test_an_event_the_store_cannot_hold_loses_no_other(db, monkeypatch):
+    import fleet.ingest as ingest
+
+    monkeypatch.setattr(ingest, "RETRY_S", 0.0)
+    store = Store(db)
+    unstorable = Event("calibration", "r2", iso(0), "{}", {"id": {"not": "text"},
+                                                         "accepted": True, "created": iso(0)})
+    batch = [status("r1", iso(0)), unstorable, calibration("r1", "cal-1", iso(1))]
+    ingest.Ingest(None, store)._write(batch)
+    assert [e["id"] for e in store.calibrations("r1")] == ["cal-1"]
+    assert len(store.status_history("r1")) == 1 and store.robot("r1") is not None

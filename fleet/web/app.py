@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
@@ -28,7 +30,7 @@ from starlette.staticfiles import StaticFiles
 from starlette.templating import Jinja2Templates
 
 from contract.params import MODELS
-from fleet import actions, views
+from fleet import actions, jsontext, views
 from fleet.store import Store
 
 log = logging.getLogger(__name__)
@@ -46,14 +48,24 @@ def _error(status: int, reason: str) -> JSONResponse:
     return JSONResponse({"error": reason}, status_code=status)
 
 
+MAX_COUNT = 10**9  # a count beyond any table: the database's integers hold it
+
+
 def _count(request: Request, name: str, low: int = 1) -> int | None:
     text = request.query_params.get(name)
     if text is None:
         return None
-    if not text.isdigit() or int(text) < low:
+    if not (text.isascii() and text.isdigit()) or not low <= int(text) <= MAX_COUNT:
         what = "a positive integer" if low else "an integer >= 0"
-        raise ValueError(f"{name} must be {what}, got {text!r}")
+        raise ValueError(f"{name} must be {what} up to {MAX_COUNT}, got {text!r}")
     return int(text)
+
+
+def _attachment(name: str) -> str:
+    """A content-disposition naming the file ``name``: an ASCII fallback, and the name
+    itself encoded as RFC 6266 allows (an HTTP header is latin-1)."""
+    fallback = re.sub(r"[^A-Za-z0-9._-]", "_", name)
+    return f"attachment; filename=\"{fallback}\"; filename*=UTF-8''{quote(name, safe='')}"
 
 
 def units() -> dict[str, list[Any]]:
@@ -127,7 +139,7 @@ def create_app(store: Store, settings: views.Settings, *,
         return Response(views.calibrations_csv(store.calibrations(robot)),
                         media_type="text/csv",
                         headers={"content-disposition":
-                                 f'attachment; filename="{robot}-calibrations.csv"'})
+                                 _attachment(f"{robot}-calibrations.csv")})
 
     async def api_watch(request: Request) -> Response:
         robot = request.path_params["robot"]
@@ -142,7 +154,7 @@ def create_app(store: Store, settings: views.Settings, *,
         found = await run_in_threadpool(watch, robot, limit)
         if found is None:
             return _error(504, f"no answer from {robot}: not reachable or not authorised")
-        return JSONResponse({"robot": robot, **found})
+        return JSONResponse({"robot": robot, **jsontext.finite(found)})
 
     def api_alerts(request: Request) -> Response:
         return Response(fleet_view()["alerts"], media_type="application/json")
@@ -164,16 +176,17 @@ def create_app(store: Store, settings: views.Settings, *,
         if await run_in_threadpool(store.robot, robot) is None:
             return _error(404, f"unknown robot {robot!r}")
         try:
-            body = json.loads(await request.body())
+            body, _ = jsontext.loads(await request.body())
             req = actions.trigger_request(body)
-        except ValueError as exc:
+        except ValueError as exc:  # NotJson too
             return _error(400, f"bad action: {exc}")
-        reply = await run_in_threadpool(trigger, robot, req)
+        reply = jsontext.finite(await run_in_threadpool(trigger, robot, req))
         await run_in_threadpool(store.log_action, name, robot, req, reply)
         log.info("action by %s on %s: %s -> %s", name, robot, req, reply)
         if reply is None:
             return _error(504, f"no answer from {robot}: not reachable or not authorised")
-        return JSONResponse({"who": name, "robot": robot, "request": req, "reply": reply})
+        return JSONResponse({"who": name, "robot": robot, "request": req,
+                             "reply": reply})
 
     routes = [
         Route("/", index),

@@ -1,0 +1,65 @@
+"""JSON as the agent publishes it, read strictly: UTF-8 text, no NaN or Infinity (the agent
+writes neither: agent/api.py), nested no deeper than the parser can follow. Anything else
+from the network is a ``NotJson`` naming why, never another error type."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+
+class NotJson(ValueError):
+    """Bytes that are not strict JSON; the message says why."""
+
+
+def _refuse(constant: str) -> Any:
+    raise NotJson(f"not JSON: {constant} (the agent publishes null)")
+
+
+def _null(constant: str) -> Any:
+    return None
+
+
+def loads(raw: bytes | bytearray | memoryview | str,
+          nan_as_null: bool = False) -> tuple[Any, str]:
+    """The value of ``raw`` and its text (UTF-8, without a BOM), or NotJson; NaN and
+    Infinity refused, or read as null with ``nan_as_null`` (a reply shown, not stored)."""
+    if isinstance(raw, str):
+        text = raw
+    else:
+        try:
+            text = bytes(raw).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise NotJson(f"not JSON: not UTF-8 ({exc})") from None
+    try:
+        return json.loads(text, parse_constant=_null if nan_as_null else _refuse), text
+    except NotJson:
+        raise
+    except RecursionError:
+        raise NotJson("not JSON: nested too deeply") from None
+    except ValueError as exc:
+        raise NotJson(f"not JSON: {exc}") from None
+
+
+def storable(value: Any) -> str | None:
+    """``value`` if it is a string a database column can hold (no lone surrogate from a
+    ``\\ud800`` escape), else None."""
+    if not isinstance(value, str):
+        return None
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return None
+    return value
+
+
+def finite(value: Any) -> Any:
+    """``value`` with every NaN or infinite float made null (what strict JSON can send)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite(v) for v in value]
+    return value
