@@ -24,16 +24,15 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from agent.jsonready import json_ready
 from agent.requests import (
     DEFAULT_MAX_SECONDS,
     SCHEMA,
@@ -89,24 +88,9 @@ def now_iso() -> str:
     return datetime.now(UTC).isoformat(timespec="milliseconds")
 
 
-def _clean(value: Any) -> Any:
-    """JSON-ready copy: non-finite floats become null, times ISO strings, paths strings."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, datetime):
-        return value.isoformat()
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
 def encode(body: Mapping[str, Any]) -> bytes:
     """JSON bytes of ``body`` (strict JSON: no NaN)."""
-    return json.dumps(_clean(body), allow_nan=False, separators=(",", ":")).encode()
+    return json.dumps(json_ready(body), allow_nan=False, separators=(",", ":")).encode()
 
 
 class FleetInterface:

@@ -268,7 +268,9 @@ class Agent:
         job = worker.job
         result = worker.result()
         error = None if result is None else result.get("error")
-        if result is None:
+        if result is None and code == WorkerExit.OK:
+            error = "the calibration worker's result file is missing or not a JSON object"
+        elif result is None:
             error = f"the calibration worker died (exit {code}): {worker.output_tail(500)}"
         pending = _Pending(job.id, job.trigger, job.start_ns, job.end_ns)
         self._finish_job(pending, result, code, error, job.logs)

@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+from agent.jsonready import finite_number
 from contract.params import human_unit
 from contract.sections import GatesSection  # [agent.gates], validated at load
 
@@ -20,6 +21,32 @@ __all__ = ["evaluate"]
 def _show(name: str, value: float) -> str:
     factor, unit = human_unit(name)
     return f"{value * factor:.4g} {unit}".rstrip()
+
+
+def _numbers(value: Any, what: str, allow_none: bool) -> list[str]:
+    if not isinstance(value, Mapping):
+        return [f"{what} is not a table"]
+    return [f"{what}.{name} is {v!r}, not a finite number" for name, v in value.items()
+            if not (finite_number(v) or (allow_none and v is None))]
+
+
+def well_formed(result: Any) -> list[str]:
+    """What makes a result JSON unfit for the gates at all (a damaged worker file, a bug):
+    they read its parameters and sigmas as finite numbers, its counts as integers."""
+    if not isinstance(result, Mapping):
+        return ["not a JSON object"]
+    out = _numbers(result.get("parameters"), "parameters", allow_none=False)
+    out += _numbers(result.get("uncertainty") or {}, "uncertainty", allow_none=True)
+    out += _numbers(result.get("cost") or {}, "cost", allow_none=True)
+    for key in ("pairs", "rejected_pairs"):
+        v = result.get(key, 0)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**53:
+            out.append(f"{key} is {v!r}, not a count")
+    for key in ("unobservable", "at_edge"):
+        v = result.get(key) or []
+        if not isinstance(v, list) or not all(isinstance(n, str) for n in v):
+            out.append(f"{key} is {v!r}, not a list of names")
+    return out
 
 
 def gate_observable(result: Mapping[str, Any], limits: GatesSection) -> list[str]:
@@ -105,7 +132,11 @@ def gate_jump(
 def evaluate(
     result: Mapping[str, Any], current: Mapping[str, Any] | None, limits: GatesSection
 ) -> list[str]:
-    """Every gate's reasons to refuse ``result``; empty when it may be applied."""
+    """Every gate's reasons to refuse ``result``; empty when it may be applied. A result
+    that is not well formed is refused for that alone."""
+    malformed = well_formed(result)
+    if malformed:
+        return [f"malformed result: {'; '.join(malformed)}"]
     reasons: list[str] = []
     for gate in (gate_observable, gate_edge, gate_sigma, gate_cost, gate_rejected):
         reasons += gate(result, limits)

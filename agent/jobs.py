@@ -108,16 +108,12 @@ class WorkerProcess:
         return code
 
     def progress(self) -> dict[str, Any] | None:
-        try:
-            return json.loads(self.job.progress_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return None
+        return json_object(self.job.progress_file)
 
     def result(self) -> dict[str, Any] | None:
-        try:
-            return json.loads(self.job.result_file.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            return None
+        """The worker's result object; None where there is none or it is not a JSON object
+        (a worker that died mid-write, a damaged disk)."""
+        return json_object(self.job.result_file)
 
     def output_tail(self, chars: int = 2000) -> str:
         try:
@@ -135,3 +131,13 @@ class WorkerProcess:
                 self.proc.kill()
                 self.proc.wait()
         self._out.close()
+
+
+def json_object(path: Path) -> dict[str, Any] | None:
+    """The JSON object in ``path``; None where it is missing, unreadable, not JSON or not an
+    object (a worker that died mid-write, a damaged disk), never an error."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return data if isinstance(data, dict) else None

@@ -24,12 +24,17 @@ from pathlib import Path
 from typing import Any
 
 from agent.exports import calibration_toml, degree_keys, ros_params_yaml
+from agent.jsonready import finite_number, json_ready
 from agent.outputs import atomic_write
 from agent.times import iso, parse_iso, utc_now
 from contract.robotfile import RobotFile
 
 log = logging.getLogger(__name__)
 
+
+
+def _no_constant(constant: str) -> Any:
+    raise ValueError(f"{constant} is not JSON")
 
 
 def new_id(now: datetime | None = None) -> str:
@@ -60,11 +65,13 @@ class StateStore:
     # ---------------------------------------------------------------- reading
 
     def _read_json(self, path: Path) -> dict[str, Any] | None:
+        """A state file's object; None (and a problem noted) where it is not strict JSON:
+        the agent writes no NaN, so one there is damage or a hand edit."""
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
+            data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
         except FileNotFoundError:
             return None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError, RecursionError) as exc:  # ValueError: JSON, UTF-8, NaN
             self.problems.append(LoadProblem(path, f"unreadable ({exc})"))
             log.error("%s is unreadable (%s); ignoring it", path, exc)
             return None
@@ -82,13 +89,12 @@ class StateStore:
         missing = [n for n in self.spec.initial if not isinstance(params, dict) or n not in params]
         bad = [
             n for n in self.spec.initial
-            if isinstance(params, dict) and n in params
-            and not isinstance(params[n], int | float)
+            if isinstance(params, dict) and n in params and not finite_number(params[n])
         ]
         if missing or bad or data.get("robot") not in (None, self.spec.robot_id):
             reason = (
                 f"does not fit robot {self.spec.robot_id!r} (model {self.spec.model}): "
-                f"missing {missing}, not numbers {bad}"
+                f"missing {missing}, not finite numbers {bad}"
             )
             self.problems.append(LoadProblem(path, reason))
             log.error("%s %s; starting from the robot file's initial values", path, reason)
@@ -142,7 +148,7 @@ class StateStore:
     def record(self, entry: dict[str, Any]) -> Path:
         """Write one history entry (it must carry ``id``)."""
         path = self.history_dir / f"{entry['id']}.json"
-        atomic_write(path, json.dumps(entry, indent=2, allow_nan=False) + "\n")
+        atomic_write(path, json.dumps(json_ready(entry), indent=2, allow_nan=False) + "\n")
         return path
 
     def apply(self, entry: dict[str, Any], by: str) -> None:

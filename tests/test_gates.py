@@ -67,3 +67,25 @@ def test_a_jump_of_many_sigma_with_little_gain_is_refused() -> None:
     small["parameters"]["wheel_diameter"] += 2e-5
     small["cost"] = {"initial": 200.0, "final": 199.0}
     assert evaluate(small, current, LIMITS) == []
+
+
+@pytest.mark.parametrize(
+    ("change", "phrase"),
+    [
+        ({"parameters": {"wheel_diameter": math.nan}}, "parameters.wheel_diameter is nan"),
+        ({"parameters": {"wheel_diameter": 10**400}}, "not a finite number"),
+        ({"parameters": "x"}, "parameters is not a table"),
+        ({"uncertainty": {"laser_yaw": "1"}}, "uncertainty.laser_yaw is '1'"),
+        ({"cost": {"initial": [1, 2], "final": 1.0}}, "cost.initial is [1, 2]"),
+        ({"pairs": None}, "pairs is None, not a count"),
+        ({"rejected_pairs": 10**400}, "not a count"),
+        ({"at_edge": "wheelbase"}, "at_edge is 'wheelbase'"),
+    ],
+)
+def test_a_malformed_result_is_refused_for_that_and_raises_nothing(
+    change: dict, phrase: str
+) -> None:
+    reasons = evaluate({**_good(), **change}, _good(), LIMITS)
+    assert len(reasons) == 1 and reasons[0].startswith("malformed result:"), reasons
+    assert phrase in reasons[0]
+    assert evaluate([], None, LIMITS) == ["malformed result: not a JSON object"]  # type: ignore[arg-type]

@@ -69,7 +69,18 @@ def test_rejected_entry_cannot_be_applied(tmp_path: Path, spec) -> None:
 
 @pytest.mark.parametrize(
     "content",
-    ["{not json", "[1, 2]", json.dumps({"id": "x", "parameters": {"wheel_diameter": "big"}})],
+    [
+        "{not json",
+        "[1, 2]",
+        json.dumps({"id": "x", "parameters": {"wheel_diameter": "big"}}),
+        # Found by a fuzz run: each raised out of StateStore(), so the agent did not start,
+        # or read NaN as the calibration in force.
+        '{"id": "x", "parameters": {"wheel_diameter": 1' + "0" * 5000 + "}}",
+        '{"id": "x", "n": ' + "[" * 100_000 + "]" * 100_000 + "}",
+        '{"id": "x", "parameters": {"wheel_diameter": NaN}}',
+        '{"id": "x", "parameters": {"wheel_diameter": 1' + "0" * 400 + "}}",
+        '{"id": "x", "parameters": {"wheel_diameter": true}}',
+    ],
 )
 def test_corrupt_current_is_reported_not_fatal(tmp_path: Path, spec, content: str) -> None:
     (tmp_path / "current.json").write_text(content)
@@ -89,6 +100,8 @@ def test_history_newest_first_with_limit_and_since(tmp_path: Path, spec) -> None
         store.record(e)
         ids.append(e["id"])
     (tmp_path / "history" / "broken.json").write_text("{")
+    (tmp_path / "history" / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    (tmp_path / "history" / "digits.json").write_text('{"n": 1' + "0" * 5000 + "}")
     assert [e["id"] for e in store.history()] == ids[::-1]
     assert [e["id"] for e in store.history(limit=1)] == [ids[2]]
     assert [e["id"] for e in store.history(since=parse_iso("2026-12-02T00:00:00Z"))] == ids[
@@ -103,3 +116,11 @@ def test_record_is_atomic_no_temp_files_left(tmp_path: Path, spec) -> None:
         store.record(_entry(spec))
     leftovers = [p.name for p in (tmp_path / "history").iterdir() if not p.name.endswith(".json")]
     assert leftovers == []
+
+
+def test_an_entry_with_a_non_finite_number_is_recorded_as_strict_json(tmp_path, spec) -> None:
+    store = StateStore(tmp_path, spec)
+    entry = _entry(spec, accepted=False)
+    entry["uncertainty"]["wheel_diameter"] = math.nan
+    path = store.record(entry)
+    assert json.loads(path.read_text())["uncertainty"]["wheel_diameter"] is None

@@ -202,6 +202,9 @@ def test_the_store_keeps_the_newest_windows(tmp_path: Path) -> None:
     assert store.entry("2026T00") is None and store.entry("../x") is None
     (tmp_path / "watch" / "2026T05.json").write_text("{not json")
     assert [e["id"] for e in store.recent()][:1] == ["2026T04"]
+    (tmp_path / "watch" / "2026T06.json").write_text("[" * 100_000 + "]" * 100_000)
+    assert [e["id"] for e in store.recent()][:1] == ["2026T04"]  # found by a fuzz run
+    assert store.entry("2026T06") is None
 
 
 def test_the_knocked_laser_drifts_and_the_engine_finds_the_new_truth(tmp_path: Path) -> None:

@@ -42,7 +42,7 @@ class WatchStore:
             return None
         try:
             data = json.loads((self.dir / f"{entry_id}.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             return None
         return data if isinstance(data, dict) else None
 
@@ -52,7 +52,7 @@ class WatchStore:
         for path in reversed(self._files()):
             try:
                 data = json.loads(path.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
+            except (OSError, ValueError, RecursionError) as exc:
                 log.warning("%s unreadable (%s); skipped", path, exc)
                 continue
             if isinstance(data, dict):
