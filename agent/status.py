@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING, Any
 
+from agent.jsonready import finite_number
 from agent.states import AgentState, Phase
 
 if TYPE_CHECKING:
@@ -19,12 +20,14 @@ def job_progress(agent: Agent) -> dict[str, Any] | None:
     if agent.worker is not None:
         work = agent.worker.progress() or {}
         done, total = work.get("done"), work.get("total")
+        if not (finite_number(done) and finite_number(total)):  # none yet, or damaged
+            done = total = None
         progress = {
             "job": agent.worker.job.id,
             "action": "calibrate",
             "phase": Phase.CALIBRATING,
             "fraction": done / total if done is not None and total else None,
-            "message": f"{work.get('stage', 'starting')} {done or 0}/{total or '?'}",
+            "message": f"{str(work.get('stage', 'starting'))[:80]} {done or 0}/{total or '?'}",
         }
     elif agent.pending is not None:
         progress = {

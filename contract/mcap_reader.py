@@ -277,7 +277,7 @@ def _decoded(path: Path, topics: list[str]) -> Iterator[tuple[str, Any]]:
     after chunk when no two chunks overlap in time (every log this project writes), else
     through the library's priority queue of every message."""
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[FastDecoderFactory()])
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[FastDecoderFactory()])
         summary = reader.get_summary()
         chunks = chunks_in_time_order(summary, topics) if summary is not None else None
         if chunks is None or summary is None:

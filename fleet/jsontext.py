@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 
@@ -33,13 +34,29 @@ def loads(raw: bytes | bytearray | memoryview | str,
         except UnicodeDecodeError as exc:
             raise NotJson(f"not JSON: not UTF-8 ({exc})") from None
     try:
-        return json.loads(text, parse_constant=_null if nan_as_null else _refuse), text
+        value = json.loads(text, parse_constant=_null if nan_as_null else _refuse)
     except NotJson:
         raise
     except RecursionError:
         raise NotJson("not JSON: nested too deeply") from None
     except ValueError as exc:
         raise NotJson(f"not JSON: {exc}") from None
+    if _SURROGATE_ESCAPE.search(text) and not _encodable(value):
+        raise NotJson("not JSON text a database or a page can hold: a lone surrogate escape")
+    return value, text
+
+
+# Where a decoded string can hold a lone surrogate: a \uD800-\uDFFF escape (a pair is one
+# character once decoded; the full check runs only where the text has such an escape).
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+
+
+def _encodable(value: Any) -> bool:
+    try:
+        json.dumps(value, ensure_ascii=False).encode("utf-8")
+    except (UnicodeEncodeError, RecursionError):
+        return False
+    return True
 
 
 def storable(value: Any) -> str | None:

@@ -183,8 +183,9 @@ def test_postgres_urls_use_psycopg():
     ("status", b'{"state": "idle", "drivers": {"odom": {"rate_hz": NaN}}}', "NaN"),
     ("status", b'{"state": "idle", "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}",
      "nested too deeply"),
-    ("status", b'{"state": "\\ud800"}', "needs a 'state'"),
-    ("calibration", b'{"id": "\\ud800", "accepted": true}', "'id' string"),
+    ("status", b'{"state": "\\ud800"}', "lone surrogate"),
+    ("calibration", b'{"id": "c", "accepted": true, "reasons": ["\\udc00"]}', "lone surrogate"),
+    ("status", b'{"state": "idle", "last_error": "\\ud800"}', "lone surrogate"),
 ])
 def test_bad_payloads_are_refused_with_a_reason(kind, raw, why):
     with pytest.raises(BadPayload, match=why):

@@ -61,6 +61,7 @@ def test_the_csv_of_any_robot_id_downloads_under_its_name(app, robot):
     (b'{"action": "calibrate", "seconds": 1' + b"0" * 400 + b"}", "'seconds', a positive"),
     (b'{"action": "calibrate", "seconds": NaN}', "NaN"),
     (b"\xff\xfe", "not UTF-8"),
+    (b'{"action": "apply", "id": "\\ud800"}', "lone surrogate"),
 ])
 def test_a_malformed_action_is_a_400_and_is_not_logged(app, body, says):
     client, store = app
@@ -86,5 +87,6 @@ def test_strict_json_names_what_it_refuses():
         with pytest.raises(jsontext.NotJson, match=says):
             jsontext.loads(raw)
     assert jsontext.storable("\ud800") is None and jsontext.storable("r1") == "r1"
+    assert jsontext.loads(b'["\\ud83d\\ude00", "\\\\ud800"]')[0] == ["\U0001f600", "\\ud800"]
     with pytest.raises(ValueError, match="'seconds', a positive number"):
         actions.trigger_request({"action": "calibrate", "seconds": 10**400})

@@ -7,10 +7,11 @@ import struct
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from mcap.writer import CompressionType
 
 from contract.log import read_log
-from contract.mcap_reader import LogError
+from contract.mcap_reader import LogError, chunks_in_time_order
 from contract.writer import LogWriter
 
 NAMES = ["left_wheel", "right_wheel"]
@@ -142,3 +143,21 @@ def test_a_topic_of_another_message_type_is_named(tmp_path):
     with pytest.raises(LogError, match=r"topic /joint_states: message 1 is not a "
                        r"sensor_msgs/msg/JointState \(AttributeError"):
         read_log(path, joint_names=tuple(NAMES), scan_topic=None)
+
+
+def test_a_flipped_value_fails_its_crc_when_chunks_overlap_in_time_too(tmp_path):
+    """Chunks that overlap in log time (a message stamped before those written ahead of it)
+    are read through the MCAP library's own reader: its CRCs are checked too."""
+    stamps = [1_000_000_000 + k * 40_000_000 for k in range(40)]
+    stamps[30] = stamps[2] + 1  # written 31st, stamped between the 3rd and the 4th
+    path = make_log(tmp_path / "a.mcap", stamps=stamps, chunk_size=600,
+                    compression=CompressionType.NONE)
+    with open(path, "rb") as f:  # the library's reader path, not chunk after chunk
+        assert chunks_in_time_order(make_reader(f).get_summary(), ["/joint_states"]) is None
+    assert read_log(path, joint_names=tuple(NAMES)).joints.positions.shape == (40, 2)
+    raw = path.read_bytes()
+    good = struct.pack("<d", 0.2 * 3)
+    assert good in raw
+    path.write_bytes(raw.replace(good, struct.pack("<d", 123.0), 1))
+    with pytest.raises(LogError, match=r"a.mcap: damaged after \d+ messages: .*crc"):
+        read_log(path, joint_names=tuple(NAMES))
