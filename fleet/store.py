@@ -9,7 +9,9 @@ after ``retention_days``; calibrations and drift events are kept, deduplicated b
 from __future__ import annotations
 
 import json
+import logging
 import threading
+from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -30,6 +32,8 @@ from sqlalchemy.dialects import postgresql, sqlite
 
 from fleet import schema as t
 from fleet.times import parse_iso
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -233,7 +237,7 @@ class Store:
         if limit is not None:
             q = q.limit(limit)
         with self.engine.connect() as conn:
-            return [json.loads(b) for b in conn.execute(q).scalars()]
+            return _bodies(conn.execute(q).scalars())
 
     def last_calibrations(self) -> dict[str, dict[str, Any]]:
         """Each robot's newest calibration entry (by ``created``)."""
@@ -243,7 +247,7 @@ class Store:
         q = select(c.robot, c.body).join(
             newest, (c.robot == newest.c.robot) & (c.created == newest.c.created))
         with self.engine.connect() as conn:
-            return {r: json.loads(b) for r, b in conn.execute(q)}
+            return _bodies_by_robot(conn.execute(q))
 
     def newest_created(self, robot: str) -> str | None:
         """When the robot's newest stored calibration was made (its ``created``), if any."""
@@ -256,7 +260,7 @@ class Store:
         c, r = t.calibrations.c, t.robots.c
         q = select(c.robot, c.body).join(t.robots, (c.robot == r.robot) & (c.id == r.in_force))
         with self.engine.connect() as conn:
-            return {robot: json.loads(b) for robot, b in conn.execute(q)}
+            return _bodies_by_robot(conn.execute(q))
 
     def last_drifts(self) -> dict[str, dict[str, Any]]:
         """Each robot's newest drift event."""
@@ -266,13 +270,13 @@ class Store:
         q = select(c.robot, c.body).join(
             newest, (c.robot == newest.c.robot) & (c.received == newest.c.received))
         with self.engine.connect() as conn:
-            return {robot: json.loads(b) for robot, b in conn.execute(q)}
+            return _bodies_by_robot(conn.execute(q))
 
     def calibration(self, robot: str, cal_id: str) -> dict[str, Any] | None:
         c = t.calibrations.c
         with self.engine.connect() as conn:
             body = conn.execute(select(c.body).where(c.robot == robot, c.id == cal_id)).scalar()
-        return None if body is None else json.loads(body)
+        return None if body is None else _body(body)
 
     def drifts(self, robot: str | None = None, limit: int | None = None) -> list[dict[str, Any]]:
         """Drift events as published (decoded), newest first."""
@@ -283,14 +287,14 @@ class Store:
         if limit is not None:
             q = q.limit(limit)
         with self.engine.connect() as conn:
-            return [json.loads(b) for b in conn.execute(q).scalars()]
+            return _bodies(conn.execute(q).scalars())
 
     def status_history(self, robot: str, limit: int = 2000) -> list[dict[str, Any]]:
         """The downsampled status history, oldest first (the last ``limit``)."""
         c = t.status_history.c
         q = select(c.body).where(c.robot == robot).order_by(c.time.desc()).limit(limit)
         with self.engine.connect() as conn:
-            return [json.loads(b) for b in reversed(conn.execute(q).scalars().all())]
+            return _bodies(reversed(conn.execute(q).scalars().all()))
 
     def actions(self, limit: int = 100) -> list[dict[str, Any]]:
         c = t.actions.c
@@ -298,8 +302,8 @@ class Store:
         with self.engine.connect() as conn:
             rows = conn.execute(q).mappings().all()
         return [{"time": r["time"], "who": r["who"], "robot": r["robot"],
-                 "request": json.loads(r["request"]),
-                 "reply": None if r["reply"] is None else json.loads(r["reply"])} for r in rows]
+                 "request": _body(r["request"]),
+                 "reply": None if r["reply"] is None else _body(r["reply"])} for r in rows]
 
     def counts(self) -> dict[str, int]:
         """Rows per table (for the stats endpoint and the benchmark)."""
@@ -314,7 +318,7 @@ class Store:
 def _robot_row(r: Any) -> dict[str, Any]:
     return {"robot": r["robot"], "alive": bool(r["alive"]), "first_seen": r["first_seen"],
             "last_seen": r["last_seen"], "alive_changed": r["alive_changed"],
-            "status": None if r["status"] is None else json.loads(r["status"])}
+            "status": None if r["status"] is None else _body(r["status"])}
 
 
 def _keep(kept: dict[str, tuple[datetime, str | None]], robot: str, when_iso: str,
@@ -329,3 +333,21 @@ def _keep(kept: dict[str, tuple[datetime, str | None]], robot: str, when_iso: st
     if keep:
         kept[robot] = (when, state if isinstance(state, str) else None)
     return keep
+
+
+def _body(text: str) -> Any:
+    """A stored JSON text, decoded; None (logged) for one a service before strict reading
+    stored and no longer decodes (a BOM, NUL characters), so one row cannot take a page down."""
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:
+        log.warning("a stored row is not readable JSON (%s); skipped", exc)
+        return None
+
+
+def _bodies(texts: Iterable[str]) -> list[Any]:
+    return [b for b in map(_body, texts) if b is not None]
+
+
+def _bodies_by_robot(rows: Iterable[Any]) -> dict[str, Any]:
+    return {robot: b for robot, text in rows if (b := _body(text)) is not None}

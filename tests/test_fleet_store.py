@@ -254,3 +254,17 @@ def test_an_event_the_store_cannot_hold_loses_no_other(db, monkeypatch):
     ingest.Ingest(None, store)._write(batch)
     assert [e["id"] for e in store.calibrations("r1")] == ["cal-1"]
     assert len(store.status_history("r1")) == 1 and store.robot("r1") is not None
+
+
+def test_a_row_an_older_service_stored_unreadable_takes_no_page_down(db):
+    """Before strict reading a BOM or UTF-32 payload was stored as it came; such a row is
+    skipped when read, the others are returned."""
+    store = Store(db)
+    store.write([calibration("r1", "cal-1", iso(1)), status("r1", iso(1))])
+    store.write([Event("calibration", "r1", iso(2), '\ufeff{"id": "cal-2"}',
+                       {"id": "cal-2", "accepted": True, "created": iso(2)}),
+                 Event("status", "r2", iso(2), '{"state": "idle"', {"state": "idle"})])
+    assert [e["id"] for e in store.calibrations("r1")] == ["cal-1"]
+    assert store.calibration("r1", "cal-2") is None
+    assert "r1" not in store.last_calibrations()  # its newest is the unreadable one
+    assert {r["robot"]: r["status"] for r in store.robots()}["r2"] is None
