@@ -311,9 +311,40 @@ def parse_robot(
     readers: Mapping[str, SectionReader] | None = None,
 ) -> RobotFile:
     """Validate a parsed TOML document; relative paths resolve against ``base_dir``
-    (default: the current directory)."""
+    (default: the current directory). A document TOML cannot give (a key that is not a
+    string, a string that is not text) is a RobotFileError naming where."""
+    problems = list(_not_toml(doc, ()))
+    if problems:
+        raise RobotFileError("; ".join(problems), problems)
     base = Path.cwd() if base_dir is None else Path(base_dir).resolve()
     return check_robot(doc, base, readers=readers)
+
+
+def _not_toml(value: Any, path: tuple[str, ...]) -> list[str]:
+    """Where ``value`` holds what no TOML document does: a key that is not a string, a
+    string with a lone surrogate (an API caller's dict, not a parsed file)."""
+    where = f"[{'.'.join(path)}]" if path else "the document"
+    if isinstance(value, dict):
+        out = []
+        for key, item in value.items():
+            if not isinstance(key, str) or _not_text(key):
+                out.append(f"{where} key {key!r} is not a string TOML can hold")
+            else:
+                out += _not_toml(item, (*path, key))
+        return out
+    if isinstance(value, list):
+        return [p for item in value for p in _not_toml(item, path)]
+    if isinstance(value, str) and _not_text(value):
+        return [f"{where} holds {value!r}, not text (a lone surrogate)"]
+    return []
+
+
+def _not_text(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
 
 
 def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotFile:

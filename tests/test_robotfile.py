@@ -82,6 +82,22 @@ def test_bound_without_initial_is_an_error():
         parse_robot(doc)
 
 
+@pytest.mark.parametrize("change, says", [
+    (lambda d: d["initial"].update({1: 2}), "[initial] key 1 is not a string"),
+    (lambda d: d.update({None: {"a": 1}}), "the document key None is not a string"),
+    (lambda d: d["robot"].update(id="\udcff"), "[robot.id] holds '\\udcff', not text"),
+])
+def test_a_document_no_toml_file_gives_is_named_not_raised(change, says):
+    """parse_robot's callers hand it dicts: what TOML cannot hold is a RobotFileError (found
+    by a fuzz run: an AttributeError, a TypeError, an AssertionError)."""
+    import tomllib
+
+    doc = tomllib.loads(GOOD)
+    change(doc)
+    with pytest.raises(RobotFileError, match=re.escape(says)):
+        parse_robot(doc)
+
+
 def test_not_toml_and_missing_file(tmp_path):
     with pytest.raises(RobotFileError, match="not valid TOML"):
         load_robot(write(tmp_path, "[robot\nid="))
