@@ -90,3 +90,18 @@ def test_strict_json_names_what_it_refuses():
     assert jsontext.loads(b'["\\ud83d\\ude00", "\\\\ud800"]')[0] == ["\U0001f600", "\\ud800"]
     with pytest.raises(ValueError, match="'seconds', a positive number"):
         actions.trigger_request({"action": "calibrate", "seconds": 10**400})
+
+
+def test_a_row_stored_before_surrogates_were_refused_takes_no_page_down(app):
+    """A status kept by an older service with a lone surrogate escape in it: the API sends
+    it back as the escape, for every robot's table and for the robot's own page."""
+    from fleet.store import Event
+
+    client, store = app
+    store.write([Event("status", "old", "2026-01-01T00:00:00+00:00",
+                       '{"state": "idle", "last_error": "\\ud800"}', {"state": "idle"})])
+    fleet = client.get("/api/robots")
+    assert fleet.status_code == 200 and "\\ud800" in fleet.text
+    assert {r["robot"] for r in fleet.json()["robots"]} >= {"old", "r1"}
+    one = client.get("/api/robots/old")
+    assert one.status_code == 200 and one.json()["status"]["last_error"] == "\ud800"

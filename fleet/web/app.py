@@ -24,7 +24,8 @@ from urllib.parse import quote
 from starlette.applications import Starlette
 from starlette.concurrency import run_in_threadpool
 from starlette.requests import Request
-from starlette.responses import JSONResponse, Response
+from starlette.responses import JSONResponse as _StarletteJSON
+from starlette.responses import Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 from starlette.templating import Jinja2Templates
@@ -41,7 +42,20 @@ Watch = Callable[[str, int], "dict[str, Any] | None"]
 
 
 def _encode(body: Any) -> bytes:
-    return json.dumps(body, ensure_ascii=False, allow_nan=False, separators=(",", ":")).encode()
+    """Strict JSON in UTF-8; a lone surrogate (in a row stored before the ingest refused
+    them) is sent as its \\u escape, where UTF-8 has no way to write it."""
+    text = json.dumps(body, ensure_ascii=False, allow_nan=False, separators=(",", ":"))
+    try:
+        return text.encode()
+    except UnicodeEncodeError:
+        return json.dumps(body, allow_nan=False, separators=(",", ":")).encode()
+
+
+class JSONResponse(_StarletteJSON):
+    """Starlette's JSON response, encoded by :func:`_encode`."""
+
+    def render(self, content: Any) -> bytes:
+        return _encode(content)
 
 
 def _error(status: int, reason: str) -> JSONResponse:
