@@ -32,7 +32,6 @@ from typing import Any
 
 import zenoh
 
-from agent.jsonready import json_ready
 from agent.requests import (
     DEFAULT_MAX_SECONDS,
     SCHEMA,
@@ -42,6 +41,7 @@ from agent.requests import (
     parse_history_parameters,
     parse_trigger,
 )
+from contract.jsonsafe import json_ready
 
 log = logging.getLogger(__name__)
 PREFIX = "selfcal"

@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from agent.jsonready import finite_number
+from contract.jsonsafe import finite_number
 from contract.params import human_unit
 from contract.sections import GatesSection  # [agent.gates], validated at load
 

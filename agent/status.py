@@ -5,8 +5,8 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING, Any
 
-from agent.jsonready import finite_number
 from agent.states import AgentState, Phase
+from contract.jsonsafe import finite_number
 
 if TYPE_CHECKING:
     from agent.daemon import Agent

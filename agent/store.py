@@ -24,9 +24,9 @@ from pathlib import Path
 from typing import Any
 
 from agent.exports import calibration_toml, degree_keys, ros_params_yaml
-from agent.jsonready import finite_number, json_ready
 from agent.outputs import atomic_write
 from agent.times import iso, parse_iso, utc_now
+from contract.jsonsafe import finite_number, json_ready
 from contract.robotfile import RobotFile
 
 log = logging.getLogger(__name__)

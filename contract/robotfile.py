@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from contract.jsonsafe import utf8_text
 from contract.lasers import LaserSection, flatten, read_lasers
 from contract.parameters import angles, initial_and_bounds
 from contract.params import ModelParams, model_params
@@ -327,24 +328,17 @@ def _not_toml(value: Any, path: tuple[str, ...]) -> list[str]:
     if isinstance(value, dict):
         out = []
         for key, item in value.items():
-            if not isinstance(key, str) or _not_text(key):
+            if not isinstance(key, str) or not utf8_text(key):
                 out.append(f"{where} key {key!r} is not a string TOML can hold")
             else:
                 out += _not_toml(item, (*path, key))
         return out
     if isinstance(value, list):
         return [p for item in value for p in _not_toml(item, path)]
-    if isinstance(value, str) and _not_text(value):
+    if isinstance(value, str) and not utf8_text(value):
         return [f"{where} holds {value!r}, not text (a lone surrogate)"]
     return []
 
-
-def _not_text(text: str) -> bool:
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return True
-    return False
 
 
 def load_robot(path: str | Path, readers: Mapping[str, SectionReader] | None = None) -> RobotFile:

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import hmac
 import json
-import math
 from pathlib import Path
 from typing import Any
 
+from contract.jsonsafe import finite_number
 from fleet import jsontext
 
 ACTIONS = ("calibrate", "arm", "cancel", "apply")
@@ -69,12 +69,7 @@ def trigger_request(body: Any) -> dict[str, Any]:
     request: dict[str, Any] = {"schema": 1, "action": action}
     if action == "calibrate":
         seconds = body.get("seconds")
-        try:
-            usable = (isinstance(seconds, int | float) and not isinstance(seconds, bool)
-                      and math.isfinite(seconds) and seconds > 0)
-        except OverflowError:  # an int beyond any float
-            usable = False
-        if not usable or not isinstance(seconds, int | float):
+        if not finite_number(seconds) or seconds <= 0:
             raise ValueError("calibrate needs 'seconds', a positive number")
         request["seconds"] = float(seconds)
     if action == "apply":

@@ -5,9 +5,10 @@ from the network is a ``NotJson`` naming why, never another error type."""
 from __future__ import annotations
 
 import json
-import math
 import re
 from typing import Any
+
+from contract.jsonsafe import utf8_text
 
 
 class NotJson(ValueError):
@@ -62,21 +63,4 @@ def _encodable(value: Any) -> bool:
 def storable(value: Any) -> str | None:
     """``value`` if it is a string a database column can hold (no lone surrogate from a
     ``\\ud800`` escape), else None."""
-    if not isinstance(value, str):
-        return None
-    try:
-        value.encode("utf-8")
-    except UnicodeEncodeError:
-        return None
-    return value
-
-
-def finite(value: Any) -> Any:
-    """``value`` with every NaN or infinite float made null (what strict JSON can send)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [finite(v) for v in value]
-    return value
+    return value if isinstance(value, str) and utf8_text(value) else None

@@ -13,6 +13,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from agent.jobs import json_object
 from agent.outputs import atomic_write
 
 log = logging.getLogger(__name__)
@@ -40,11 +41,7 @@ class WatchStore:
     def entry(self, entry_id: str) -> dict[str, Any] | None:
         if not entry_id or "/" in entry_id or entry_id.startswith("."):
             return None
-        try:
-            data = json.loads((self.dir / f"{entry_id}.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError, RecursionError):
-            return None
-        return data if isinstance(data, dict) else None
+        return json_object(self.dir / f"{entry_id}.json")
 
     def recent(self, limit: int | None = None) -> list[dict[str, Any]]:
         """Judged windows, newest first (unreadable files skipped)."""

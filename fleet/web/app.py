@@ -30,6 +30,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 from starlette.templating import Jinja2Templates
 
+from contract.jsonsafe import json_ready
 from contract.params import MODELS
 from fleet import actions, jsontext, views
 from fleet.store import Store
@@ -168,7 +169,7 @@ def create_app(store: Store, settings: views.Settings, *,
         found = await run_in_threadpool(watch, robot, limit)
         if found is None:
             return _error(504, f"no answer from {robot}: not reachable or not authorised")
-        return JSONResponse({"robot": robot, **jsontext.finite(found)})
+        return JSONResponse({"robot": robot, **json_ready(found)})
 
     def api_alerts(request: Request) -> Response:
         return Response(fleet_view()["alerts"], media_type="application/json")
@@ -194,7 +195,7 @@ def create_app(store: Store, settings: views.Settings, *,
             req = actions.trigger_request(body)
         except ValueError as exc:  # NotJson too
             return _error(400, f"bad action: {exc}")
-        reply = jsontext.finite(await run_in_threadpool(trigger, robot, req))
+        reply = json_ready(await run_in_threadpool(trigger, robot, req))
         await run_in_threadpool(store.log_action, name, robot, req, reply)
         log.info("action by %s on %s: %s -> %s", name, robot, req, reply)
         if reply is None:

@@ -1,4 +1,5 @@
-"""Values made strict JSON: what the agent publishes and stores has no NaN or Infinity."""
+"""Values made strict JSON (no NaN or Infinity, only text UTF-8 can write), for the agent
+that publishes and stores them and the fleet service that shows them."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import math
 from collections.abc import Mapping
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 
 def json_ready(value: Any) -> Any:
@@ -24,7 +25,7 @@ def json_ready(value: Any) -> Any:
     return value
 
 
-def finite_number(value: Any) -> bool:
+def finite_number(value: Any) -> TypeGuard[int | float]:
     """Whether ``value`` is an int or float (not a bool) that is finite as a float."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         return False
@@ -32,3 +33,13 @@ def finite_number(value: Any) -> bool:
         return math.isfinite(value)
     except OverflowError:  # an int beyond any float
         return False
+
+
+def utf8_text(value: str) -> bool:
+    """Whether ``value`` can be written as UTF-8 (it holds no lone surrogate, such as a
+    ``\\ud800`` JSON escape decodes to)."""
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
