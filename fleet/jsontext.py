@@ -54,10 +54,9 @@ _SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
 
 def _encodable(value: Any) -> bool:
     try:
-        json.dumps(value, ensure_ascii=False).encode("utf-8")
-    except (UnicodeEncodeError, RecursionError):
+        return utf8_text(json.dumps(value, ensure_ascii=False))
+    except RecursionError:
         return False
-    return True
 
 
 def storable(value: Any) -> str | None:
